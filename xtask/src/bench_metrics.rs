@@ -1,0 +1,48 @@
+//! `cargo xtask bench-metrics --episodes F.jsonl`: the paper-style table of
+//! NE/SR/OSR/SPL per split group and Full/Easy/Hard, optionally as JSON.
+
+use std::fs::File;
+use std::io::BufReader;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use forefly_metrics::{Evaluation, Protocol, read_episodes};
+
+#[derive(clap::Args, Debug)]
+pub(crate) struct Args {
+    /// Episodes, one JSON object per line.
+    #[arg(long)]
+    episodes: PathBuf,
+    /// Success radius r, metres.
+    #[arg(long, default_value_t = 20.0)]
+    radius: f64,
+    /// Ground-truth path length beyond which an episode is Hard, metres.
+    #[arg(long, default_value_t = 250.0)]
+    hard_from: f64,
+    /// Also write the report as JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+pub(crate) fn run(args: &Args) -> Result<()> {
+    let path = &args.episodes;
+    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let episodes = read_episodes(BufReader::new(file)).with_context(|| format!("in {}", path.display()))?;
+    let mut eval = Evaluation::new(Protocol {
+        success_radius_m: args.radius,
+        hard_from_m: args.hard_from,
+    })?;
+    for (line, ep) in &episodes {
+        eval.add(ep)
+            .with_context(|| format!("in {}, line {line}", path.display()))?;
+    }
+    let report = eval.report();
+    eprintln!("{} episodes from {}", episodes.len(), path.display());
+    print!("{}", report.to_markdown());
+    if let Some(out) = &args.json {
+        let text = serde_json::to_string_pretty(&report.to_json())?;
+        std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote {}", out.display());
+    }
+    Ok(())
+}

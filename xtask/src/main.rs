@@ -1,0 +1,44 @@
+//! `cargo xtask <command>`: the commands forefly-rs users run.
+//!
+//! One module per command. Results go to stdout (JSON or a Markdown table)
+//! and nothing else does; logs and errors go to stderr.
+
+mod anchors;
+mod bench_metrics;
+mod memory_trace;
+mod trajectory_file;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "forefly-rs commands", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Route-critical anchors and next-anchor targets of one trajectory.
+    Anchors(anchors::Args),
+    /// Recent and route memory indices after every step (Algorithm 1).
+    MemoryTrace(memory_trace::Args),
+    /// NE/SR/OSR/SPL table of evaluated episodes (JSONL).
+    BenchMetrics(bench_metrics::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Anchors(a) => anchors::run(&a),
+        Command::MemoryTrace(a) => memory_trace::run(&a),
+        Command::BenchMetrics(a) => bench_metrics::run(&a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,127 @@
+//! The commands as a user runs them: stdout carries only the result, errors
+//! name the file and the field or line.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use forefly_testkit::{reference, trajectories};
+use serde_json::{Value, json};
+
+fn xtask(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("xtask runs")
+}
+
+fn stdout_json(out: &Output) -> Value {
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("stdout is exactly one JSON value")
+}
+
+fn temp_file(name: &str, contents: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("forefly-xtask-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join(name);
+    std::fs::write(&path, contents).expect("write");
+    path
+}
+
+const EXAMPLE: &str = "../datasets/examples/city_flight.json";
+
+#[test]
+fn anchors_of_the_shipped_example() {
+    let v = stdout_json(&xtask(&["anchors", "--input", EXAMPLE]));
+    assert_eq!(v["turns"], json!([3, 23]));
+    assert_eq!(v["events"], json!([0, 3, 23, 56]));
+    assert_eq!(v["coverage"], json!([8, 13, 18, 29, 35, 41, 50, 55]));
+    assert_eq!(v["anchors"], json!([0, 3, 8, 13, 18, 23, 29, 35, 41, 50, 55, 56]));
+    let next = v["next_anchor"].as_array().expect("list");
+    assert_eq!(next.len(), 57);
+    assert_eq!(next[0], json!(3));
+    assert_eq!(next[56], Value::Null);
+    assert_eq!(v["kappa"][41], json!(9));
+    assert_eq!(v["kappa"][56], Value::Null);
+}
+
+#[test]
+fn anchors_and_memory_trace_agree_with_the_reference() {
+    for (seed, p) in [
+        (0, trajectories::grid_walk(11, 120, 9, 0.3)),
+        (1, trajectories::smooth_flight(5, 120, 8.0)),
+    ] {
+        let text = json!({ "positions": p.iter().map(|q| [q.x, q.y, q.z]).collect::<Vec<_>>() });
+        let f = temp_file(&format!("traj{seed}.json"), &text.to_string());
+        let f = f.to_str().expect("utf-8 path");
+        let args = ["--turn-threshold-deg", "25", "--coverage-spacing", "17"];
+        let mut a = vec!["anchors", "--input", f];
+        a.extend(args);
+        let v = stdout_json(&xtask(&a));
+        let (turns, events, anchors) = reference::offline(&p, 25.0, 17.0, 0.0);
+        assert_eq!(v["turns"], json!(turns));
+        assert_eq!(v["events"], json!(events));
+        assert_eq!(v["anchors"], json!(anchors));
+        assert_eq!(v["kappa"], json!(reference::kappas(&anchors, p.len())));
+
+        let mut a = vec!["memory-trace", "--input", f, "--recent", "3"];
+        a.extend(args);
+        let v = stdout_json(&xtask(&a));
+        let online = reference::online(&p, 25.0, 17.0, 0.0);
+        let steps = v["steps"].as_array().expect("list");
+        assert_eq!(steps.len(), p.len());
+        for (t, s) in steps.iter().enumerate() {
+            let lo = (t + 1).saturating_sub(3);
+            assert_eq!(s, &json!({"t": t, "recent": (lo..=t).collect::<Vec<_>>(), "route": online[t]}));
+        }
+    }
+}
+
+#[test]
+fn bad_inputs_fail_with_the_file_and_field() {
+    let f = temp_file("bad.json", r#"{"positions": [[0, 0, 0], [1, null, 0]]}"#);
+    let out = xtask(&["anchors", "--input", f.to_str().expect("utf-8")]);
+    assert!(!out.status.success());
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.json") && err.contains("positions[1][1]"), "{err}");
+
+    let out = xtask(&["anchors", "--input", "no/such/file.json"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/file.json"));
+
+    let out = xtask(&["anchors", "--input", EXAMPLE, "--coverage-spacing", "0"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("coverage_spacing_m"));
+
+    let good = std::fs::read_to_string("../datasets/examples/episodes.jsonl").expect("example");
+    let first = good.lines().next().expect("a line");
+    let mut bad: Value = serde_json::from_str(first).expect("json");
+    bad["id"] = json!("another");
+    bad["stopped"] = json!("yes");
+    let f = temp_file("bad.jsonl", &format!("{first}\n{bad}\n"));
+    let out = xtask(&["bench-metrics", "--episodes", f.to_str().expect("utf-8")]);
+    assert!(!out.status.success());
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("line 2") && err.contains("stopped"), "{err}");
+}
+
+#[test]
+fn bench_metrics_prints_the_table_and_writes_json() {
+    let out_json = std::env::temp_dir().join(format!("forefly-report-{}.json", std::process::id()));
+    let out = xtask(&[
+        "bench-metrics",
+        "--episodes",
+        "../datasets/examples/episodes.jsonl",
+        "--json",
+        out_json.to_str().expect("utf-8"),
+    ]);
+    assert!(out.status.success());
+    let table = String::from_utf8(out.stdout).expect("utf-8");
+    assert_eq!(table.lines().count(), 7);
+    assert!(table.contains("| unseen_object | 1 | 10.00 | 100.00 | 100.00 |"));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&out_json).expect("written")).expect("json");
+    assert_eq!(v["all"]["full"]["n"], json!(6));
+    assert_eq!(v["unseen_object"]["easy"], json!({"n": 0}));
+    assert_eq!(v["unseen"]["full"]["n"], json!(3));
+}
