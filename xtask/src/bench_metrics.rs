@@ -27,7 +27,8 @@ pub(crate) struct Args {
 pub(crate) fn run(args: &Args) -> Result<()> {
     let path = &args.episodes;
     let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let episodes = read_episodes(BufReader::new(file)).with_context(|| format!("in {}", path.display()))?;
+    let episodes =
+        read_episodes(BufReader::new(file)).with_context(|| format!("in {}", path.display()))?;
     let mut eval = Evaluation::new(Protocol {
         success_radius_m: args.radius,
         hard_from_m: args.hard_from,

@@ -34,7 +34,8 @@ impl AnchorArgs {
 }
 
 pub(crate) fn read_positions(path: &Path) -> Result<Vec<Point3<f64>>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     parse_positions(&text).with_context(|| format!("in {}", path.display()))
 }
 
@@ -58,10 +59,9 @@ pub(crate) fn parse_positions(text: &str) -> Result<Vec<Point3<f64>>> {
                 .with_context(|| format!("positions[{i}]: expected [x, y, z]"))?;
             let mut c = [0.0; 3];
             for (k, (slot, x)) in c.iter_mut().zip(coords).enumerate() {
-                *slot = x
-                    .as_f64()
-                    .filter(|f| f.is_finite())
-                    .with_context(|| format!("positions[{i}][{k}]: expected a finite number, got {x}"))?;
+                *slot = x.as_f64().filter(|f| f.is_finite()).with_context(|| {
+                    format!("positions[{i}][{k}]: expected a finite number, got {x}")
+                })?;
             }
             Ok(Point3::new(c[0], c[1], c[2]))
         })
@@ -77,7 +77,10 @@ mod tests {
         let p = parse_positions(r#"{"positions": [[0, 0, 0], [1.5, 2, -3]]}"#).expect("valid");
         assert_eq!(p[1], Point3::new(1.5, 2.0, -3.0));
         for (text, needle) in [
-            (r#"{"positions": [[0, 0, 0], [1, "a", 0]]}"#, "positions[1][1]"),
+            (
+                r#"{"positions": [[0, 0, 0], [1, "a", 0]]}"#,
+                "positions[1][1]",
+            ),
             (r#"{"positions": [[0, 0]]}"#, "positions[0]"),
             (r#"{"positions": []}"#, "empty"),
             (r#"{"points": []}"#, "missing field `positions`"),

@@ -16,7 +16,11 @@ fn xtask(args: &[&str]) -> Output {
 }
 
 fn stdout_json(out: &Output) -> Value {
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("stdout is exactly one JSON value")
 }
 
@@ -36,7 +40,10 @@ fn anchors_of_the_shipped_example() {
     assert_eq!(v["turns"], json!([3, 23]));
     assert_eq!(v["events"], json!([0, 3, 23, 56]));
     assert_eq!(v["coverage"], json!([8, 13, 18, 29, 35, 41, 50, 55]));
-    assert_eq!(v["anchors"], json!([0, 3, 8, 13, 18, 23, 29, 35, 41, 50, 55, 56]));
+    assert_eq!(
+        v["anchors"],
+        json!([0, 3, 8, 13, 18, 23, 29, 35, 41, 50, 55, 56])
+    );
     let next = v["next_anchor"].as_array().expect("list");
     assert_eq!(next.len(), 57);
     assert_eq!(next[0], json!(3));
@@ -72,7 +79,10 @@ fn anchors_and_memory_trace_agree_with_the_reference() {
         assert_eq!(steps.len(), p.len());
         for (t, s) in steps.iter().enumerate() {
             let lo = (t + 1).saturating_sub(3);
-            assert_eq!(s, &json!({"t": t, "recent": (lo..=t).collect::<Vec<_>>(), "route": online[t]}));
+            assert_eq!(
+                s,
+                &json!({"t": t, "recent": (lo..=t).collect::<Vec<_>>(), "route": online[t]})
+            );
         }
     }
 }
@@ -84,7 +94,10 @@ fn bad_inputs_fail_with_the_file_and_field() {
     assert!(!out.status.success());
     assert!(out.stdout.is_empty());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("bad.json") && err.contains("positions[1][1]"), "{err}");
+    assert!(
+        err.contains("bad.json") && err.contains("positions[1][1]"),
+        "{err}"
+    );
 
     let out = xtask(&["anchors", "--input", "no/such/file.json"]);
     assert!(!out.status.success());
@@ -120,7 +133,8 @@ fn bench_metrics_prints_the_table_and_writes_json() {
     let table = String::from_utf8(out.stdout).expect("utf-8");
     assert_eq!(table.lines().count(), 7);
     assert!(table.contains("| unseen_object | 1 | 10.00 | 100.00 | 100.00 |"));
-    let v: Value = serde_json::from_str(&std::fs::read_to_string(&out_json).expect("written")).expect("json");
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(&out_json).expect("written")).expect("json");
     assert_eq!(v["all"]["full"]["n"], json!(6));
     assert_eq!(v["unseen_object"]["easy"], json!({"n": 0}));
     assert_eq!(v["unseen"]["full"]["n"], json!(3));

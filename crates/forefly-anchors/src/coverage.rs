@@ -36,7 +36,7 @@ pub(crate) fn coverage_anchors_between(
     let mut m: u64 = 1;
     loop {
         let target = m as f64 * spacing_m;
-        if !(target < total) {
+        if target >= total {
             break;
         }
         while k < v && s(k) < target {

@@ -186,11 +186,31 @@ mod tests {
         assert_eq!(r.anchors(), &[0, 3, 4, 7, 8]);
         assert_eq!(
             r.next_anchors(),
-            vec![Some(3), Some(3), Some(3), Some(4), Some(7), Some(7), Some(7), Some(8), None]
+            vec![
+                Some(3),
+                Some(3),
+                Some(3),
+                Some(4),
+                Some(7),
+                Some(7),
+                Some(7),
+                Some(8),
+                None
+            ]
         );
         assert_eq!(
             r.kappas(),
-            vec![Some(3), Some(2), Some(1), Some(1), Some(3), Some(2), Some(1), Some(1), None]
+            vec![
+                Some(3),
+                Some(2),
+                Some(1),
+                Some(1),
+                Some(3),
+                Some(2),
+                Some(1),
+                Some(1),
+                None
+            ]
         );
         for t in 0..p.len() {
             assert_eq!(r.next_anchor(t), r.next_anchors()[t]);
@@ -231,7 +251,10 @@ mod tests {
         );
         assert!(matches!(
             route_anchors(&pts(&[(0.0, 0.0)]), &AnchorConfig::new(20.0, -1.0)),
-            Err(AnchorError::InvalidConfig { field: "coverage_spacing_m", .. })
+            Err(AnchorError::InvalidConfig {
+                field: "coverage_spacing_m",
+                ..
+            })
         ));
     }
 }

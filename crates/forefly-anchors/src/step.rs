@@ -103,12 +103,13 @@ mod tests {
 
     #[test]
     fn names_the_bad_index_and_axis() {
-        let p = [
-            Point3::new(0.0, 0.0, 0.0),
-            Point3::new(1.0, f64::NAN, 0.0),
-        ];
+        let p = [Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, f64::NAN, 0.0)];
         match cumulative_distance(&p) {
-            Err(AnchorError::NonFinite { index: 1, axis: Axis::Y, value }) => {
+            Err(AnchorError::NonFinite {
+                index: 1,
+                axis: Axis::Y,
+                value,
+            }) => {
                 assert!(value.is_nan())
             }
             other => panic!("unexpected {other:?}"),

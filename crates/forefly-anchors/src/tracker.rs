@@ -40,7 +40,11 @@ use crate::step::{Step, accumulate, check_finite};
 use crate::turning::is_turn;
 
 /// Online tracker of the memory anchor set `A_t` (Algorithm 1).
-#[derive(Debug, Clone)]
+///
+/// Cloning forks the tracker (for what-if rollouts, say); a clone keeps the
+/// original's spare capacity, so its next push does not reallocate the
+/// `O(|A_t|)` anchor list.
+#[derive(Debug)]
 pub struct AnchorTracker {
     th: Thresholds,
     /// Number of states pushed; the current state is `len - 1`.
@@ -90,7 +94,14 @@ impl OpenPair {
     }
 
     /// State `t` arrived without closing the pair: `t - 1` becomes interior.
-    fn extend(&mut self, t: usize, d_l_m: f64, d_t_m: f64, spacing_m: f64, settled: &mut Vec<usize>) {
+    fn extend(
+        &mut self,
+        t: usize,
+        d_l_m: f64,
+        d_t_m: f64,
+        spacing_m: f64,
+        settled: &mut Vec<usize>,
+    ) {
         self.provisional = None;
         let l = t - 1;
         if l == self.u {
@@ -108,7 +119,7 @@ impl OpenPair {
         let s_t = d_t_m - self.d_u_m;
         loop {
             let target = self.next_m as f64 * spacing_m;
-            if !(target < s_t) {
+            if target >= s_t {
                 break;
             }
             if target > last.s_m {
@@ -134,6 +145,27 @@ impl OpenPair {
         let run = self.last_run?;
         (t > self.u + 1 && d_t_m - self.d_u_m == run.s_m).then_some(run.start)
     }
+}
+
+impl Clone for AnchorTracker {
+    fn clone(&self) -> Self {
+        Self {
+            th: self.th,
+            len: self.len,
+            last_position: self.last_position,
+            last_step: self.last_step,
+            d_last_m: self.d_last_m,
+            turns: clone_with_capacity(&self.turns),
+            settled: clone_with_capacity(&self.settled),
+            open: self.open.clone(),
+        }
+    }
+}
+
+fn clone_with_capacity(v: &Vec<usize>) -> Vec<usize> {
+    let mut out = Vec::with_capacity(v.capacity());
+    out.extend_from_slice(v);
+    out
 }
 
 fn push_unique(v: &mut Vec<usize>, j: usize) {
@@ -187,8 +219,13 @@ impl AnchorTracker {
             self.turns.push(l);
             self.open = OpenPair::new(l, self.d_last_m);
         } else {
-            self.open
-                .extend(t, self.d_last_m, d_t_m, self.th.coverage_spacing_m, &mut self.settled);
+            self.open.extend(
+                t,
+                self.d_last_m,
+                d_t_m,
+                self.th.coverage_spacing_m,
+                &mut self.settled,
+            );
         }
         self.last_position = position;
         self.last_step = Some(step);
@@ -322,7 +359,13 @@ mod tests {
     fn provisional_anchor_moves_then_settles() {
         // Along x: 0, 10, 40, 45, 100 (tau_g = 30).
         let steps = track(
-            &[(0.0, 0.0), (10.0, 0.0), (40.0, 0.0), (45.0, 0.0), (100.0, 0.0)],
+            &[
+                (0.0, 0.0),
+                (10.0, 0.0),
+                (40.0, 0.0),
+                (45.0, 0.0),
+                (100.0, 0.0),
+            ],
             &AnchorConfig::default(),
         );
         assert_eq!(steps[0], vec![0]);
@@ -338,7 +381,14 @@ mod tests {
     fn a_confirmed_turn_closes_the_pair_at_the_previous_boundary() {
         // East 40 m in 10 m steps, then north.
         let steps = track(
-            &[(0.0, 0.0), (10.0, 0.0), (20.0, 0.0), (30.0, 0.0), (40.0, 0.0), (40.0, 10.0)],
+            &[
+                (0.0, 0.0),
+                (10.0, 0.0),
+                (20.0, 0.0),
+                (30.0, 0.0),
+                (40.0, 0.0),
+                (40.0, 10.0),
+            ],
             &AnchorConfig::default(),
         );
         assert_eq!(steps[3], vec![0]); // 30 m is not strictly inside (0, 3)

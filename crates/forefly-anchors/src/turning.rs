@@ -60,9 +60,18 @@ mod tests {
     #[test]
     fn right_angle_straight_and_reversal() {
         let o = p(0.0, 0.0, 0.0);
-        assert_eq!(turning_angle(&o, &p(1.0, 0.0, 0.0), &p(1.0, 1.0, 0.0), 0.0), Some(FRAC_PI_2));
-        assert_eq!(turning_angle(&o, &p(1.0, 0.0, 0.0), &p(2.0, 0.0, 0.0), 0.0), Some(0.0));
-        assert_eq!(turning_angle(&o, &p(1.0, 0.0, 0.0), &p(0.0, 0.0, 0.0), 0.0), Some(PI));
+        assert_eq!(
+            turning_angle(&o, &p(1.0, 0.0, 0.0), &p(1.0, 1.0, 0.0), 0.0),
+            Some(FRAC_PI_2)
+        );
+        assert_eq!(
+            turning_angle(&o, &p(1.0, 0.0, 0.0), &p(2.0, 0.0, 0.0), 0.0),
+            Some(0.0)
+        );
+        assert_eq!(
+            turning_angle(&o, &p(1.0, 0.0, 0.0), &p(0.0, 0.0, 0.0), 0.0),
+            Some(PI)
+        );
         let a = turning_angle(&o, &p(1.0, 0.0, 0.0), &p(2.0, 1.0, 0.0), 0.0).expect("defined");
         assert!((a - FRAC_PI_4).abs() < 1e-15);
     }
@@ -71,9 +80,15 @@ mod tests {
     fn undefined_on_hover_or_short_steps() {
         let o = p(0.0, 0.0, 0.0);
         assert_eq!(turning_angle(&o, &o, &p(1.0, 0.0, 0.0), 0.0), None);
-        assert_eq!(turning_angle(&o, &p(1.0, 0.0, 0.0), &p(1.0, 0.0, 0.0), 0.0), None);
+        assert_eq!(
+            turning_angle(&o, &p(1.0, 0.0, 0.0), &p(1.0, 0.0, 0.0), 0.0),
+            None
+        );
         // Both steps are 1 m: defined for a 0.5 m minimum, not for a 1 m one.
         assert!(turning_angle(&o, &p(1.0, 0.0, 0.0), &p(1.0, 1.0, 0.0), 0.5).is_some());
-        assert_eq!(turning_angle(&o, &p(1.0, 0.0, 0.0), &p(1.0, 1.0, 0.0), 1.0), None);
+        assert_eq!(
+            turning_angle(&o, &p(1.0, 0.0, 0.0), &p(1.0, 1.0, 0.0), 1.0),
+            None
+        );
     }
 }

@@ -20,29 +20,30 @@ fn grid_trajectory() -> impl Strategy<Value = Vec<Point3<f64>>> {
 
 /// Float steps of varied length and direction, some exactly zero.
 fn float_trajectory() -> impl Strategy<Value = Vec<Point3<f64>>> {
-    prop::collection::vec(
-        (0.0f64..60.0, -3.2f64..3.2, -0.4f64..0.4, 0u8..10),
-        0..120,
-    )
-    .prop_map(|steps| {
-        let mut p = Point3::new(1.5, -2.25, 30.0);
-        let mut out = vec![p];
-        for (len, yaw, pitch, hover) in steps {
-            if hover != 0 {
-                p += nalgebra::Vector3::new(
-                    len * yaw.cos() * pitch.cos(),
-                    len * yaw.sin() * pitch.cos(),
-                    len * pitch.sin(),
-                );
+    prop::collection::vec((0.0f64..60.0, -3.2f64..3.2, -0.4f64..0.4, 0u8..10), 0..120).prop_map(
+        |steps| {
+            let mut p = Point3::new(1.5, -2.25, 30.0);
+            let mut out = vec![p];
+            for (len, yaw, pitch, hover) in steps {
+                if hover != 0 {
+                    p += nalgebra::Vector3::new(
+                        len * yaw.cos() * pitch.cos(),
+                        len * yaw.sin() * pitch.cos(),
+                        len * pitch.sin(),
+                    );
+                }
+                out.push(p);
             }
-            out.push(p);
-        }
-        out
-    })
+            out
+        },
+    )
 }
 
 fn config() -> impl Strategy<Value = AnchorConfig> {
-    (prop_oneof![Just(20.0), 1.0f64..180.0], prop_oneof![Just(30.0), 1.0f64..50.0])
+    (
+        prop_oneof![Just(20.0), 1.0f64..180.0],
+        prop_oneof![Just(30.0), 1.0f64..50.0],
+    )
         .prop_map(|(deg, g)| AnchorConfig::new(deg, g))
 }
 

@@ -48,7 +48,8 @@ impl<T: Clone> DualMemory<T> {
             });
         }
         self.tracker.push(position)?;
-        self.route.update(&self.tracker, index, frame.global.clone());
+        self.route
+            .update(&self.tracker, index, frame.global.clone());
         self.recent.push(index, frame);
         Ok(())
     }

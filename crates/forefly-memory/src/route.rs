@@ -43,7 +43,9 @@ impl<T> RouteMemory<T> {
         let mut write = tail_from;
         for read in tail_from..self.kept.len() {
             let j = self.kept[read].0;
-            let keep = settled[self.settled.min(settled.len())..].binary_search(&j).is_ok()
+            let keep = settled[self.settled.min(settled.len())..]
+                .binary_search(&j)
+                .is_ok()
                 || a_t.provisional() == Some(j)
                 || candidates.contains(&j);
             if keep {

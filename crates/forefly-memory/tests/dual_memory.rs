@@ -30,7 +30,11 @@ fn check_against_reference(p: &[Point3<f64>], recent: usize) -> usize {
         mem.push(q, frame(t, 3)).expect("valid frame");
         let recent_idx: Vec<usize> = mem.recent().map(|(i, _)| i).collect();
         let lo = (t + 1).saturating_sub(recent);
-        assert_eq!(recent_idx, (lo..=t).collect::<Vec<_>>(), "recent at t = {t}");
+        assert_eq!(
+            recent_idx,
+            (lo..=t).collect::<Vec<_>>(),
+            "recent at t = {t}"
+        );
         for (i, f) in mem.recent() {
             assert_eq!(f, &frame(i, 3), "recent tokens of frame {i}");
         }
@@ -131,7 +135,11 @@ fn bad_frames_are_typed_errors_and_change_nothing() {
     let err = mem.push(Point3::new(1.0, 0.0, 0.0), frame(1, 2));
     assert_eq!(
         err,
-        Err(MemoryError::LocalTokenCount { index: 1, expected: 3, got: 2 })
+        Err(MemoryError::LocalTokenCount {
+            index: 1,
+            expected: 3,
+            got: 2
+        })
     );
     let err = mem.push(Point3::new(1.0, f64::INFINITY, 0.0), frame(1, 3));
     assert!(matches!(
@@ -140,9 +148,15 @@ fn bad_frames_are_typed_errors_and_change_nothing() {
     ));
     assert_eq!(mem.len(), 1);
     assert_eq!(mem.recent().len(), 1);
-    let cfg = MemoryConfig { recent_frames: 0, ..config(5) };
+    let cfg = MemoryConfig {
+        recent_frames: 0,
+        ..config(5)
+    };
     assert!(matches!(
         DualMemory::<usize>::new(cfg),
-        Err(MemoryError::InvalidConfig { field: "recent_frames", .. })
+        Err(MemoryError::InvalidConfig {
+            field: "recent_frames",
+            ..
+        })
     ));
 }

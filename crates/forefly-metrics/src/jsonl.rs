@@ -35,12 +35,20 @@ fn point(v: &Value, line: usize, name: &str) -> Result<Point3<f64>> {
         .as_array()
         .ok_or_else(|| field_err(line, name, format!("expected [x, y, z], got {}", kind(v))))?;
     if arr.len() != 3 {
-        return Err(field_err(line, name, format!("expected 3 coordinates, got {}", arr.len())));
+        return Err(field_err(
+            line,
+            name,
+            format!("expected 3 coordinates, got {}", arr.len()),
+        ));
     }
     let mut c = [0.0; 3];
     for (i, (slot, x)) in c.iter_mut().zip(arr).enumerate() {
         let f = x.as_f64().ok_or_else(|| {
-            field_err(line, format!("{name}[{i}]"), format!("expected a number, got {}", kind(x)))
+            field_err(
+                line,
+                format!("{name}[{i}]"),
+                format!("expected a number, got {}", kind(x)),
+            )
         })?;
         if !f.is_finite() {
             return Err(field_err(line, format!("{name}[{i}]"), "not finite"));
@@ -52,11 +60,19 @@ fn point(v: &Value, line: usize, name: &str) -> Result<Point3<f64>> {
 
 fn path(obj: &Map<String, Value>, line: usize, key: &str) -> Result<Vec<Point3<f64>>> {
     let v = get(obj, line, key)?;
-    let arr = v
-        .as_array()
-        .ok_or_else(|| field_err(line, key, format!("expected a list of [x, y, z], got {}", kind(v))))?;
+    let arr = v.as_array().ok_or_else(|| {
+        field_err(
+            line,
+            key,
+            format!("expected a list of [x, y, z], got {}", kind(v)),
+        )
+    })?;
     if arr.is_empty() {
-        return Err(field_err(line, key, "empty: at least one position is required"));
+        return Err(field_err(
+            line,
+            key,
+            "empty: at least one position is required",
+        ));
     }
     arr.iter()
         .enumerate()
@@ -66,8 +82,13 @@ fn path(obj: &Map<String, Value>, line: usize, key: &str) -> Result<Vec<Point3<f
 
 fn boolean(obj: &Map<String, Value>, line: usize, key: &str) -> Result<bool> {
     let v = get(obj, line, key)?;
-    v.as_bool()
-        .ok_or_else(|| field_err(line, key, format!("expected true or false, got {}", kind(v))))
+    v.as_bool().ok_or_else(|| {
+        field_err(
+            line,
+            key,
+            format!("expected true or false, got {}", kind(v)),
+        )
+    })
 }
 
 fn kind(v: &Value) -> &'static str {
@@ -87,21 +108,26 @@ pub fn parse_episode(text: &str, line: usize) -> Result<Episode> {
         line,
         message: e.to_string(),
     })?;
-    let obj = value
-        .as_object()
-        .ok_or_else(|| field_err(line, "<line>", format!("expected an object, got {}", kind(&value))))?;
+    let obj = value.as_object().ok_or_else(|| {
+        field_err(
+            line,
+            "<line>",
+            format!("expected an object, got {}", kind(&value)),
+        )
+    })?;
     let id = get(obj, line, "id")?;
     let id = id
         .as_str()
         .ok_or_else(|| field_err(line, "id", format!("expected a string, got {}", kind(id))))?
         .to_owned();
     let split = get(obj, line, "split")?;
-    let split = split
-        .as_str()
-        .and_then(Split::from_name)
-        .ok_or_else(|| {
-            field_err(line, "split", format!("expected \"seen\", \"unseen_map\" or \"unseen_object\", got {split}"))
-        })?;
+    let split = split.as_str().and_then(Split::from_name).ok_or_else(|| {
+        field_err(
+            line,
+            "split",
+            format!("expected \"seen\", \"unseen_map\" or \"unseen_object\", got {split}"),
+        )
+    })?;
     Ok(Episode {
         id,
         split,
@@ -173,20 +199,31 @@ mod tests {
     #[test]
     fn errors_name_line_and_field() {
         let cases = [
-            (GOOD.replace("\"target\":[10,0,0]", "\"target\":[10,0]"), "target"),
+            (
+                GOOD.replace("\"target\":[10,0,0]", "\"target\":[10,0]"),
+                "target",
+            ),
             (GOOD.replace("[9,0,0]", "[9,\"x\",0]"), "path[1][1]"),
             (GOOD.replace("\"stopped\":true", "\"stopped\":1"), "stopped"),
             (GOOD.replace("unseen_map", "train"), "split"),
-            (GOOD.replace("\"gt_path\":[[0,0,0],[10,0,0]]", "\"gt_path\":[]"), "gt_path"),
+            (
+                GOOD.replace("\"gt_path\":[[0,0,0],[10,0,0]]", "\"gt_path\":[]"),
+                "gt_path",
+            ),
             (GOOD.replace("\"collided\":false,", ""), "collided"),
         ];
         for (text, field) in cases {
             match parse_episode(&text, 7) {
-                Err(MetricsError::Field { line: 7, field: f, .. }) => assert_eq!(f, field),
+                Err(MetricsError::Field {
+                    line: 7, field: f, ..
+                }) => assert_eq!(f, field),
                 other => panic!("expected a Field error on {field}, got {other:?}"),
             }
         }
-        assert!(matches!(parse_episode("{", 3), Err(MetricsError::Json { line: 3, .. })));
+        assert!(matches!(
+            parse_episode("{", 3),
+            Err(MetricsError::Json { line: 3, .. })
+        ));
         assert!(matches!(
             parse_episode(&GOOD.replace("[9,0,0]", "[9,1e999,0]"), 2),
             Err(MetricsError::Json { line: 2, .. } | MetricsError::Field { line: 2, .. })
@@ -198,7 +235,11 @@ mod tests {
         let text = format!("{GOOD}\n\n{GOOD}\n");
         assert_eq!(
             read_episodes(text.as_bytes()),
-            Err(MetricsError::DuplicateId { line: 3, id: "a".into(), first_line: 1 })
+            Err(MetricsError::DuplicateId {
+                line: 3,
+                id: "a".into(),
+                first_line: 1
+            })
         );
         let text = format!("\n{GOOD}\n   \n");
         let eps = read_episodes(text.as_bytes()).expect("valid");

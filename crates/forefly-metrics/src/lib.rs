@@ -22,7 +22,9 @@ mod report;
 pub use episode::{Episode, Split, path_length_m};
 pub use error::{MetricsError, Result};
 pub use jsonl::{episode_to_json, parse_episode, read_episodes};
-pub use metric::{EpisodeMetric, NavigationError, OracleSuccessRate, Spl, SuccessRate, standard_metrics};
+pub use metric::{
+    EpisodeMetric, NavigationError, OracleSuccessRate, Spl, SuccessRate, standard_metrics,
+};
 pub use protocol::{Difficulty, Outcome, Protocol};
 pub use report::{Evaluation, Group, Report, Subset, Summary};
 

@@ -90,8 +90,7 @@ impl Protocol {
         };
         let gt_length_m = path_length_m(&episode.gt_path);
         let path_length_m = path_length_m(&episode.path);
-        let success =
-            episode.stopped && !episode.collided && dist(last, &episode.target) <= r;
+        let success = episode.stopped && !episode.collided && dist(last, &episode.target) <= r;
         let oracle_success = episode.path.iter().any(|p| dist(p, &episode.target) <= r);
         let reference = (gt_length_m - r).max(0.0);
         let denom = reference.max(path_length_m);
@@ -139,7 +138,13 @@ mod tests {
         // gt 100 m east; the agent flies 60 east, 30 north, back 30 south, 40 east.
         let e = ep(
             &[(0.0, 0.0), (100.0, 0.0)],
-            &[(0.0, 0.0), (60.0, 0.0), (60.0, 30.0), (60.0, 0.0), (95.0, 0.0)],
+            &[
+                (0.0, 0.0),
+                (60.0, 0.0),
+                (60.0, 30.0),
+                (60.0, 0.0),
+                (95.0, 0.0),
+            ],
             (100.0, 0.0),
         );
         let o = Protocol::default().evaluate(&e).expect("valid");
@@ -153,7 +158,11 @@ mod tests {
 
     #[test]
     fn success_needs_stop_no_collision_and_radius() {
-        let base = ep(&[(0.0, 0.0), (300.0, 0.0)], &[(0.0, 0.0), (280.0, 0.0)], (300.0, 0.0));
+        let base = ep(
+            &[(0.0, 0.0), (300.0, 0.0)],
+            &[(0.0, 0.0), (280.0, 0.0)],
+            (300.0, 0.0),
+        );
         let p = Protocol::default();
         let o = p.evaluate(&base).expect("valid");
         assert!(o.success, "exactly on the radius counts");
@@ -168,7 +177,11 @@ mod tests {
         e.collided = true;
         assert!(!p.evaluate(&e).expect("valid").success);
         // Passing by the target and stopping far away: oracle only.
-        let e = ep(&[(0.0, 0.0), (300.0, 0.0)], &[(0.0, 0.0), (300.0, 0.0), (300.0, 100.0)], (300.0, 0.0));
+        let e = ep(
+            &[(0.0, 0.0), (300.0, 0.0)],
+            &[(0.0, 0.0), (300.0, 0.0), (300.0, 100.0)],
+            (300.0, 0.0),
+        );
         let o = p.evaluate(&e).expect("valid");
         assert!(!o.success && o.oracle_success);
         assert_eq!(o.ne_m, 100.0);
@@ -193,9 +206,19 @@ mod tests {
         e.path = vec![Point3::new(0.0, f64::NAN, 0.0)];
         assert!(matches!(
             Protocol::default().evaluate(&e),
-            Err(MetricsError::NonFinite { field: "path", index: 0, .. })
+            Err(MetricsError::NonFinite {
+                field: "path",
+                index: 0,
+                ..
+            })
         ));
-        let bad = Protocol { success_radius_m: -1.0, ..Protocol::default() };
-        assert!(matches!(bad.validate(), Err(MetricsError::InvalidProtocol { .. })));
+        let bad = Protocol {
+            success_radius_m: -1.0,
+            ..Protocol::default()
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(MetricsError::InvalidProtocol { .. })
+        ));
     }
 }

@@ -111,7 +111,10 @@ impl Evaluation {
     pub fn with_metrics(protocol: Protocol, metrics: Vec<Box<dyn EpisodeMetric>>) -> Result<Self> {
         protocol.validate()?;
         let zero = || (0usize, vec![0.0; metrics.len()]);
-        let sums = Group::ALL.iter().map(|_| [zero(), zero(), zero()]).collect();
+        let sums = Group::ALL
+            .iter()
+            .map(|_| [zero(), zero(), zero()])
+            .collect();
         Ok(Self {
             protocol,
             metrics,

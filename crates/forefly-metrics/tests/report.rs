@@ -40,10 +40,16 @@ fn exact_values_per_group_and_subset() {
     let r = ev.report();
     let v = |g, s, k| r.value(g, s, k).expect("present");
     assert_eq!(r.get(Group::All, Subset::Full).n, 4);
-    assert_eq!(v(Group::All, Subset::Full, "ne"), (10.0 + 100.0 + 0.0 + 0.0) / 4.0);
+    assert_eq!(
+        v(Group::All, Subset::Full, "ne"),
+        (10.0 + 100.0 + 0.0 + 0.0) / 4.0
+    );
     assert_eq!(v(Group::All, Subset::Full, "sr"), 50.0);
     assert_eq!(v(Group::All, Subset::Full, "osr"), 75.0);
-    assert_eq!(v(Group::All, Subset::Full, "spl"), (80.0 / 90.0 + 30.0 / 50.0) / 4.0 * 100.0);
+    assert_eq!(
+        v(Group::All, Subset::Full, "spl"),
+        (80.0 / 90.0 + 30.0 / 50.0) / 4.0 * 100.0
+    );
     assert_eq!(v(Group::Seen, Subset::Easy, "sr"), 100.0);
     assert_eq!(v(Group::Seen, Subset::Hard, "ne"), 100.0);
     assert_eq!(r.get(Group::Unseen, Subset::Full).n, 2);
@@ -55,19 +61,32 @@ fn exact_values_per_group_and_subset() {
 
     let j = r.to_json();
     assert_eq!(j["unseen_map"]["easy"], json!({"n": 0}));
-    assert_eq!(j["unseen_object"]["full"], json!({"n": 1, "ne": 0.0, "sr": 100.0, "osr": 100.0, "spl": 60.0}));
+    assert_eq!(
+        j["unseen_object"]["full"],
+        json!({"n": 1, "ne": 0.0, "sr": 100.0, "osr": 100.0, "spl": 60.0})
+    );
     let keys: Vec<&String> = j.as_object().expect("object").keys().collect();
-    assert_eq!(keys, ["all", "seen", "unseen_map", "unseen_object", "unseen"]);
+    assert_eq!(
+        keys,
+        ["all", "seen", "unseen_map", "unseen_object", "unseen"]
+    );
 
     let md = r.to_markdown();
-    assert!(md.starts_with("| Split | Full n | Full NE↓ | Full SR↑ | Full OSR↑ | Full SPL↑ | Easy n |"));
-    assert!(md.contains("| unseen_map | 1 | 0.00 | 0.00 | 100.00 | 0.00 | 0 | – | – | – | – | 1 |"));
+    assert!(
+        md.starts_with("| Split | Full n | Full NE↓ | Full SR↑ | Full OSR↑ | Full SPL↑ | Easy n |")
+    );
+    assert!(
+        md.contains("| unseen_map | 1 | 0.00 | 0.00 | 100.00 | 0.00 | 0 | – | – | – | – | 1 |")
+    );
     assert_eq!(md.lines().count(), 2 + 5);
 }
 
 #[test]
 fn hard_threshold_is_configurable() {
-    let p = Protocol { hard_from_m: 500.0, ..Protocol::default() };
+    let p = Protocol {
+        hard_from_m: 500.0,
+        ..Protocol::default()
+    };
     let mut ev = Evaluation::new(p).expect("valid protocol");
     for e in episodes() {
         ev.add(&e).expect("valid episode");

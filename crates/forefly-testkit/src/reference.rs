@@ -25,8 +25,16 @@ pub fn is_turn(p: &[Point3<f64>], i: usize, tau_p_rad: f64, min_disp: f64) -> bo
     if !(a > min_disp && b > min_disp) {
         return false;
     }
-    let v1 = [(p[i].x - p[i - 1].x) / a, (p[i].y - p[i - 1].y) / a, (p[i].z - p[i - 1].z) / a];
-    let v2 = [(p[i + 1].x - p[i].x) / b, (p[i + 1].y - p[i].y) / b, (p[i + 1].z - p[i].z) / b];
+    let v1 = [
+        (p[i].x - p[i - 1].x) / a,
+        (p[i].y - p[i - 1].y) / a,
+        (p[i].z - p[i - 1].z) / a,
+    ];
+    let v2 = [
+        (p[i + 1].x - p[i].x) / b,
+        (p[i + 1].y - p[i].y) / b,
+        (p[i + 1].z - p[i].z) / b,
+    ];
     let dot = v1[0] * v2[0] + v1[1] * v2[1] + v1[2] * v2[2];
     dot.clamp(-1.0, 1.0).acos() >= tau_p_rad
 }
@@ -53,7 +61,12 @@ pub fn coverage(d: &[f64], u: usize, v: usize, tau_g: f64) -> Vec<usize> {
 }
 
 /// The offline anchor set and its parts: `(turns, events, anchors)`.
-pub fn offline(p: &[Point3<f64>], tau_p_deg: f64, tau_g: f64, min_disp: f64) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
+pub fn offline(
+    p: &[Point3<f64>],
+    tau_p_deg: f64,
+    tau_g: f64,
+    min_disp: f64,
+) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
     let t_len = p.len();
     let d = cumulative(p);
     let turns: Vec<usize> = (1..t_len.saturating_sub(1))
@@ -76,7 +89,14 @@ pub fn offline(p: &[Point3<f64>], tau_p_deg: f64, tau_g: f64, min_disp: f64) -> 
 /// `kappa_t` for every state (`None` for the last).
 pub fn kappas(anchors: &[usize], t_len: usize) -> Vec<Option<usize>> {
     (0..t_len)
-        .map(|t| anchors.iter().copied().filter(|&a| a > t).min().map(|a| a - t))
+        .map(|t| {
+            anchors
+                .iter()
+                .copied()
+                .filter(|&a| a > t)
+                .min()
+                .map(|a| a - t)
+        })
         .collect()
 }
 

@@ -35,7 +35,11 @@ pub fn grid_walk(seed: u64, len: usize, max_step: u64, hover_prob: f64) -> Vec<P
 /// drifting heading and occasional sharp turns; all values non-integer.
 pub fn smooth_flight(seed: u64, len: usize, speed_m: f64) -> Vec<Point3<f64>> {
     let mut rng = SplitMix64::new(seed);
-    let mut p = Point3::new(rng.next_f64() * 100.0, rng.next_f64() * 100.0, 20.0 + rng.next_f64() * 30.0);
+    let mut p = Point3::new(
+        rng.next_f64() * 100.0,
+        rng.next_f64() * 100.0,
+        20.0 + rng.next_f64() * 30.0,
+    );
     let mut heading = rng.next_f64() * std::f64::consts::TAU;
     let mut out = Vec::with_capacity(len);
     for _ in 0..len {
@@ -53,7 +57,9 @@ pub fn smooth_flight(seed: u64, len: usize, speed_m: f64) -> Vec<Point3<f64>> {
 
 /// A straight line along x with `step_m` metres per step.
 pub fn straight(len: usize, step_m: f64) -> Vec<Point3<f64>> {
-    (0..len).map(|i| Point3::new(i as f64 * step_m, 0.0, 10.0)).collect()
+    (0..len)
+        .map(|i| Point3::new(i as f64 * step_m, 0.0, 10.0))
+        .collect()
 }
 
 /// A long city-like route: straight legs of `leg_steps` steps of `step_m`
@@ -66,7 +72,11 @@ pub fn city_route(seed: u64, len: usize, leg_steps: usize, step_m: f64) -> Vec<P
     for i in 0..len {
         out.push(p);
         if i > 0 && i % leg_steps.max(1) == 0 {
-            (dx, dy) = if rng.next_u64() & 1 == 0 { (-dy, dx) } else { (dy, -dx) };
+            (dx, dy) = if rng.next_u64() & 1 == 0 {
+                (-dy, dx)
+            } else {
+                (dy, -dx)
+            };
         }
         p += nalgebra::Vector3::new(dx * step_m, dy * step_m, 0.0);
     }
