@@ -19,6 +19,28 @@
 //! Positions are `nalgebra::Point3<f64>` in metres; angles in configs are
 //! degrees, converted to radians once when a config is validated; indices are
 //! 0-based (the paper counts from 1).
+//!
+//! ```
+//! use forefly_anchors::{AnchorConfig, AnchorTracker, Point3, route_anchors};
+//!
+//! // 40 m east, then 40 m north: a 90-degree turn at state 1.
+//! let flight = [
+//!     Point3::new(0.0, 0.0, 30.0),
+//!     Point3::new(40.0, 0.0, 30.0),
+//!     Point3::new(40.0, 40.0, 30.0),
+//! ];
+//! let offline = route_anchors(&flight, &AnchorConfig::default())?; // training targets
+//! assert_eq!(offline.anchors(), &[0, 1, 2]);
+//! assert_eq!(offline.kappa(0), Some(1));
+//!
+//! let mut online = AnchorTracker::new(&AnchorConfig::default())?; // model input
+//! online.push(flight[0])?;
+//! online.push(flight[1])?;
+//! assert_eq!(online.memory_anchors().to_vec(), vec![0]); // the turn is not yet observable
+//! online.push(flight[2])?;
+//! assert_eq!(online.memory_anchors().to_vec(), vec![0, 1]);
+//! # Ok::<(), forefly_anchors::AnchorError>(())
+//! ```
 
 mod config;
 mod coverage;
