@@ -1,0 +1,21 @@
+//! A built-in procedural 3D aerial world for ForeFly.
+//!
+//! TravelUAV's Unreal/AirSim simulator needs a GPU, 483 GB of data and a
+//! launch procedure its users struggle with; this crate replaces it with a
+//! procedural city (`City`) that renders the five views by ray casting on a CPU
+//! and runs closed-loop episodes in seconds, deterministic from a seed.
+//!
+//! The geometry is parry3d's f64 build (the nalgebra line), so positions stay
+//! `Point3<f64>` in metres, as in the rest of the workspace.
+
+mod city;
+mod error;
+mod rng;
+mod scene;
+mod semantic;
+
+pub use city::{City, CityConfig, Landmark, Layout, Object, Solid};
+pub use error::{Result, SimError};
+pub use rng::Rng;
+pub use scene::{Hit, Scene};
+pub use semantic::{NamedColour, PALETTE, SemanticClass};
