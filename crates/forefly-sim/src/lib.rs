@@ -8,14 +8,22 @@
 //! The geometry is parry3d's f64 build (the nalgebra line), so positions stay
 //! `Point3<f64>` in metres, as in the rest of the workspace.
 
+mod camera;
 mod city;
 mod error;
+mod image;
+mod kinematics;
+mod planner;
 mod rng;
 mod scene;
 mod semantic;
 
+pub use camera::{CameraConfig, Renderer, View};
 pub use city::{City, CityConfig, Landmark, Layout, Object, Solid};
 pub use error::{Result, SimError};
+pub use image::{ViewImage, write_rgb_png};
+pub use kinematics::{Action, Pose, UavConfig};
+pub use planner::{Expert, Occupancy, PlannerConfig, resample};
 pub use rng::Rng;
 pub use scene::{Hit, Scene};
 pub use semantic::{NamedColour, PALETTE, SemanticClass};

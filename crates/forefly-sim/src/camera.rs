@@ -1,0 +1,178 @@
+//! The UAV's five cameras (front, rear, left, right, down; appendix A.2),
+//! 90 degree field of view, rendered by ray casting against the scene BVH.
+//!
+//! Body frame: `x` forward, `y` left, `z` up; the body yaws with the flight
+//! direction and never rolls or pitches. The down camera's image top points
+//! forward.
+
+use nalgebra::{Point3, Vector3};
+
+use crate::city::City;
+use crate::error::{Result, SimError};
+use crate::image::ViewImage;
+use crate::kinematics::Pose;
+use crate::scene::Scene;
+use crate::semantic::SemanticClass;
+
+/// One of the five views.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum View {
+    /// Looking forward.
+    Front,
+    /// Looking backward.
+    Rear,
+    /// Looking left.
+    Left,
+    /// Looking right.
+    Right,
+    /// Looking down.
+    Down,
+}
+
+impl View {
+    /// The five views in the paper's order.
+    pub const ALL: [View; 5] = [View::Front, View::Rear, View::Left, View::Right, View::Down];
+
+    /// `front`, `rear`, `left`, `right`, `down`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            View::Front => "front",
+            View::Rear => "rear",
+            View::Left => "left",
+            View::Right => "right",
+            View::Down => "down",
+        }
+    }
+
+    /// `(forward, up)` unit vectors in the world for body yaw `yaw_rad`.
+    fn basis(self, yaw_rad: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (s, c) = yaw_rad.sin_cos();
+        let fwd = Vector3::new(c, s, 0.0);
+        let left = Vector3::new(-s, c, 0.0);
+        match self {
+            View::Front => (fwd, Vector3::z()),
+            View::Rear => (-fwd, Vector3::z()),
+            View::Left => (left, Vector3::z()),
+            View::Right => (-left, Vector3::z()),
+            View::Down => (-Vector3::z(), fwd),
+        }
+    }
+}
+
+/// Camera parameters shared by the five views.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraConfig {
+    /// Image width, pixels.
+    pub width: usize,
+    /// Image height, pixels.
+    pub height: usize,
+    /// Horizontal field of view, degrees.
+    pub fov_deg: f64,
+    /// Depth clip and visibility range, metres (TravelUAV: 100).
+    pub max_depth_m: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self { width: 32, height: 32, fov_deg: 90.0, max_depth_m: 100.0 }
+    }
+}
+
+impl CameraConfig {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field, value: String, reason| Err(SimError::InvalidConfig { field, value, reason });
+        if !(1..=1024).contains(&self.width) {
+            return bad("width", self.width.to_string(), "must be in 1..=1024");
+        }
+        if !(1..=1024).contains(&self.height) {
+            return bad("height", self.height.to_string(), "must be in 1..=1024");
+        }
+        if !(self.fov_deg > 1.0 && self.fov_deg < 170.0) {
+            return bad("fov_deg", self.fov_deg.to_string(), "must be in (1, 170)");
+        }
+        if !(self.max_depth_m.is_finite() && self.max_depth_m > 1.0) {
+            return bad("max_depth_m", self.max_depth_m.to_string(), "must be finite and > 1");
+        }
+        Ok(())
+    }
+}
+
+/// Renders views of one city.
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    config: CameraConfig,
+    /// Per pixel `(x, y)` image-plane offsets, precomputed.
+    plane: Vec<(f64, f64)>,
+}
+
+const LIGHT: Vector3<f64> = Vector3::new(0.35, 0.25, 0.9);
+
+impl Renderer {
+    /// A renderer with validated camera parameters.
+    pub fn new(config: CameraConfig) -> Result<Self> {
+        config.validate()?;
+        let tan = (config.fov_deg.to_radians() / 2.0).tan();
+        let aspect = config.height as f64 / config.width as f64;
+        let mut plane = Vec::with_capacity(config.width * config.height);
+        for i in 0..config.height {
+            for j in 0..config.width {
+                let x = (2.0 * (j as f64 + 0.5) / config.width as f64 - 1.0) * tan;
+                let y = (1.0 - 2.0 * (i as f64 + 0.5) / config.height as f64) * tan * aspect;
+                plane.push((x, y));
+            }
+        }
+        Ok(Self { config, plane })
+    }
+
+    /// Its camera parameters.
+    pub fn config(&self) -> &CameraConfig {
+        &self.config
+    }
+
+    /// Renders one view from `pose`.
+    pub fn render(&self, city: &City, scene: &Scene, pose: &Pose, view: View) -> ViewImage {
+        let (fwd, up) = view.basis(pose.yaw_rad);
+        let right = fwd.cross(&up);
+        let light = LIGHT.normalize();
+        let max = self.config.max_depth_m;
+        let mut img = ViewImage::new(self.config.width, self.config.height);
+        let sky = SemanticClass::Sky.base_colour().map(f64::from);
+        for (k, &(x, y)) in self.plane.iter().enumerate() {
+            let dir = (fwd + right * x + up * y).normalize();
+            let (rgb, depth, class) = match scene.cast_ray(&pose.position, &dir, max) {
+                Some(hit) => {
+                    let p: Point3<f64> = pose.position + dir * hit.distance_m;
+                    let (class, base) = match hit.object {
+                        Some(i) => (city.objects[i].class, city.objects[i].rgb),
+                        None => {
+                            let c = city.ground_class(p.x, p.y);
+                            (c, c.base_colour())
+                        }
+                    };
+                    let lambert = 0.55 + 0.45 * hit.normal.dot(&light).max(0.0);
+                    let haze = (hit.distance_m / max).powi(2) * 0.6;
+                    let rgb = [0, 1, 2].map(|c| {
+                        let lit = f64::from(base[c]) * lambert;
+                        (lit * (1.0 - haze) + sky[c] * haze).clamp(0.0, 255.0) as u8
+                    });
+                    (rgb, hit.distance_m, class)
+                }
+                None => {
+                    // A vertical gradient keeps the horizon visible.
+                    let g = 1.0 - 0.25 * dir.z.max(0.0);
+                    (sky.map(|c| (c * g) as u8), max, SemanticClass::Sky)
+                }
+            };
+            img.rgb[3 * k..3 * k + 3].copy_from_slice(&rgb);
+            img.depth_m[k] = depth as f32;
+            img.semantic[k] = class as u8;
+        }
+        img
+    }
+
+    /// Renders the five views, in [`View::ALL`] order.
+    pub fn render_all(&self, city: &City, scene: &Scene, pose: &Pose) -> [ViewImage; 5] {
+        View::ALL.map(|v| self.render(city, scene, pose, v))
+    }
+}

@@ -1,0 +1,400 @@
+//! The expert: a collision-free, near-shortest route from any position to
+//! the goal above the target.
+//!
+//! The route climbs vertically to a cruise altitude, follows a shortest path
+//! on a 2 m occupancy grid of everything that reaches above the cruise
+//! altitude (inflated by a clearance), shortcut by line of sight so it runs
+//! straight along streets and turns at intersections, then descends
+//! vertically over the target. The grid's distance field is computed once per
+//! goal (Dijkstra from the goal), so a query from any pose costs only a walk
+//! down the field, which is what labelling a learner's states needs.
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, VecDeque};
+
+use nalgebra::{Point2, Point3, Vector3};
+
+use crate::city::{City, Solid};
+use crate::error::{Result, SimError};
+use crate::kinematics::{Action, Pose};
+
+/// Planner parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerConfig {
+    /// Grid cell side, metres.
+    pub cell_m: f64,
+    /// Cruise altitude, metres.
+    pub cruise_altitude_m: f64,
+    /// Horizontal clearance kept from obstacles, metres.
+    pub clearance_m: f64,
+    /// Vertical clearance above obstacles that are overflown, metres.
+    pub overfly_margin_m: f64,
+    /// Spacing of the resampled route, metres (at most).
+    pub step_m: f64,
+    /// Altitude of the final hover above the target, metres.
+    pub final_altitude_m: f64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            cell_m: 2.0,
+            cruise_altitude_m: 30.0,
+            clearance_m: 4.0,
+            overfly_margin_m: 5.0,
+            step_m: 5.0,
+            final_altitude_m: 8.0,
+        }
+    }
+}
+
+/// Which cells of the cruise plane are blocked.
+#[derive(Debug, Clone)]
+pub struct Occupancy {
+    origin: Point2<f64>,
+    cell_m: f64,
+    nx: usize,
+    ny: usize,
+    blocked: Vec<bool>,
+}
+
+impl Occupancy {
+    /// Rasterises every object reaching above `cruise - margin`, inflated by
+    /// the clearance, over the city and a street's width around it.
+    pub fn new(city: &City, cfg: &PlannerConfig) -> Self {
+        let pad = city.config.street_m;
+        let origin = Point2::new(-pad, -pad);
+        let extent = city.config.size_m + 2.0 * pad;
+        let nx = (extent / cfg.cell_m).ceil() as usize;
+        let ny = nx;
+        let mut blocked = vec![false; nx * ny];
+        for o in &city.objects {
+            if o.top_m() <= cfg.cruise_altitude_m - cfg.overfly_margin_m {
+                continue;
+            }
+            let (hx, hy, round) = match o.solid {
+                Solid::Box { half } => (half.x, half.y, false),
+                Solid::Cylinder { radius, .. } | Solid::Ball { radius } => (radius, radius, true),
+            };
+            let c = cfg.clearance_m;
+            let i0 = (((o.centre.x - hx - c) - origin.x) / cfg.cell_m).floor().max(0.0) as usize;
+            let i1 = ((((o.centre.x + hx + c) - origin.x) / cfg.cell_m).ceil() as usize).min(nx);
+            let j0 = (((o.centre.y - hy - c) - origin.y) / cfg.cell_m).floor().max(0.0) as usize;
+            let j1 = ((((o.centre.y + hy + c) - origin.y) / cfg.cell_m).ceil() as usize).min(ny);
+            for j in j0..j1 {
+                for i in i0..i1 {
+                    let x = origin.x + (i as f64 + 0.5) * cfg.cell_m;
+                    let y = origin.y + (j as f64 + 0.5) * cfg.cell_m;
+                    let (dx, dy) = ((x - o.centre.x).abs(), (y - o.centre.y).abs());
+                    // Distance from the cell centre to the footprint, plus half a
+                    // cell so no corner of the cell is closer than the clearance.
+                    let d = if round {
+                        (dx.hypot(dy) - hx).max(0.0)
+                    } else {
+                        (dx - hx).max(0.0).hypot((dy - hy).max(0.0))
+                    };
+                    if d < c + cfg.cell_m * 0.71 {
+                        blocked[j * nx + i] = true;
+                    }
+                }
+            }
+        }
+        Self { origin, cell_m: cfg.cell_m, nx, ny, blocked }
+    }
+
+    fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        let i = ((x - self.origin.x) / self.cell_m).floor();
+        let j = ((y - self.origin.y) / self.cell_m).floor();
+        (i >= 0.0 && j >= 0.0 && (i as usize) < self.nx && (j as usize) < self.ny).then(|| (i as usize, j as usize))
+    }
+
+    fn centre(&self, i: usize, j: usize) -> Point2<f64> {
+        Point2::new(self.origin.x + (i as f64 + 0.5) * self.cell_m, self.origin.y + (j as f64 + 0.5) * self.cell_m)
+    }
+
+    /// Whether the cruise-plane point `(x, y)` is blocked (outside = blocked).
+    pub fn is_blocked(&self, x: f64, y: f64) -> bool {
+        self.cell_of(x, y).is_none_or(|(i, j)| self.blocked[j * self.nx + i])
+    }
+
+    /// Whether the straight segment stays on free cells.
+    fn line_of_sight(&self, a: Point2<f64>, b: Point2<f64>) -> bool {
+        let n = ((b - a).norm() / (self.cell_m * 0.25)).ceil().max(1.0) as usize;
+        (0..=n).all(|k| {
+            let p = a + (b - a) * (k as f64 / n as f64);
+            !self.is_blocked(p.x, p.y)
+        })
+    }
+
+    /// The nearest free cell to `(i, j)` (breadth-first).
+    fn nearest_free(&self, i: usize, j: usize) -> Option<(usize, usize)> {
+        let mut seen = vec![false; self.blocked.len()];
+        let mut queue = VecDeque::from([(i, j)]);
+        seen[j * self.nx + i] = true;
+        while let Some((i, j)) = queue.pop_front() {
+            if !self.blocked[j * self.nx + i] {
+                return Some((i, j));
+            }
+            for (di, dj) in [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)] {
+                let (ni, nj) = (i as i64 + di, j as i64 + dj);
+                if ni >= 0 && nj >= 0 && (ni as usize) < self.nx && (nj as usize) < self.ny {
+                    let k = nj as usize * self.nx + ni as usize;
+                    if !seen[k] {
+                        seen[k] = true;
+                        queue.push_back((ni as usize, nj as usize));
+                    }
+                }
+            }
+        }
+        None
+    }
+}
+
+#[derive(PartialEq)]
+struct Entry(f32, usize);
+
+impl Eq for Entry {}
+
+impl PartialOrd for Entry {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Entry {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
+    }
+}
+
+const NEIGHBOURS: [(i64, i64, f32); 8] = [
+    (1, 0, 1.0),
+    (-1, 0, 1.0),
+    (0, 1, 1.0),
+    (0, -1, 1.0),
+    (1, 1, std::f32::consts::SQRT_2),
+    (1, -1, std::f32::consts::SQRT_2),
+    (-1, 1, std::f32::consts::SQRT_2),
+    (-1, -1, std::f32::consts::SQRT_2),
+];
+
+/// The expert for one goal: queryable from any position.
+#[derive(Debug, Clone)]
+pub struct Expert {
+    cfg: PlannerConfig,
+    occ: Occupancy,
+    /// Grid distance to the goal cell (cells), `INFINITY` when unreachable.
+    dist: Vec<f32>,
+    goal: Point3<f64>,
+    map_seed: u64,
+}
+
+impl Expert {
+    /// Plans towards the hover point `hover` (metres): the route ends at the
+    /// free grid cell nearest to it horizontally, at its altitude.
+    pub fn new(city: &City, occ: &Occupancy, hover: &Point3<f64>, cfg: &PlannerConfig) -> Result<Self> {
+        let target = hover;
+        let no_route = || SimError::NoRoute { map_seed: city.seed, from_x: f64::NAN, from_y: f64::NAN, to_x: target.x, to_y: target.y };
+        let (gi, gj) = occ.cell_of(target.x, target.y).ok_or_else(no_route)?;
+        let (gi, gj) = occ.nearest_free(gi, gj).ok_or_else(no_route)?;
+        let mut dist = vec![f32::INFINITY; occ.blocked.len()];
+        let mut heap = BinaryHeap::new();
+        let g = gj * occ.nx + gi;
+        dist[g] = 0.0;
+        heap.push(Entry(0.0, g));
+        while let Some(Entry(d, k)) = heap.pop() {
+            if d > dist[k] {
+                continue;
+            }
+            let (i, j) = ((k % occ.nx) as i64, (k / occ.nx) as i64);
+            for (di, dj, w) in NEIGHBOURS {
+                let (ni, nj) = (i + di, j + dj);
+                if ni < 0 || nj < 0 || ni as usize >= occ.nx || nj as usize >= occ.ny {
+                    continue;
+                }
+                let nk = nj as usize * occ.nx + ni as usize;
+                // Diagonal moves may not cut a blocked corner.
+                let corner = di != 0 && dj != 0
+                    && (occ.blocked[j as usize * occ.nx + ni as usize] || occ.blocked[nj as usize * occ.nx + i as usize]);
+                if occ.blocked[nk] || corner {
+                    continue;
+                }
+                let nd = d + w;
+                if nd < dist[nk] {
+                    dist[nk] = nd;
+                    heap.push(Entry(nd, nk));
+                }
+            }
+        }
+        let c = occ.centre(gi, gj);
+        // Hover above whatever stands in the goal column (a statue, a tree).
+        let top = column_top(city, c, cfg.clearance_m);
+        let goal = Point3::new(c.x, c.y, hover.z.max(top + cfg.clearance_m));
+        Ok(Self { cfg: *cfg, occ: occ.clone(), dist, goal, map_seed: city.seed })
+    }
+
+    /// The hover point the route ends at.
+    pub fn goal(&self) -> Point3<f64> {
+        self.goal
+    }
+
+    /// The corner points of the route from `from`: `from`, the climb, the
+    /// cruise corners, the point above the goal and the goal.
+    pub fn corners(&self, from: &Point3<f64>) -> Result<Vec<Point3<f64>>> {
+        let no_route = || SimError::NoRoute { map_seed: self.map_seed, from_x: from.x, from_y: from.y, to_x: self.goal.x, to_y: self.goal.y };
+        let cruise = self.cfg.cruise_altitude_m;
+        let mut out = vec![*from];
+        let horizontal = (from.xy() - self.goal.xy()).norm();
+        if horizontal < self.cfg.cell_m {
+            out.push(self.goal);
+            return Ok(out);
+        }
+        let (si, sj) = self.occ.cell_of(from.x, from.y).ok_or_else(no_route)?;
+        let (fi, fj) = self.occ.nearest_free(si, sj).ok_or_else(no_route)?;
+        if !self.dist[fj * self.occ.nx + fi].is_finite() {
+            return Err(no_route());
+        }
+        // Cells down the distance field.
+        let mut cells = vec![(fi, fj)];
+        let (mut i, mut j) = (fi, fj);
+        while self.dist[j * self.occ.nx + i] > 0.0 {
+            let here = self.dist[j * self.occ.nx + i];
+            let mut best = (here, i, j);
+            for (di, dj, _) in NEIGHBOURS {
+                let (ni, nj) = (i as i64 + di, j as i64 + dj);
+                if ni < 0 || nj < 0 || ni as usize >= self.occ.nx || nj as usize >= self.occ.ny {
+                    continue;
+                }
+                let d = self.dist[nj as usize * self.occ.nx + ni as usize];
+                if d < best.0 {
+                    best = (d, ni as usize, nj as usize);
+                }
+            }
+            if best.1 == i && best.2 == j {
+                return Err(no_route());
+            }
+            (i, j) = (best.1, best.2);
+            cells.push((i, j));
+        }
+        let mut pts: Vec<Point2<f64>> = cells.iter().map(|&(i, j)| self.occ.centre(i, j)).collect();
+        if si == fi && sj == fj {
+            pts[0] = from.xy();
+        }
+        pts.push(self.goal.xy());
+        // Line-of-sight shortcuts.
+        let mut corners = vec![pts[0]];
+        let mut k = 0;
+        while k + 1 < pts.len() {
+            let mut far = k + 1;
+            while far + 1 < pts.len() && self.occ.line_of_sight(pts[k], pts[far + 1]) {
+                far += 1;
+            }
+            corners.push(pts[far]);
+            k = far;
+        }
+        let start_xy = corners[0];
+        if (start_xy - from.xy()).norm() > 1e-9 {
+            // Leave a blocked cell at the current altitude first.
+            out.push(Point3::new(start_xy.x, start_xy.y, from.z));
+        }
+        if (from.z - cruise).abs() > 0.5 {
+            out.push(Point3::new(start_xy.x, start_xy.y, cruise));
+        }
+        for c in &corners[1..] {
+            out.push(Point3::new(c.x, c.y, cruise));
+        }
+        out.push(self.goal);
+        out.dedup_by(|a, b| (*a - *b).norm() < 1e-9);
+        Ok(out)
+    }
+
+    /// The route from `from`, resampled so consecutive points are at most
+    /// `step_m` apart; corners are kept exactly, so turns stay sharp.
+    pub fn route(&self, from: &Point3<f64>) -> Result<Vec<Point3<f64>>> {
+        Ok(resample(&self.corners(from)?, self.cfg.step_m))
+    }
+
+    /// The expert's action from `pose`: towards the next route point, or stop
+    /// when the goal is reached.
+    pub fn action(&self, pose: &Pose) -> Result<Action> {
+        if (pose.position - self.goal).norm() < 1.0 {
+            return Ok(Action::STOP);
+        }
+        let corners = self.corners(&pose.position)?;
+        let next = resample(&corners[..2.min(corners.len())], self.cfg.step_m)
+            .get(1)
+            .copied()
+            .unwrap_or(self.goal);
+        Ok(Action::toward(pose.world_to_body(&(next - pose.position))))
+    }
+}
+
+/// The highest top (metres) of any object whose footprint comes within
+/// `radius_m` of `xy`; 0 when the column is clear.
+fn column_top(city: &City, xy: Point2<f64>, radius_m: f64) -> f64 {
+    city.objects
+        .iter()
+        .filter(|o| {
+            let (dx, dy) = ((xy.x - o.centre.x).abs(), (xy.y - o.centre.y).abs());
+            let d = match o.solid {
+                Solid::Box { half } => (dx - half.x).max(0.0).hypot((dy - half.y).max(0.0)),
+                Solid::Cylinder { radius, .. } | Solid::Ball { radius } => (dx.hypot(dy) - radius).max(0.0),
+            };
+            d < radius_m
+        })
+        .map(|o| o.top_m())
+        .fold(0.0, f64::max)
+}
+
+/// Splits every segment into equal parts no longer than `step_m`.
+pub fn resample(corners: &[Point3<f64>], step_m: f64) -> Vec<Point3<f64>> {
+    let mut out: Vec<Point3<f64>> = corners.first().copied().into_iter().collect();
+    for w in corners.windows(2) {
+        let d: Vector3<f64> = w[1] - w[0];
+        let n = (d.norm() / step_m).ceil().max(1.0) as usize;
+        for k in 1..=n {
+            out.push(w[0] + d * (k as f64 / n as f64));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::city::CityConfig;
+    use crate::scene::Scene;
+
+    #[test]
+    fn routes_are_collision_free_and_reach_the_goal() {
+        let city = City::generate(5, &CityConfig::default()).expect("valid");
+        let scene = Scene::new(&city);
+        let cfg = PlannerConfig::default();
+        let occ = Occupancy::new(&city, &cfg);
+        let mut checked = 0;
+        for target in city.landmarks.iter().filter(|l| l.height_m < 10.0).take(6) {
+            let hover = target.position + Vector3::new(0.0, 0.0, cfg.final_altitude_m);
+            let expert = Expert::new(&city, &occ, &hover, &cfg).expect("plannable");
+            let start = Point3::new(city.x_streets[1].centre, city.y_streets[1].centre, 5.0);
+            let route = expert.route(&start).expect("route");
+            assert_eq!(route[0], start);
+            assert!((route.last().copied().expect("non-empty") - expert.goal()).norm() < 1e-9);
+            assert!((expert.goal() - target.position).norm() < 20.0);
+            for w in route.windows(2) {
+                assert!((w[1] - w[0]).norm() <= cfg.step_m + 1e-9);
+                assert!(!scene.sweep_hits(&w[0], &w[1], 1.0), "collision on {:?} -> {:?}", w[0], w[1]);
+            }
+            checked += 1;
+        }
+        assert!(checked > 0);
+    }
+
+    #[test]
+    fn resample_keeps_corners() {
+        let c = [Point3::new(0.0, 0.0, 0.0), Point3::new(12.0, 0.0, 0.0), Point3::new(12.0, 3.0, 0.0)];
+        let r = resample(&c, 5.0);
+        assert_eq!(r.len(), 1 + 3 + 1);
+        assert_eq!(r[3], c[1]);
+        assert_eq!(r[4], c[2]);
+    }
+}
