@@ -5,6 +5,7 @@
 
 mod anchors;
 mod bench_metrics;
+mod eval;
 mod memory_trace;
 mod trajectory_file;
 
@@ -25,6 +26,8 @@ enum Command {
     MemoryTrace(memory_trace::Args),
     /// NE/SR/OSR/SPL table of evaluated episodes (JSONL).
     BenchMetrics(bench_metrics::Args),
+    /// Closed-loop evaluation of a baseline policy in the built-in world.
+    Eval(eval::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -33,6 +36,7 @@ fn main() -> std::process::ExitCode {
         Command::Anchors(a) => anchors::run(&a),
         Command::MemoryTrace(a) => memory_trace::run(&a),
         Command::BenchMetrics(a) => bench_metrics::run(&a),
+        Command::Eval(a) => eval::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

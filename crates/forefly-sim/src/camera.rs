@@ -74,14 +74,25 @@ pub struct CameraConfig {
 
 impl Default for CameraConfig {
     fn default() -> Self {
-        Self { width: 32, height: 32, fov_deg: 90.0, max_depth_m: 100.0 }
+        Self {
+            width: 32,
+            height: 32,
+            fov_deg: 90.0,
+            max_depth_m: 100.0,
+        }
     }
 }
 
 impl CameraConfig {
     /// Checks the parameters.
     pub fn validate(&self) -> Result<()> {
-        let bad = |field, value: String, reason| Err(SimError::InvalidConfig { field, value, reason });
+        let bad = |field, value: String, reason| {
+            Err(SimError::InvalidConfig {
+                field,
+                value,
+                reason,
+            })
+        };
         if !(1..=1024).contains(&self.width) {
             return bad("width", self.width.to_string(), "must be in 1..=1024");
         }
@@ -92,7 +103,11 @@ impl CameraConfig {
             return bad("fov_deg", self.fov_deg.to_string(), "must be in (1, 170)");
         }
         if !(self.max_depth_m.is_finite() && self.max_depth_m > 1.0) {
-            return bad("max_depth_m", self.max_depth_m.to_string(), "must be finite and > 1");
+            return bad(
+                "max_depth_m",
+                self.max_depth_m.to_string(),
+                "must be finite and > 1",
+            );
         }
         Ok(())
     }

@@ -69,14 +69,19 @@ impl CityConfig {
         if !(self.size_m.is_finite() && self.size_m >= 100.0 && self.size_m <= 5000.0) {
             return Err(bad("size_m", self.size_m, "must be in [100, 5000]"));
         }
-        if !(self.block_m.is_finite() && self.block_m >= 30.0 && self.block_m <= self.size_m / 2.0) {
+        if !(self.block_m.is_finite() && self.block_m >= 30.0 && self.block_m <= self.size_m / 2.0)
+        {
             return Err(bad("block_m", self.block_m, "must be in [30, size_m / 2]"));
         }
         if !(self.street_m.is_finite() && self.street_m >= 8.0 && self.street_m < self.block_m) {
             return Err(bad("street_m", self.street_m, "must be in [8, block_m)"));
         }
         if !(0.0..=1.0).contains(&self.park_fraction) {
-            return Err(bad("park_fraction", self.park_fraction, "must be in [0, 1]"));
+            return Err(bad(
+                "park_fraction",
+                self.park_fraction,
+                "must be in [0, 1]",
+            ));
         }
         Ok(())
     }
@@ -194,7 +199,10 @@ pub struct City {
 }
 
 fn streets(rng: &mut Rng, cfg: &CityConfig) -> Vec<Street> {
-    let mut out = vec![Street { centre: 0.0, width: cfg.street_m }];
+    let mut out = vec![Street {
+        centre: 0.0,
+        width: cfg.street_m,
+    }];
     let mut c = 0.0;
     loop {
         let block = match cfg.layout {
@@ -211,7 +219,10 @@ fn streets(rng: &mut Rng, cfg: &CityConfig) -> Vec<Street> {
         }
         out.push(Street { centre: c, width });
     }
-    out.push(Street { centre: cfg.size_m, width: cfg.street_m });
+    out.push(Street {
+        centre: cfg.size_m,
+        width: cfg.street_m,
+    });
     out
 }
 
@@ -234,10 +245,18 @@ impl City {
         };
         // The river replaces one interior row (Grid) or column (Irregular) of blocks.
         let along_x = config.layout == Layout::Grid;
-        let lines = if along_x { &city.y_streets } else { &city.x_streets };
+        let lines = if along_x {
+            &city.y_streets
+        } else {
+            &city.x_streets
+        };
         let k = 1 + rng.below(lines.len().saturating_sub(3).max(1));
         let (a, b) = (lines[k], lines[k + 1]);
-        city.river = (along_x, a.centre + a.width / 2.0 + 4.0, b.centre - b.width / 2.0 - 4.0);
+        city.river = (
+            along_x,
+            a.centre + a.width / 2.0 + 4.0,
+            b.centre - b.width / 2.0 - 4.0,
+        );
 
         let xs = city.x_streets.clone();
         let ys = city.y_streets.clone();
@@ -249,7 +268,11 @@ impl City {
                     wx[1].centre - wx[1].width / 2.0,
                     wy[1].centre - wy[1].width / 2.0,
                 ];
-                let mid = if along_x { (block[1] + block[3]) / 2.0 } else { (block[0] + block[2]) / 2.0 };
+                let mid = if along_x {
+                    (block[1] + block[3]) / 2.0
+                } else {
+                    (block[0] + block[2]) / 2.0
+                };
                 if mid > city.river.1 && mid < city.river.2 {
                     continue; // water block
                 }
@@ -265,15 +288,44 @@ impl City {
         Ok(city)
     }
 
-    fn add(&mut self, solid: Solid, centre: Point3<f64>, class: SemanticClass, rgb: [u8; 3], landmark: Option<usize>) {
-        self.objects.push(Object { solid, centre, class, rgb, landmark });
+    fn add(
+        &mut self,
+        solid: Solid,
+        centre: Point3<f64>,
+        class: SemanticClass,
+        rgb: [u8; 3],
+        landmark: Option<usize>,
+    ) {
+        self.objects.push(Object {
+            solid,
+            centre,
+            class,
+            rgb,
+            landmark,
+        });
     }
 
-    fn add_landmark(&mut self, class: SemanticClass, colour: NamedColour, position: Point3<f64>, size_m: f64, height_m: f64) -> usize {
+    fn add_landmark(
+        &mut self,
+        class: SemanticClass,
+        colour: NamedColour,
+        position: Point3<f64>,
+        size_m: f64,
+        height_m: f64,
+    ) -> usize {
         let id = self.landmarks.len();
         let region = self.ground_class(position.x, position.y);
         let near_river = self.distance_to_river(position.x, position.y) < 25.0;
-        self.landmarks.push(Landmark { id, class, colour, position, size_m, height_m, region, near_river });
+        self.landmarks.push(Landmark {
+            id,
+            class,
+            colour,
+            position,
+            size_m,
+            height_m,
+            region,
+            near_river,
+        });
         id
     }
 
@@ -301,9 +353,18 @@ impl City {
                     let radius = rng.range(4.0, 6.5).min(lw / 2.0).min(lh / 2.0);
                     let height = rng.range(45.0, 95.0);
                     let colour = *rng.pick(&PALETTE);
-                    let id = self.add_landmark(SemanticClass::Tower, colour, Point3::new(cx, cy, 0.0), 2.0 * radius, height);
+                    let id = self.add_landmark(
+                        SemanticClass::Tower,
+                        colour,
+                        Point3::new(cx, cy, 0.0),
+                        2.0 * radius,
+                        height,
+                    );
                     self.add(
-                        Solid::Cylinder { radius, half_height: height / 2.0 },
+                        Solid::Cylinder {
+                            radius,
+                            half_height: height / 2.0,
+                        },
                         Point3::new(cx, cy, height / 2.0),
                         SemanticClass::Tower,
                         colour.rgb,
@@ -318,7 +379,9 @@ impl City {
                 let base = SemanticClass::Building.base_colour();
                 let rgb = base.map(|c| (f64::from(c) * tint).clamp(0.0, 255.0) as u8);
                 self.add(
-                    Solid::Box { half: Vector3::new(fw / 2.0, fh / 2.0, height / 2.0) },
+                    Solid::Box {
+                        half: Vector3::new(fw / 2.0, fh / 2.0, height / 2.0),
+                    },
                     Point3::new(cx, cy, height / 2.0),
                     SemanticClass::Building,
                     rgb,
@@ -333,23 +396,58 @@ impl City {
         let trees = (area / 260.0) as usize;
         let centre = Point3::new((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0, 0.0);
         // One landmark at the park centre, clear of trees.
-        let class = *rng.pick(&[SemanticClass::Statue, SemanticClass::Tent, SemanticClass::Kiosk]);
+        let class = *rng.pick(&[
+            SemanticClass::Statue,
+            SemanticClass::Tent,
+            SemanticClass::Kiosk,
+        ]);
         let colour = *rng.pick(&PALETTE);
         match class {
             SemanticClass::Statue => {
                 let h = rng.range(5.0, 8.0);
                 let id = self.add_landmark(class, colour, centre, 3.0, h + 1.6);
-                self.add(Solid::Cylinder { radius: 1.4, half_height: h / 2.0 }, centre + Vector3::new(0.0, 0.0, h / 2.0), class, colour.rgb, Some(id));
-                self.add(Solid::Ball { radius: 1.6 }, centre + Vector3::new(0.0, 0.0, h + 0.8), class, colour.rgb, Some(id));
+                self.add(
+                    Solid::Cylinder {
+                        radius: 1.4,
+                        half_height: h / 2.0,
+                    },
+                    centre + Vector3::new(0.0, 0.0, h / 2.0),
+                    class,
+                    colour.rgb,
+                    Some(id),
+                );
+                self.add(
+                    Solid::Ball { radius: 1.6 },
+                    centre + Vector3::new(0.0, 0.0, h + 0.8),
+                    class,
+                    colour.rgb,
+                    Some(id),
+                );
             }
             SemanticClass::Tent => {
                 let s = rng.range(4.0, 6.5);
                 let id = self.add_landmark(class, colour, centre, s, 3.0);
-                self.add(Solid::Box { half: Vector3::new(s / 2.0, s / 2.0, 1.5) }, centre + Vector3::new(0.0, 0.0, 1.5), class, colour.rgb, Some(id));
+                self.add(
+                    Solid::Box {
+                        half: Vector3::new(s / 2.0, s / 2.0, 1.5),
+                    },
+                    centre + Vector3::new(0.0, 0.0, 1.5),
+                    class,
+                    colour.rgb,
+                    Some(id),
+                );
             }
             _ => {
                 let id = self.add_landmark(class, colour, centre, 3.5, 3.5);
-                self.add(Solid::Box { half: Vector3::new(1.75, 1.75, 1.75) }, centre + Vector3::new(0.0, 0.0, 1.75), class, colour.rgb, Some(id));
+                self.add(
+                    Solid::Box {
+                        half: Vector3::new(1.75, 1.75, 1.75),
+                    },
+                    centre + Vector3::new(0.0, 0.0, 1.75),
+                    class,
+                    colour.rgb,
+                    Some(id),
+                );
             }
         }
         for _ in 0..trees {
@@ -360,8 +458,23 @@ impl City {
             }
             let trunk = rng.range(3.0, 5.0);
             let crown = rng.range(2.2, 3.5);
-            self.add(Solid::Cylinder { radius: 0.4, half_height: trunk / 2.0 }, Point3::new(x, y, trunk / 2.0), SemanticClass::Tree, [95, 70, 45], None);
-            self.add(Solid::Ball { radius: crown }, Point3::new(x, y, trunk + crown * 0.8), SemanticClass::Tree, SemanticClass::Tree.base_colour(), None);
+            self.add(
+                Solid::Cylinder {
+                    radius: 0.4,
+                    half_height: trunk / 2.0,
+                },
+                Point3::new(x, y, trunk / 2.0),
+                SemanticClass::Tree,
+                [95, 70, 45],
+                None,
+            );
+            self.add(
+                Solid::Ball { radius: crown },
+                Point3::new(x, y, trunk + crown * 0.8),
+                SemanticClass::Tree,
+                SemanticClass::Tree.base_colour(),
+                None,
+            );
         }
     }
 
@@ -382,7 +495,11 @@ impl City {
                 let along = rng.range(20.0, size - 20.0);
                 let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
                 let offset = street.centre + side * (street.width / 2.0 - 2.2);
-                let (x, y) = if north_south { (offset, along) } else { (along, offset) };
+                let (x, y) = if north_south {
+                    (offset, along)
+                } else {
+                    (along, offset)
+                };
                 if self.near_intersection(x, y) || self.ground_class(x, y) == SemanticClass::Water {
                     continue;
                 }
@@ -399,18 +516,29 @@ impl City {
                 };
                 let p = Point3::new(x, y, 0.0);
                 let id = self.add_landmark(class, colour, p, len, hgt);
-                self.add(Solid::Box { half }, Point3::new(x, y, hgt / 2.0), class, colour.rgb, Some(id));
+                self.add(
+                    Solid::Box { half },
+                    Point3::new(x, y, hgt / 2.0),
+                    class,
+                    colour.rgb,
+                    Some(id),
+                );
             }
         }
     }
 
     fn near_intersection(&self, x: f64, y: f64) -> bool {
-        let near = |v: f64, lines: &[Street]| lines.iter().any(|s| (v - s.centre).abs() < s.width / 2.0 + 6.0);
+        let near = |v: f64, lines: &[Street]| {
+            lines
+                .iter()
+                .any(|s| (v - s.centre).abs() < s.width / 2.0 + 6.0)
+        };
         near(x, &self.x_streets) && near(y, &self.y_streets)
     }
 
     fn on_street(&self, x: f64, y: f64) -> bool {
-        let on = |v: f64, lines: &[Street]| lines.iter().any(|s| (v - s.centre).abs() <= s.width / 2.0);
+        let on =
+            |v: f64, lines: &[Street]| lines.iter().any(|s| (v - s.centre).abs() <= s.width / 2.0);
         on(x, &self.x_streets) || on(y, &self.y_streets)
     }
 
@@ -431,7 +559,11 @@ impl City {
     /// park lawn or sidewalk; lawn outside the city.
     pub fn ground_class(&self, x: f64, y: f64) -> SemanticClass {
         let size = self.config.size_m;
-        if x < -self.config.street_m || y < -self.config.street_m || x > size + self.config.street_m || y > size + self.config.street_m {
+        if x < -self.config.street_m
+            || y < -self.config.street_m
+            || x > size + self.config.street_m
+            || y > size + self.config.street_m
+        {
             return SemanticClass::Grass;
         }
         if self.on_street(x, y) {
@@ -440,7 +572,11 @@ impl City {
         if self.distance_to_river(x, y) == 0.0 {
             return SemanticClass::Water;
         }
-        if self.parks.iter().any(|p| x >= p[0] && x <= p[2] && y >= p[1] && y <= p[3]) {
+        if self
+            .parks
+            .iter()
+            .any(|p| x >= p[0] && x <= p[2] && y >= p[1] && y <= p[3])
+        {
             return SemanticClass::Grass;
         }
         SemanticClass::Sidewalk
@@ -468,7 +604,12 @@ mod tests {
         let c = City::generate(4, &CityConfig::default()).expect("valid");
         assert_eq!(a.objects, b.objects);
         assert_ne!(a.objects, c.objects);
-        let heights: Vec<f64> = a.objects.iter().filter(|o| o.class == SemanticClass::Building).map(Object::top_m).collect();
+        let heights: Vec<f64> = a
+            .objects
+            .iter()
+            .filter(|o| o.class == SemanticClass::Building)
+            .map(Object::top_m)
+            .collect();
         assert!(heights.iter().all(|&h| (5.0..=120.0).contains(&h)));
         assert!(heights.len() > 20, "{} buildings", heights.len());
         assert!(a.landmarks.len() > 10);
@@ -478,16 +619,34 @@ mod tests {
     #[test]
     fn ground_classes_cover_streets_water_and_parks() {
         let city = City::generate(1, &CityConfig::default()).expect("valid");
-        assert_eq!(city.ground_class(city.x_streets[1].centre, 5.0), SemanticClass::Street);
+        assert_eq!(
+            city.ground_class(city.x_streets[1].centre, 5.0),
+            SemanticClass::Street
+        );
         let (_, a, b) = city.river;
-        assert_eq!(city.ground_class(city.x_streets[1].centre + 20.0, (a + b) / 2.0), SemanticClass::Water);
+        assert_eq!(
+            city.ground_class(city.x_streets[1].centre + 20.0, (a + b) / 2.0),
+            SemanticClass::Water
+        );
         let p = city.parks.first().expect("a park");
-        assert_eq!(city.ground_class((p[0] + p[2]) / 2.0, (p[1] + p[3]) / 2.0), SemanticClass::Grass);
+        assert_eq!(
+            city.ground_class((p[0] + p[2]) / 2.0, (p[1] + p[3]) / 2.0),
+            SemanticClass::Grass
+        );
     }
 
     #[test]
     fn rejects_bad_configs() {
-        let cfg = CityConfig { street_m: 100.0, ..CityConfig::default() };
-        assert!(matches!(City::generate(0, &cfg), Err(SimError::InvalidConfig { field: "street_m", .. })));
+        let cfg = CityConfig {
+            street_m: 100.0,
+            ..CityConfig::default()
+        };
+        assert!(matches!(
+            City::generate(0, &cfg),
+            Err(SimError::InvalidConfig {
+                field: "street_m",
+                ..
+            })
+        ));
     }
 }

@@ -32,7 +32,9 @@ pub enum SimError {
         last_step: Option<usize>,
     },
     /// The planner found no collision-free route.
-    #[error("map {map_seed}: no collision-free route from ({from_x:.1}, {from_y:.1}) to ({to_x:.1}, {to_y:.1})")]
+    #[error(
+        "map {map_seed}: no collision-free route from ({from_x:.1}, {from_y:.1}) to ({to_x:.1}, {to_y:.1})"
+    )]
     NoRoute {
         /// Map seed.
         map_seed: u64,

@@ -56,9 +56,16 @@ impl ViewImage {
 
 /// Writes `3 * width * height` RGB bytes as a PNG file.
 pub fn write_rgb_png(path: &Path, width: usize, height: usize, rgb: &[u8]) -> Result<()> {
-    let err = |message: String| SimError::Image { path: path.to_path_buf(), message };
+    let err = |message: String| SimError::Image {
+        path: path.to_path_buf(),
+        message,
+    };
     if rgb.len() != 3 * width * height {
-        return Err(err(format!("expected {} bytes for {width}x{height} RGB, got {}", 3 * width * height, rgb.len())));
+        return Err(err(format!(
+            "expected {} bytes for {width}x{height} RGB, got {}",
+            3 * width * height,
+            rgb.len()
+        )));
     }
     let (w, h) = (
         u32::try_from(width).map_err(|e| err(e.to_string()))?,
@@ -69,6 +76,8 @@ pub fn write_rgb_png(path: &Path, width: usize, height: usize, rgb: &[u8]) -> Re
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     let mut writer = enc.write_header().map_err(|e| err(e.to_string()))?;
-    writer.write_image_data(rgb).map_err(|e| err(e.to_string()))?;
+    writer
+        .write_image_data(rgb)
+        .map_err(|e| err(e.to_string()))?;
     writer.finish().map_err(|e| err(e.to_string()))
 }

@@ -44,13 +44,19 @@ pub struct Action {
 
 impl Action {
     /// The stop action (magnitude 0).
-    pub const STOP: Action = Action { direction: Vector3::new(1.0, 0.0, 0.0), magnitude_m: 0.0 };
+    pub const STOP: Action = Action {
+        direction: Vector3::new(1.0, 0.0, 0.0),
+        magnitude_m: 0.0,
+    };
 
     /// The action that moves by the body-frame vector `delta`.
     pub fn toward(delta: Vector3<f64>) -> Action {
         let m = delta.norm();
         if m > 0.0 {
-            Action { direction: delta / m, magnitude_m: m }
+            Action {
+                direction: delta / m,
+                magnitude_m: m,
+            }
         } else {
             Action::STOP
         }
@@ -74,7 +80,13 @@ pub struct UavConfig {
 
 impl Default for UavConfig {
     fn default() -> Self {
-        Self { max_step_m: 10.0, stop_below_m: 0.5, min_altitude_m: 2.0, max_altitude_m: 120.0, radius_m: 1.0 }
+        Self {
+            max_step_m: 10.0,
+            stop_below_m: 0.5,
+            min_altitude_m: 2.0,
+            max_altitude_m: 120.0,
+            radius_m: 1.0,
+        }
     }
 }
 
@@ -90,7 +102,11 @@ impl UavConfig {
         ];
         for (field, v) in fields {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SimError::InvalidConfig { field, value: v.to_string(), reason: "must be finite and >= 0" });
+                return Err(SimError::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be finite and >= 0",
+                });
             }
         }
         if self.min_altitude_m >= self.max_altitude_m {
@@ -127,19 +143,31 @@ impl UavConfig {
             ("magnitude", action.magnitude_m),
         ] {
             if !v.is_finite() {
-                return Err(SimError::NonFiniteAction { step, field, value: v });
+                return Err(SimError::NonFiniteAction {
+                    step,
+                    field,
+                    value: v,
+                });
             }
         }
         let n = action.direction.norm();
         if n == 0.0 || action.magnitude_m < 0.0 {
             return Ok(*pose);
         }
-        let world = pose.body_to_world(&(action.direction / n)) * action.magnitude_m.min(self.max_step_m);
+        let world =
+            pose.body_to_world(&(action.direction / n)) * action.magnitude_m.min(self.max_step_m);
         let mut p = pose.position + world;
         p.z = p.z.clamp(self.min_altitude_m, self.max_altitude_m);
         let h = Vector3::new(p.x - pose.position.x, p.y - pose.position.y, 0.0);
-        let yaw_rad = if h.norm() > 1e-3 { h.y.atan2(h.x) } else { pose.yaw_rad };
-        Ok(Pose { position: p, yaw_rad })
+        let yaw_rad = if h.norm() > 1e-3 {
+            h.y.atan2(h.x)
+        } else {
+            pose.yaw_rad
+        };
+        Ok(Pose {
+            position: p,
+            yaw_rad,
+        })
     }
 }
 
@@ -151,16 +179,49 @@ mod tests {
     #[test]
     fn body_frame_moves_and_yaw_follows() {
         let cfg = UavConfig::default();
-        let pose = Pose { position: Point3::new(0.0, 0.0, 10.0), yaw_rad: FRAC_PI_2 };
+        let pose = Pose {
+            position: Point3::new(0.0, 0.0, 10.0),
+            yaw_rad: FRAC_PI_2,
+        };
         // Forward while facing +y moves along +y.
-        let next = cfg.next_pose(&pose, &Action { direction: Vector3::x(), magnitude_m: 5.0 }, 0).expect("finite");
+        let next = cfg
+            .next_pose(
+                &pose,
+                &Action {
+                    direction: Vector3::x(),
+                    magnitude_m: 5.0,
+                },
+                0,
+            )
+            .expect("finite");
         assert!((next.position - Point3::new(0.0, 5.0, 10.0)).norm() < 1e-12);
         // Left while facing +y moves along -x and turns to face -x.
-        let next = cfg.next_pose(&pose, &Action { direction: Vector3::y(), magnitude_m: 50.0 }, 0).expect("finite");
-        assert!((next.position - Point3::new(-10.0, 0.0, 10.0)).norm() < 1e-12, "clamped to 10 m");
+        let next = cfg
+            .next_pose(
+                &pose,
+                &Action {
+                    direction: Vector3::y(),
+                    magnitude_m: 50.0,
+                },
+                0,
+            )
+            .expect("finite");
+        assert!(
+            (next.position - Point3::new(-10.0, 0.0, 10.0)).norm() < 1e-12,
+            "clamped to 10 m"
+        );
         assert!((next.yaw_rad - std::f64::consts::PI).abs() < 1e-12);
         // Straight down is clamped at the minimum altitude and keeps the yaw.
-        let next = cfg.next_pose(&pose, &Action { direction: -Vector3::z(), magnitude_m: 9.0 }, 0).expect("finite");
+        let next = cfg
+            .next_pose(
+                &pose,
+                &Action {
+                    direction: -Vector3::z(),
+                    magnitude_m: 9.0,
+                },
+                0,
+            )
+            .expect("finite");
         assert_eq!(next.position.z, 2.0);
         assert_eq!(next.yaw_rad, FRAC_PI_2);
     }
@@ -169,10 +230,29 @@ mod tests {
     fn stop_and_bad_actions() {
         let cfg = UavConfig::default();
         assert!(cfg.is_stop(&Action::STOP));
-        assert!(!cfg.is_stop(&Action { direction: Vector3::x(), magnitude_m: 1.0 }));
-        let pose = Pose { position: Point3::new(0.0, 0.0, 10.0), yaw_rad: 0.0 };
-        let bad = Action { direction: Vector3::new(f64::NAN, 0.0, 0.0), magnitude_m: 1.0 };
-        assert!(matches!(cfg.next_pose(&pose, &bad, 7), Err(SimError::NonFiniteAction { step: 7, .. })));
-        assert!(UavConfig { min_altitude_m: 200.0, ..UavConfig::default() }.validate().is_err());
+        assert!(!cfg.is_stop(&Action {
+            direction: Vector3::x(),
+            magnitude_m: 1.0
+        }));
+        let pose = Pose {
+            position: Point3::new(0.0, 0.0, 10.0),
+            yaw_rad: 0.0,
+        };
+        let bad = Action {
+            direction: Vector3::new(f64::NAN, 0.0, 0.0),
+            magnitude_m: 1.0,
+        };
+        assert!(matches!(
+            cfg.next_pose(&pose, &bad, 7),
+            Err(SimError::NonFiniteAction { step: 7, .. })
+        ));
+        assert!(
+            UavConfig {
+                min_altitude_m: 200.0,
+                ..UavConfig::default()
+            }
+            .validate()
+            .is_err()
+        );
     }
 }

@@ -10,20 +10,31 @@
 
 mod camera;
 mod city;
+mod env;
+mod episode;
 mod error;
 mod image;
+mod instruction;
 mod kinematics;
 mod planner;
+mod policy;
 mod rng;
 mod scene;
 mod semantic;
 
 pub use camera::{CameraConfig, Renderer, View};
 pub use city::{City, CityConfig, Landmark, Layout, Object, Solid};
+pub use env::{Env, EnvConfig, Observation, SimEnv, StepInfo, Transition};
+pub use episode::{
+    EpisodeSpec, HELD_OUT_TARGETS, Purpose, SEEN_EVAL_OFFSET, SEEN_MAP_SEEDS, TRAIN_TARGETS,
+    TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_slot, sample_episode, target_classes,
+};
 pub use error::{Result, SimError};
 pub use image::{ViewImage, write_rgb_png};
+pub use instruction::instruction;
 pub use kinematics::{Action, Pose, UavConfig};
 pub use planner::{Expert, Occupancy, PlannerConfig, resample};
+pub use policy::{ExpertPolicy, FixedPolicy, Policy, RandomPolicy, rollout};
 pub use rng::Rng;
 pub use scene::{Hit, Scene};
 pub use semantic::{NamedColour, PALETTE, SemanticClass};

@@ -77,9 +77,13 @@ impl Occupancy {
                 Solid::Cylinder { radius, .. } | Solid::Ball { radius } => (radius, radius, true),
             };
             let c = cfg.clearance_m;
-            let i0 = (((o.centre.x - hx - c) - origin.x) / cfg.cell_m).floor().max(0.0) as usize;
+            let i0 = (((o.centre.x - hx - c) - origin.x) / cfg.cell_m)
+                .floor()
+                .max(0.0) as usize;
             let i1 = ((((o.centre.x + hx + c) - origin.x) / cfg.cell_m).ceil() as usize).min(nx);
-            let j0 = (((o.centre.y - hy - c) - origin.y) / cfg.cell_m).floor().max(0.0) as usize;
+            let j0 = (((o.centre.y - hy - c) - origin.y) / cfg.cell_m)
+                .floor()
+                .max(0.0) as usize;
             let j1 = ((((o.centre.y + hy + c) - origin.y) / cfg.cell_m).ceil() as usize).min(ny);
             for j in j0..j1 {
                 for i in i0..i1 {
@@ -99,22 +103,33 @@ impl Occupancy {
                 }
             }
         }
-        Self { origin, cell_m: cfg.cell_m, nx, ny, blocked }
+        Self {
+            origin,
+            cell_m: cfg.cell_m,
+            nx,
+            ny,
+            blocked,
+        }
     }
 
     fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
         let i = ((x - self.origin.x) / self.cell_m).floor();
         let j = ((y - self.origin.y) / self.cell_m).floor();
-        (i >= 0.0 && j >= 0.0 && (i as usize) < self.nx && (j as usize) < self.ny).then(|| (i as usize, j as usize))
+        (i >= 0.0 && j >= 0.0 && (i as usize) < self.nx && (j as usize) < self.ny)
+            .then(|| (i as usize, j as usize))
     }
 
     fn centre(&self, i: usize, j: usize) -> Point2<f64> {
-        Point2::new(self.origin.x + (i as f64 + 0.5) * self.cell_m, self.origin.y + (j as f64 + 0.5) * self.cell_m)
+        Point2::new(
+            self.origin.x + (i as f64 + 0.5) * self.cell_m,
+            self.origin.y + (j as f64 + 0.5) * self.cell_m,
+        )
     }
 
     /// Whether the cruise-plane point `(x, y)` is blocked (outside = blocked).
     pub fn is_blocked(&self, x: f64, y: f64) -> bool {
-        self.cell_of(x, y).is_none_or(|(i, j)| self.blocked[j * self.nx + i])
+        self.cell_of(x, y)
+            .is_none_or(|(i, j)| self.blocked[j * self.nx + i])
     }
 
     /// Whether the straight segment stays on free cells.
@@ -192,9 +207,20 @@ pub struct Expert {
 impl Expert {
     /// Plans towards the hover point `hover` (metres): the route ends at the
     /// free grid cell nearest to it horizontally, at its altitude.
-    pub fn new(city: &City, occ: &Occupancy, hover: &Point3<f64>, cfg: &PlannerConfig) -> Result<Self> {
+    pub fn new(
+        city: &City,
+        occ: &Occupancy,
+        hover: &Point3<f64>,
+        cfg: &PlannerConfig,
+    ) -> Result<Self> {
         let target = hover;
-        let no_route = || SimError::NoRoute { map_seed: city.seed, from_x: f64::NAN, from_y: f64::NAN, to_x: target.x, to_y: target.y };
+        let no_route = || SimError::NoRoute {
+            map_seed: city.seed,
+            from_x: f64::NAN,
+            from_y: f64::NAN,
+            to_x: target.x,
+            to_y: target.y,
+        };
         let (gi, gj) = occ.cell_of(target.x, target.y).ok_or_else(no_route)?;
         let (gi, gj) = occ.nearest_free(gi, gj).ok_or_else(no_route)?;
         let mut dist = vec![f32::INFINITY; occ.blocked.len()];
@@ -214,8 +240,10 @@ impl Expert {
                 }
                 let nk = nj as usize * occ.nx + ni as usize;
                 // Diagonal moves may not cut a blocked corner.
-                let corner = di != 0 && dj != 0
-                    && (occ.blocked[j as usize * occ.nx + ni as usize] || occ.blocked[nj as usize * occ.nx + i as usize]);
+                let corner = di != 0
+                    && dj != 0
+                    && (occ.blocked[j as usize * occ.nx + ni as usize]
+                        || occ.blocked[nj as usize * occ.nx + i as usize]);
                 if occ.blocked[nk] || corner {
                     continue;
                 }
@@ -230,7 +258,13 @@ impl Expert {
         // Hover above whatever stands in the goal column (a statue, a tree).
         let top = column_top(city, c, cfg.clearance_m);
         let goal = Point3::new(c.x, c.y, hover.z.max(top + cfg.clearance_m));
-        Ok(Self { cfg: *cfg, occ: occ.clone(), dist, goal, map_seed: city.seed })
+        Ok(Self {
+            cfg: *cfg,
+            occ: occ.clone(),
+            dist,
+            goal,
+            map_seed: city.seed,
+        })
     }
 
     /// The hover point the route ends at.
@@ -241,7 +275,13 @@ impl Expert {
     /// The corner points of the route from `from`: `from`, the climb, the
     /// cruise corners, the point above the goal and the goal.
     pub fn corners(&self, from: &Point3<f64>) -> Result<Vec<Point3<f64>>> {
-        let no_route = || SimError::NoRoute { map_seed: self.map_seed, from_x: from.x, from_y: from.y, to_x: self.goal.x, to_y: self.goal.y };
+        let no_route = || SimError::NoRoute {
+            map_seed: self.map_seed,
+            from_x: from.x,
+            from_y: from.y,
+            to_x: self.goal.x,
+            to_y: self.goal.y,
+        };
         let cruise = self.cfg.cruise_altitude_m;
         let mut out = vec![*from];
         let horizontal = (from.xy() - self.goal.xy()).norm();
@@ -338,7 +378,9 @@ fn column_top(city: &City, xy: Point2<f64>, radius_m: f64) -> f64 {
             let (dx, dy) = ((xy.x - o.centre.x).abs(), (xy.y - o.centre.y).abs());
             let d = match o.solid {
                 Solid::Box { half } => (dx - half.x).max(0.0).hypot((dy - half.y).max(0.0)),
-                Solid::Cylinder { radius, .. } | Solid::Ball { radius } => (dx.hypot(dy) - radius).max(0.0),
+                Solid::Cylinder { radius, .. } | Solid::Ball { radius } => {
+                    (dx.hypot(dy) - radius).max(0.0)
+                }
             };
             d < radius_m
         })
@@ -382,7 +424,12 @@ mod tests {
             assert!((expert.goal() - target.position).norm() < 20.0);
             for w in route.windows(2) {
                 assert!((w[1] - w[0]).norm() <= cfg.step_m + 1e-9);
-                assert!(!scene.sweep_hits(&w[0], &w[1], 1.0), "collision on {:?} -> {:?}", w[0], w[1]);
+                assert!(
+                    !scene.sweep_hits(&w[0], &w[1], 1.0),
+                    "collision on {:?} -> {:?}",
+                    w[0],
+                    w[1]
+                );
             }
             checked += 1;
         }
@@ -391,7 +438,11 @@ mod tests {
 
     #[test]
     fn resample_keeps_corners() {
-        let c = [Point3::new(0.0, 0.0, 0.0), Point3::new(12.0, 0.0, 0.0), Point3::new(12.0, 3.0, 0.0)];
+        let c = [
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(12.0, 0.0, 0.0),
+            Point3::new(12.0, 3.0, 0.0),
+        ];
         let r = resample(&c, 5.0);
         assert_eq!(r.len(), 1 + 3 + 1);
         assert_eq!(r[3], c[1]);

@@ -51,23 +51,36 @@ impl Scene {
     /// Builds the BVH over every object of `city`.
     pub fn new(city: &City) -> Self {
         // parry cylinders stand along y; ours stand along z.
-        let upright = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+        let upright =
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
         let prims: Vec<(Prim, Isometry3<f64>)> = city
             .objects
             .iter()
             .map(|o| {
                 let t = o.centre.coords;
                 match o.solid {
-                    Solid::Box { half } => (Prim::Cuboid(Cuboid::new(half)), Isometry3::translation(t.x, t.y, t.z)),
-                    Solid::Cylinder { radius, half_height } => (
+                    Solid::Box { half } => (
+                        Prim::Cuboid(Cuboid::new(half)),
+                        Isometry3::translation(t.x, t.y, t.z),
+                    ),
+                    Solid::Cylinder {
+                        radius,
+                        half_height,
+                    } => (
                         Prim::Cylinder(Cylinder::new(half_height, radius)),
                         Isometry3::from_parts(t.into(), upright),
                     ),
-                    Solid::Ball { radius } => (Prim::Ball(Ball::new(radius)), Isometry3::translation(t.x, t.y, t.z)),
+                    Solid::Ball { radius } => (
+                        Prim::Ball(Ball::new(radius)),
+                        Isometry3::translation(t.x, t.y, t.z),
+                    ),
                 }
             })
             .collect();
-        let aabbs: Vec<Aabb> = prims.iter().map(|(p, iso)| p.shape().compute_aabb(iso)).collect();
+        let aabbs: Vec<Aabb> = prims
+            .iter()
+            .map(|(p, iso)| p.shape().compute_aabb(iso))
+            .collect();
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
         Self { prims, aabbs, bvh }
     }
@@ -76,7 +89,9 @@ impl Scene {
     /// `max_m` metres, objects and ground plane together.
     pub fn cast_ray(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
         let ray = Ray::new(*origin, *dir);
-        let ground = (dir.z < -1e-9).then(|| -origin.z / dir.z).filter(|&t| t >= 0.0 && t <= max_m);
+        let ground = (dir.z < -1e-9)
+            .then(|| -origin.z / dir.z)
+            .filter(|&t| t >= 0.0 && t <= max_m);
         let limit = ground.unwrap_or(max_m);
         let best = if self.prims.is_empty() {
             None
@@ -97,9 +112,17 @@ impl Scene {
                     .shape()
                     .cast_ray_and_get_normal(iso, &ray, t + 1e-6, true)
                     .map_or(-*dir, |i| i.normal);
-                Some(Hit { object: Some(leaf as usize), distance_m: t, normal })
+                Some(Hit {
+                    object: Some(leaf as usize),
+                    distance_m: t,
+                    normal,
+                })
             }
-            _ => ground.map(|t| Hit { object: None, distance_m: t, normal: Vector3::z() }),
+            _ => ground.map(|t| Hit {
+                object: None,
+                distance_m: t,
+                normal: Vector3::z(),
+            }),
         }
     }
 
@@ -150,7 +173,9 @@ mod tests {
     fn one_box() -> City {
         let mut city = City::generate(0, &CityConfig::default()).expect("valid");
         city.objects = vec![Object {
-            solid: Solid::Box { half: Vector3::new(5.0, 5.0, 10.0) },
+            solid: Solid::Box {
+                half: Vector3::new(5.0, 5.0, 10.0),
+            },
             centre: Point3::new(50.0, 0.0, 10.0),
             class: SemanticClass::Building,
             rgb: [1, 2, 3],
@@ -167,7 +192,9 @@ mod tests {
         assert_eq!(h.object, Some(0));
         assert!((h.distance_m - 45.0).abs() < 1e-9);
         assert!((h.normal - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-9);
-        let h = s.cast_ray(&o, &-Vector3::z(), 200.0).expect("hits the ground");
+        let h = s
+            .cast_ray(&o, &-Vector3::z(), 200.0)
+            .expect("hits the ground");
         assert_eq!(h.object, None);
         assert!((h.distance_m - 5.0).abs() < 1e-12);
         assert!(s.cast_ray(&o, &Vector3::z(), 200.0).is_none());
@@ -181,7 +208,11 @@ mod tests {
         assert!(!s.sweep_hits(&a, &Point3::new(43.5, 0.0, 5.0), 1.0));
         assert!(s.sweep_hits(&a, &Point3::new(44.5, 0.0, 5.0), 1.0));
         // Over the roof (20 m) with clearance.
-        assert!(!s.sweep_hits(&Point3::new(30.0, 0.0, 25.0), &Point3::new(70.0, 0.0, 25.0), 1.0));
+        assert!(!s.sweep_hits(
+            &Point3::new(30.0, 0.0, 25.0),
+            &Point3::new(70.0, 0.0, 25.0),
+            1.0
+        ));
         assert!(s.point_hits(&Point3::new(0.0, 0.0, 0.5), 1.0), "ground");
     }
 }

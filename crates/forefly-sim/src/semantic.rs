@@ -93,12 +93,36 @@ pub struct NamedColour {
 
 /// The landmark palette.
 pub const PALETTE: [NamedColour; 8] = [
-    NamedColour { name: "red", rgb: [210, 40, 40] },
-    NamedColour { name: "blue", rgb: [40, 70, 210] },
-    NamedColour { name: "yellow", rgb: [230, 200, 40] },
-    NamedColour { name: "white", rgb: [240, 240, 240] },
-    NamedColour { name: "black", rgb: [25, 25, 25] },
-    NamedColour { name: "orange", rgb: [235, 130, 30] },
-    NamedColour { name: "purple", rgb: [140, 50, 170] },
-    NamedColour { name: "grey", rgb: [128, 128, 128] },
+    NamedColour {
+        name: "red",
+        rgb: [210, 40, 40],
+    },
+    NamedColour {
+        name: "blue",
+        rgb: [40, 70, 210],
+    },
+    NamedColour {
+        name: "yellow",
+        rgb: [230, 200, 40],
+    },
+    NamedColour {
+        name: "white",
+        rgb: [240, 240, 240],
+    },
+    NamedColour {
+        name: "black",
+        rgb: [25, 25, 25],
+    },
+    NamedColour {
+        name: "orange",
+        rgb: [235, 130, 30],
+    },
+    NamedColour {
+        name: "purple",
+        rgb: [140, 50, 170],
+    },
+    NamedColour {
+        name: "grey",
+        rgb: [128, 128, 128],
+    },
 ];

@@ -1,0 +1,238 @@
+//! Worlds, splits and episode sampling.
+//!
+//! # Splits
+//! - `seen`: maps generated from the training seeds `0..32` with the grid
+//!   layout; targets are cars, buses and tents. Training episodes use indices
+//!   `k < 1_000_000`, `seen` evaluation episodes start at `1_000_000`, so they
+//!   are new routes in known maps.
+//! - `unseen_map`: held-out seeds `1000..1008` with the irregular layout
+//!   (varied block sizes and street widths, the river running north-south);
+//!   targets as in training.
+//! - `unseen_object`: the training maps, but targets are statues and kiosks,
+//!   which appear in training worlds as landmarks and are never targets there.
+//!
+//! An episode starts on a street at 5 m altitude, 80 to 320 m (horizontally)
+//! from its target; its ground truth is the expert's route, checked
+//! collision-free, ending within 15 m of the target.
+
+use nalgebra::{Point3, Vector3};
+
+use forefly_metrics::Split;
+
+use crate::city::{City, CityConfig};
+use crate::error::{Result, SimError};
+use crate::instruction::instruction;
+use crate::kinematics::Pose;
+use crate::planner::{Expert, Occupancy, PlannerConfig, resample};
+use crate::rng::Rng;
+use crate::scene::Scene;
+use crate::semantic::SemanticClass;
+
+/// Training map seeds (`seen`, `unseen_object`).
+pub const SEEN_MAP_SEEDS: std::ops::Range<u64> = 0..32;
+/// Held-out map seeds (`unseen_map`).
+pub const UNSEEN_MAP_SEEDS: std::ops::Range<u64> = 1000..1008;
+/// First episode index of `seen` evaluation episodes.
+pub const SEEN_EVAL_OFFSET: usize = 1_000_000;
+
+/// Target categories of training and of `seen`/`unseen_map` episodes.
+pub const TRAIN_TARGETS: [SemanticClass; 3] =
+    [SemanticClass::Car, SemanticClass::Bus, SemanticClass::Tent];
+/// Target categories of `unseen_object` episodes (never targets in training).
+pub const HELD_OUT_TARGETS: [SemanticClass; 2] = [SemanticClass::Statue, SemanticClass::Kiosk];
+
+/// What an episode set is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Purpose {
+    /// Training demonstrations (`seen` maps, training targets).
+    Train,
+    /// Evaluation episodes of a split.
+    Eval,
+}
+
+/// A city with its geometry and cruise-plane occupancy.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The city.
+    pub city: City,
+    /// Its BVH.
+    pub scene: Scene,
+    /// Its occupancy at the planner's cruise altitude.
+    pub occupancy: Occupancy,
+    /// The planner parameters the occupancy was built for.
+    pub planner: PlannerConfig,
+}
+
+impl World {
+    /// Generates the world of `map_seed` with `config`.
+    pub fn new(map_seed: u64, config: &CityConfig, planner: &PlannerConfig) -> Result<Self> {
+        let city = City::generate(map_seed, config)?;
+        let scene = Scene::new(&city);
+        let occupancy = Occupancy::new(&city, planner);
+        Ok(Self {
+            city,
+            scene,
+            occupancy,
+            planner: *planner,
+        })
+    }
+
+    /// The world of a split's map (layout chosen by the split).
+    pub fn for_split(split: Split, map_seed: u64, planner: &PlannerConfig) -> Result<Self> {
+        Self::new(map_seed, &city_config(split), planner)
+    }
+}
+
+/// The layout of a split's maps.
+pub fn city_config(split: Split) -> CityConfig {
+    match split {
+        Split::UnseenMap => CityConfig::irregular(),
+        Split::Seen | Split::UnseenObject => CityConfig::default(),
+    }
+}
+
+/// The target categories of a split.
+pub fn target_classes(split: Split) -> &'static [SemanticClass] {
+    match split {
+        Split::UnseenObject => &HELD_OUT_TARGETS,
+        Split::Seen | Split::UnseenMap => &TRAIN_TARGETS,
+    }
+}
+
+/// `(map seed, episode index)` of the `k`-th episode of a split.
+pub fn episode_slot(split: Split, purpose: Purpose, k: usize) -> (u64, usize) {
+    let maps = match split {
+        Split::UnseenMap => UNSEEN_MAP_SEEDS,
+        _ => SEEN_MAP_SEEDS,
+    };
+    let n = (maps.end - maps.start) as usize;
+    let map = maps.start + (k % n) as u64;
+    let index = match (split, purpose) {
+        (Split::Seen, Purpose::Train) => k,
+        (Split::Seen, Purpose::Eval) => SEEN_EVAL_OFFSET + k,
+        (Split::UnseenMap, _) => 2_000_000 + k,
+        (Split::UnseenObject, _) => 3_000_000 + k,
+    };
+    (map, index)
+}
+
+/// The target of an episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetSpec {
+    /// Landmark id in the city.
+    pub landmark: usize,
+    /// Centre of the target object, metres (success is measured to it).
+    pub position: Point3<f64>,
+    /// `"red car"`.
+    pub description: String,
+    /// Its category.
+    pub category: SemanticClass,
+}
+
+/// One navigation episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSpec {
+    /// `"seen-0003-1000004"`: split, map seed, episode index.
+    pub id: String,
+    /// Split.
+    pub split: Split,
+    /// Map seed.
+    pub map_seed: u64,
+    /// Episode index within the split's sampling stream.
+    pub index: usize,
+    /// Start pose.
+    pub start: Pose,
+    /// The target.
+    pub target: TargetSpec,
+    /// The instruction.
+    pub instruction: String,
+    /// The expert's route from the start, resampled (metres).
+    pub gt_path: Vec<Point3<f64>>,
+}
+
+/// Samples episode `index` of `split` in `world` (deterministic).
+pub fn sample_episode(world: &World, split: Split, index: usize) -> Result<EpisodeSpec> {
+    let city = &world.city;
+    let cfg = &world.planner;
+    let mut rng = Rng::derive(city.seed, 0xE915_0000 ^ index as u64);
+    let classes = target_classes(split);
+    let targets: Vec<usize> = city
+        .landmarks
+        .iter()
+        .filter(|l| classes.contains(&l.class))
+        .map(|l| l.id)
+        .collect();
+    let tries = 60;
+    if targets.is_empty() {
+        return Err(SimError::NoEpisode {
+            map_seed: city.seed,
+            split: split.to_string(),
+            tries: 0,
+        });
+    }
+    let streets: Vec<(bool, f64, f64)> = city
+        .x_streets
+        .iter()
+        .map(|s| (true, s.centre, s.width))
+        .chain(city.y_streets.iter().map(|s| (false, s.centre, s.width)))
+        .collect();
+    for _ in 0..tries {
+        let lm = &city.landmarks[*rng.pick(&targets)];
+        let centre = lm.position + Vector3::new(0.0, 0.0, lm.height_m / 2.0);
+        let &(ns, c, w) = rng.pick(&streets);
+        let along = rng.range(0.0, city.config.size_m);
+        let side = rng.range(-(w / 2.0 - 3.0), w / 2.0 - 3.0);
+        let (x, y) = if ns {
+            (c + side, along)
+        } else {
+            (along, c + side)
+        };
+        let start = Point3::new(x, y, 5.0);
+        let d = (start.xy() - lm.position.xy()).norm();
+        if !(80.0..=320.0).contains(&d) || world.scene.point_hits(&start, 1.5) {
+            continue;
+        }
+        let hover = lm.position + Vector3::new(0.0, 0.0, cfg.final_altitude_m);
+        let Ok(expert) = Expert::new(city, &world.occupancy, &hover, cfg) else {
+            continue;
+        };
+        if (expert.goal() - centre).norm() > 15.0 {
+            continue;
+        }
+        let Ok(corners) = expert.corners(&start) else {
+            continue;
+        };
+        let gt_path = resample(&corners, cfg.step_m);
+        if gt_path
+            .windows(2)
+            .any(|s| world.scene.sweep_hits(&s[0], &s[1], 1.0))
+        {
+            continue;
+        }
+        let yaw_rad = f64::from(rng.below(4) as u32) * std::f64::consts::FRAC_PI_2;
+        let instruction = instruction(city, &corners, lm, city.seed ^ ((index as u64) << 8));
+        return Ok(EpisodeSpec {
+            id: format!("{}-{:04}-{index}", split.as_str(), city.seed),
+            split,
+            map_seed: city.seed,
+            index,
+            start: Pose {
+                position: start,
+                yaw_rad,
+            },
+            target: TargetSpec {
+                landmark: lm.id,
+                position: centre,
+                description: lm.description(),
+                category: lm.class,
+            },
+            instruction,
+            gt_path,
+        });
+    }
+    Err(SimError::NoEpisode {
+        map_seed: city.seed,
+        split: split.to_string(),
+        tries,
+    })
+}

@@ -1,0 +1,205 @@
+//! Episodes of every split, the expert and the baselines closed loop, and
+//! the cameras.
+
+use forefly_metrics::{Evaluation, Group, Protocol, Split, Subset};
+use forefly_sim::{
+    Action, CameraConfig, Env, EnvConfig, ExpertPolicy, FixedPolicy, Policy, Purpose, RandomPolicy,
+    Renderer, SemanticClass, SimEnv, View, World, episode_slot, sample_episode, target_classes,
+};
+use nalgebra::Vector3;
+
+fn episodes(
+    split: Split,
+    purpose: Purpose,
+    n: usize,
+    env: &mut SimEnv,
+) -> Vec<forefly_sim::EpisodeSpec> {
+    (0..n)
+        .map(|k| {
+            let (map, index) = episode_slot(split, purpose, k);
+            let world = World::for_split(split, map, &env.config().planner).expect("world");
+            sample_episode(&world, split, index).expect("episode")
+        })
+        .collect()
+}
+
+#[test]
+fn episodes_are_deterministic_and_respect_the_split_rules() {
+    let mut env = SimEnv::new(EnvConfig {
+        render: false,
+        ..EnvConfig::default()
+    })
+    .expect("valid");
+    for split in Split::ALL {
+        let a = episodes(split, Purpose::Eval, 4, &mut env);
+        let b = episodes(split, Purpose::Eval, 4, &mut env);
+        assert_eq!(a, b);
+        for e in &a {
+            assert!(
+                target_classes(split).contains(&e.target.category),
+                "{}",
+                e.id
+            );
+            assert!(
+                e.instruction.ends_with('.') && e.instruction.contains(&e.target.description),
+                "{}",
+                e.instruction
+            );
+            let last = e.gt_path.last().copied().expect("non-empty");
+            assert!(
+                (last - e.target.position).norm() < 20.0,
+                "{}: gt ends {:.1} m away",
+                e.id,
+                (last - e.target.position).norm()
+            );
+        }
+    }
+    let train = episodes(Split::Seen, Purpose::Train, 3, &mut env);
+    let eval = episodes(Split::Seen, Purpose::Eval, 3, &mut env);
+    assert!(
+        train
+            .iter()
+            .all(|t| eval.iter().all(|e| e.gt_path != t.gt_path))
+    );
+    assert!(!target_classes(Split::Seen).contains(&SemanticClass::Statue));
+}
+
+fn run(policy: &mut dyn Policy, split: Split, n: usize) -> (f64, f64) {
+    let mut env = SimEnv::new(EnvConfig {
+        render: false,
+        ..EnvConfig::default()
+    })
+    .expect("valid");
+    let mut ev = Evaluation::new(Protocol::default()).expect("valid");
+    for e in episodes(split, Purpose::Eval, n, &mut env) {
+        let rec = forefly_sim::rollout(&mut env, policy, &e).expect("rollout");
+        ev.add(&rec).expect("valid record");
+    }
+    let r = ev.report();
+    (
+        r.value(Group::All, Subset::Full, "sr").expect("n > 0"),
+        r.value(Group::All, Subset::Full, "ne").expect("n > 0"),
+    )
+}
+
+#[test]
+fn expert_succeeds_and_baselines_do_not() {
+    for split in Split::ALL {
+        let (sr, ne) = run(&mut ExpertPolicy::new(), split, 8);
+        assert!(sr >= 87.5, "{split}: expert SR {sr}");
+        assert!(ne < 20.0, "{split}: expert NE {ne}");
+        let (sr_random, _) = run(&mut RandomPolicy::new(1, 10.0), split, 8);
+        assert!(sr_random <= 12.5, "{split}: random SR {sr_random}");
+        let (sr_fixed, _) = run(&mut FixedPolicy::new(5.0), split, 8);
+        assert!(sr_fixed <= 12.5, "{split}: fixed SR {sr_fixed}");
+    }
+}
+
+#[test]
+fn steps_end_on_stop_collision_and_time_limit() {
+    let mut env = SimEnv::new(EnvConfig {
+        render: false,
+        max_steps: 3,
+        ..EnvConfig::default()
+    })
+    .expect("valid");
+    let e = episodes(Split::Seen, Purpose::Eval, 1, &mut env).remove(0);
+    env.reset(&e).expect("reset");
+    let t = env.step(&Action::STOP).expect("step");
+    assert!(t.done && t.info.stopped);
+    assert!(
+        env.step(&Action::STOP).is_err(),
+        "stepping a finished episode is an error"
+    );
+    env.reset(&e).expect("reset");
+    let up = Action {
+        direction: Vector3::z(),
+        magnitude_m: 1.0,
+    };
+    assert!(!env.step(&up).expect("step").done);
+    assert!(!env.step(&up).expect("step").done);
+    let t = env.step(&up).expect("step");
+    assert!(t.done && t.info.timed_out && !t.info.stopped);
+    // Flying down is clamped at the minimum altitude, not a crash.
+    env.reset(&e).expect("reset");
+    let down = Action {
+        direction: -Vector3::z(),
+        magnitude_m: 10.0,
+    };
+    let t = env.step(&down).expect("step");
+    assert!(!t.info.collided && t.observation.pose.position.z == 2.0);
+    // Flying at the nearest building collides, and the UAV stays put.
+    let world = env.world(&e).expect("world");
+    let start = e.start.position;
+    let building = world
+        .city
+        .objects
+        .iter()
+        .filter(|o| o.class == SemanticClass::Building && o.top_m() > 10.0)
+        .min_by(|a, b| {
+            (a.centre.xy() - start.xy())
+                .norm()
+                .total_cmp(&(b.centre.xy() - start.xy()).norm())
+        })
+        .expect("a building");
+    let mut env = SimEnv::new(EnvConfig {
+        render: false,
+        ..EnvConfig::default()
+    })
+    .expect("valid");
+    let mut obs = env.reset(&e).expect("reset");
+    let mut collided = false;
+    for _ in 0..100 {
+        let to = building.centre - obs.pose.position;
+        let body = obs.pose.world_to_body(&Vector3::new(to.x, to.y, 0.0));
+        let before = env.path().len();
+        let t = env
+            .step(&Action::toward(body.normalize() * 5.0))
+            .expect("step");
+        if t.info.collided {
+            assert!(t.done);
+            assert_eq!(
+                env.path().len(),
+                before,
+                "a collision does not move the UAV"
+            );
+            collided = true;
+            break;
+        }
+        obs = t.observation;
+    }
+    assert!(collided);
+    let rec = env.record().expect("record");
+    assert!(rec.collided && !rec.stopped);
+}
+
+#[test]
+fn five_views_have_sky_ground_and_objects() {
+    let env = SimEnv::new(EnvConfig::default()).expect("valid");
+    let mut env = env;
+    let e = episodes(Split::Seen, Purpose::Eval, 1, &mut env).remove(0);
+    let obs = env.reset(&e).expect("reset");
+    let views = obs.views.expect("rendering on");
+    let renderer = Renderer::new(CameraConfig::default()).expect("valid");
+    assert_eq!(views.len(), View::ALL.len());
+    for v in &views {
+        assert_eq!((v.width, v.height), (32, 32));
+        assert_eq!(v.rgb.len(), 3 * 32 * 32);
+        assert!(v.depth_m.iter().all(|d| (0.0..=100.0).contains(d)));
+    }
+    // The front view sees the sky at the top; the down view sees no sky.
+    assert_eq!(views[0].semantic[0], SemanticClass::Sky as u8);
+    assert!(
+        views[4]
+            .semantic
+            .iter()
+            .all(|&c| c != SemanticClass::Sky as u8)
+    );
+    let _ = renderer;
+    if let Ok(dir) = std::env::var("FOREFLY_DUMP_VIEWS") {
+        for (v, name) in views.iter().zip(View::ALL) {
+            v.write_png(&std::path::Path::new(&dir).join(format!("{}.png", name.as_str())))
+                .expect("png");
+        }
+    }
+}

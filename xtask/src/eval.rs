@@ -1,0 +1,112 @@
+//! `cargo xtask eval --policy random|fixed|expert`: closed-loop episodes in
+//! the built-in world, written in the `bench-metrics` format, and the table.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use forefly_metrics::{Evaluation, Protocol, Split, episode_to_json};
+use forefly_sim::{
+    EnvConfig, ExpertPolicy, FixedPolicy, Policy, Purpose, RandomPolicy, SimEnv, World,
+    episode_slot, rollout, sample_episode,
+};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(clap::Args, Debug)]
+pub(crate) struct Args {
+    /// Baseline policy: random, fixed or expert.
+    #[arg(long, default_value = "expert")]
+    policy: String,
+    /// Split: seen, unseen_map, unseen_object, or all.
+    #[arg(long, default_value = "all")]
+    split: String,
+    /// Episodes per split.
+    #[arg(long, default_value_t = 20)]
+    episodes: usize,
+    /// Seed of the random policy.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write the episodes (JSONL, bench-metrics format) here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Success radius, metres.
+    #[arg(long, default_value_t = 20.0)]
+    radius: f64,
+}
+
+/// The splits named by `--split`.
+pub(crate) fn parse_splits(name: &str) -> Result<Vec<Split>> {
+    if name == "all" {
+        return Ok(Split::ALL.to_vec());
+    }
+    match Split::from_name(name) {
+        Some(s) => Ok(vec![s]),
+        None => bail!("unknown split {name:?}: expected seen, unseen_map, unseen_object or all"),
+    }
+}
+
+pub(crate) fn baseline(name: &str, seed: u64, env: &EnvConfig) -> Result<Box<dyn Policy>> {
+    Ok(match name {
+        "random" => Box::new(RandomPolicy::new(seed, env.uav.max_step_m)),
+        "fixed" => Box::new(FixedPolicy::new(5.0)),
+        "expert" => Box::new(ExpertPolicy::new()),
+        other => bail!("unknown policy {other:?}: expected random, fixed or expert"),
+    })
+}
+
+pub(crate) fn progress(len: usize, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {per_sec} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_owned());
+    bar
+}
+
+pub(crate) fn run(args: &Args) -> Result<()> {
+    let splits = parse_splits(&args.split)?;
+    let mut config = EnvConfig::default();
+    let mut policy = baseline(&args.policy, args.seed, &config)?;
+    config.render = policy.needs_views();
+    let mut env = SimEnv::new(config)?;
+    let mut eval = Evaluation::new(Protocol {
+        success_radius_m: args.radius,
+        ..Protocol::default()
+    })?;
+    let mut out = match &args.out {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        )),
+        None => None,
+    };
+    let bar = progress(splits.len() * args.episodes, policy.name());
+    let started = std::time::Instant::now();
+    for split in splits {
+        for k in 0..args.episodes {
+            let (map, index) = episode_slot(split, Purpose::Eval, k);
+            let world = World::for_split(split, map, &config.planner)?;
+            let spec = sample_episode(&world, split, index)?;
+            let record = rollout(&mut env, policy.as_mut(), &spec)
+                .with_context(|| format!("episode {}", spec.id))?;
+            eval.add(&record)?;
+            if let Some(w) = out.as_mut() {
+                writeln!(w, "{}", episode_to_json(&record))?;
+            }
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    if let (Some(w), Some(p)) = (out.as_mut(), &args.out) {
+        w.flush()?;
+        eprintln!("wrote {}", p.display());
+    }
+    eprintln!(
+        "{} episodes in {:.1} s",
+        bar.position(),
+        started.elapsed().as_secs_f64()
+    );
+    print!("{}", eval.report().to_markdown());
+    Ok(())
+}
