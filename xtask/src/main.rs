@@ -7,6 +7,7 @@ mod anchors;
 mod bench_metrics;
 mod eval;
 mod memory_trace;
+mod render;
 mod trajectory_file;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +29,8 @@ enum Command {
     BenchMetrics(bench_metrics::Args),
     /// Closed-loop evaluation of a baseline policy in the built-in world.
     Eval(eval::Args),
+    /// Five views of one step as PNG and a bird's-eye map with the route's anchors.
+    Render(render::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -37,6 +40,7 @@ fn main() -> std::process::ExitCode {
         Command::MemoryTrace(a) => memory_trace::run(&a),
         Command::BenchMetrics(a) => bench_metrics::run(&a),
         Command::Eval(a) => eval::run(&a),
+        Command::Render(a) => render::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -68,8 +68,11 @@ pub struct CameraConfig {
     pub height: usize,
     /// Horizontal field of view, degrees.
     pub fov_deg: f64,
-    /// Depth clip and visibility range, metres (TravelUAV: 100).
+    /// Depth clip, metres (TravelUAV: 100).
     pub max_depth_m: f64,
+    /// Colour range, metres: surfaces fade into haze up to here, so the far
+    /// ground meets the sky at the horizon.
+    pub visibility_m: f64,
 }
 
 impl Default for CameraConfig {
@@ -79,6 +82,7 @@ impl Default for CameraConfig {
             height: 32,
             fov_deg: 90.0,
             max_depth_m: 100.0,
+            visibility_m: 300.0,
         }
     }
 }
@@ -151,11 +155,12 @@ impl Renderer {
         let right = fwd.cross(&up);
         let light = LIGHT.normalize();
         let max = self.config.max_depth_m;
+        let vis = self.config.visibility_m;
         let mut img = ViewImage::new(self.config.width, self.config.height);
         let sky = SemanticClass::Sky.base_colour().map(f64::from);
         for (k, &(x, y)) in self.plane.iter().enumerate() {
             let dir = (fwd + right * x + up * y).normalize();
-            let (rgb, depth, class) = match scene.cast_ray(&pose.position, &dir, max) {
+            let (rgb, depth, class) = match scene.cast_ray(&pose.position, &dir, vis) {
                 Some(hit) => {
                     let p: Point3<f64> = pose.position + dir * hit.distance_m;
                     let (class, base) = match hit.object {
@@ -166,12 +171,12 @@ impl Renderer {
                         }
                     };
                     let lambert = 0.55 + 0.45 * hit.normal.dot(&light).max(0.0);
-                    let haze = (hit.distance_m / max).powi(2) * 0.6;
+                    let haze = (hit.distance_m / vis).powf(1.5) * 0.85;
                     let rgb = [0, 1, 2].map(|c| {
                         let lit = f64::from(base[c]) * lambert;
                         (lit * (1.0 - haze) + sky[c] * haze).clamp(0.0, 255.0) as u8
                     });
-                    (rgb, hit.distance_m, class)
+                    (rgb, hit.distance_m.min(max), class)
                 }
                 None => {
                     // A vertical gradient keeps the horizon visible.

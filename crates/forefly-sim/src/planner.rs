@@ -2,8 +2,8 @@
 //! the goal above the target.
 //!
 //! The route climbs vertically to a cruise altitude, follows a shortest path
-//! on a 2 m occupancy grid of everything that reaches above the cruise
-//! altitude (inflated by a clearance), shortcut by line of sight so it runs
+//! on a 2 m occupancy grid of every building and tower and of everything else
+//! that reaches above the cruise altitude (inflated by a clearance), shortcut by line of sight so it runs
 //! straight along streets and turns at intersections, then descends
 //! vertically over the target. The grid's distance field is computed once per
 //! goal (Dijkstra from the goal), so a query from any pose costs only a walk
@@ -17,6 +17,7 @@ use nalgebra::{Point2, Point3, Vector3};
 use crate::city::{City, Solid};
 use crate::error::{Result, SimError};
 use crate::kinematics::{Action, Pose};
+use crate::semantic::SemanticClass;
 
 /// Planner parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,7 +70,11 @@ impl Occupancy {
         let ny = nx;
         let mut blocked = vec![false; nx * ny];
         for o in &city.objects {
-            if o.top_m() <= cfg.cruise_altitude_m - cfg.overfly_margin_m {
+            // Buildings and towers are never overflown (routes keep to streets
+            // and parks, as urban UAV rules ask); anything else only when it
+            // stays below the cruise altitude with a margin.
+            let structure = matches!(o.class, SemanticClass::Building | SemanticClass::Tower);
+            if !structure && o.top_m() <= cfg.cruise_altitude_m - cfg.overfly_margin_m {
                 continue;
             }
             let (hx, hy, round) = match o.solid {
