@@ -38,12 +38,12 @@ fn dist_to_segment(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
 
 /// The most salient landmark (not the target) within `radius_m` of `at`,
 /// nearest first among equals.
-fn landmark_near<'a>(
-    city: &'a City,
+fn landmark_near(
+    city: &City,
     target: usize,
     radius_m: f64,
     dist: impl Fn(Point2<f64>) -> f64,
-) -> Option<&'a Landmark> {
+) -> Option<&Landmark> {
     city.landmarks
         .iter()
         .filter(|l| l.id != target)
@@ -166,7 +166,7 @@ pub fn instruction(city: &City, corners: &[Point3<f64>], target: &Landmark, seed
         s.push_str(", keep following the streets");
     }
     if turns.is_empty() {
-        let tail: &str = *rng.pick::<&str>(&[" and keep going straight", " without turning"]);
+        let tail: &str = rng.pick::<&str>(&[" and keep going straight", " without turning"]);
         s.push_str(tail);
     }
     let rel = relation(city, target, &mut rng);

@@ -121,7 +121,7 @@ impl Occupancy {
         let i = ((x - self.origin.x) / self.cell_m).floor();
         let j = ((y - self.origin.y) / self.cell_m).floor();
         (i >= 0.0 && j >= 0.0 && (i as usize) < self.nx && (j as usize) < self.ny)
-            .then(|| (i as usize, j as usize))
+            .then_some((i as usize, j as usize))
     }
 
     fn centre(&self, i: usize, j: usize) -> Point2<f64> {
