@@ -6,6 +6,7 @@
 mod anchors;
 mod bench_metrics;
 mod eval;
+mod gen_data;
 mod memory_trace;
 mod render;
 mod trajectory_file;
@@ -31,6 +32,8 @@ enum Command {
     Eval(eval::Args),
     /// Five views of one step as PNG and a bird's-eye map with the route's anchors.
     Render(render::Args),
+    /// Expert demonstrations with rendered views, as a dataset folder.
+    GenData(gen_data::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -41,6 +44,7 @@ fn main() -> std::process::ExitCode {
         Command::BenchMetrics(a) => bench_metrics::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
+        Command::GenData(a) => gen_data::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

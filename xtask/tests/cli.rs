@@ -139,3 +139,73 @@ fn bench_metrics_prints_the_table_and_writes_json() {
     assert_eq!(v["unseen_object"]["easy"], json!({"n": 0}));
     assert_eq!(v["unseen"]["full"]["n"], json!(3));
 }
+
+#[test]
+fn eval_writes_bench_metrics_episodes_that_recompute_the_table() {
+    let out = std::env::temp_dir().join(format!("forefly-eval-{}.jsonl", std::process::id()));
+    let o = xtask(&[
+        "eval",
+        "--policy",
+        "expert",
+        "--split",
+        "all",
+        "--episodes",
+        "2",
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8(o.stdout).expect("utf-8");
+    assert!(
+        table.contains("| all | 6 | 0.00 | 100.00 | 100.00 |"),
+        "{table}"
+    );
+    let again = xtask(&["bench-metrics", "--episodes", out.to_str().expect("utf-8")]);
+    assert_eq!(String::from_utf8(again.stdout).expect("utf-8"), table);
+    for (policy, args) in [("random", vec!["--seed", "3"]), ("fixed", vec![])] {
+        let mut a = vec![
+            "eval",
+            "--policy",
+            policy,
+            "--split",
+            "seen",
+            "--episodes",
+            "3",
+        ];
+        a.extend(args);
+        let o = xtask(&a);
+        assert!(o.status.success());
+        assert!(String::from_utf8_lossy(&o.stdout).contains("| seen | 3 |"));
+    }
+    let o = xtask(&["eval", "--policy", "nope"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("unknown policy"));
+    let o = xtask(&["eval", "--split", "train"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("unknown split"));
+}
+
+#[test]
+fn render_writes_views_and_the_map() {
+    let dir = std::env::temp_dir().join(format!("forefly-render-{}", std::process::id()));
+    let o = xtask(&[
+        "render",
+        "--split",
+        "unseen_map",
+        "--episode",
+        "1",
+        "--step",
+        "5",
+        "--size",
+        "24",
+        "--map-size",
+        "200",
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).expect("json");
+    assert_eq!(v["files"].as_array().expect("list").len(), 11);
+    for name in ["front.png", "down_depth.png", "map.png"] {
+        let bytes = std::fs::read(dir.join(name)).expect("written");
+        assert_eq!(&bytes[1..4], b"PNG");
+    }
+}
