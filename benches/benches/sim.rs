@@ -7,20 +7,26 @@
 #![allow(missing_docs)] // criterion_group! generates undocumented items
 
 use std::hint::black_box;
+use std::sync::Arc;
 use std::time::Instant;
 
 use criterion::{Criterion, Throughput, criterion_group};
 use forefly_metrics::Split;
 use forefly_sim::{
     CameraConfig, EnvConfig, ExpertPolicy, PlannerConfig, Purpose, Renderer, SimEnv, World,
-    episode_slot, rollout, sample_episode,
+    find_episode, rollout,
 };
 
 fn setup() -> (World, forefly_sim::EpisodeSpec) {
-    let (map, index) = episode_slot(Split::Seen, Purpose::Eval, 3);
-    let world = World::for_split(Split::Seen, map, &PlannerConfig::default()).expect("world");
-    let spec = sample_episode(&world, Split::Seen, index).expect("episode");
-    (world, spec)
+    let planner = PlannerConfig::default();
+    let (world, spec) = find_episode(Split::Seen, Purpose::Eval, 3, |s, m| {
+        World::for_split(s, m, &planner).map(Arc::new)
+    })
+    .expect("episode");
+    (
+        Arc::try_unwrap(world).unwrap_or_else(|w| (*w).clone()),
+        spec,
+    )
 }
 
 fn render(c: &mut Criterion) {
@@ -90,10 +96,12 @@ fn episodes(c: &mut Criterion) {
         g.bench_function(format!("sample_and_expert_rollout_render={render}"), |b| {
             b.iter(|| {
                 k += 1;
-                let (map, index) = episode_slot(Split::Seen, Purpose::Train, k);
-                let world =
-                    World::for_split(Split::Seen, map, &PlannerConfig::default()).expect("world");
-                let spec = sample_episode(&world, Split::Seen, index).expect("episode");
+                // A fresh world every time: generation and planning are part of the cost.
+                let planner = PlannerConfig::default();
+                let (_, spec) = find_episode(Split::Seen, Purpose::Train, k, |s, m| {
+                    World::for_split(s, m, &planner).map(Arc::new)
+                })
+                .expect("episode");
                 rollout(&mut env, &mut ExpertPolicy::new(), &spec).expect("rollout")
             })
         });

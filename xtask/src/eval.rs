@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use forefly_metrics::{Evaluation, Protocol, Split, episode_to_json};
 use forefly_sim::{
-    EnvConfig, ExpertPolicy, FixedPolicy, Policy, Purpose, RandomPolicy, SimEnv, World,
-    episode_slot, rollout, sample_episode,
+    EnvConfig, ExpertPolicy, FixedPolicy, Policy, Purpose, RandomPolicy, SimEnv, find_episode,
+    rollout,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -85,9 +85,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     let started = std::time::Instant::now();
     for split in splits {
         for k in 0..args.episodes {
-            let (map, index) = episode_slot(split, Purpose::Eval, k);
-            let world = World::for_split(split, map, &config.planner)?;
-            let spec = sample_episode(&world, split, index)?;
+            let (_, spec) = find_episode(split, Purpose::Eval, k, |s, m| env.world_for(s, m))?;
             let record = rollout(&mut env, policy.as_mut(), &spec)
                 .with_context(|| format!("episode {}", spec.id))?;
             eval.add(&record)?;

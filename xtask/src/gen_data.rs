@@ -13,8 +13,7 @@ use forefly_data::{
 };
 use forefly_metrics::Split;
 use forefly_sim::{
-    CameraConfig, EpisodeSpec, PlannerConfig, Pose, Purpose, Renderer, World, episode_slot,
-    sample_episode,
+    CameraConfig, EpisodeSpec, PlannerConfig, Pose, Purpose, Renderer, World, find_episode,
 };
 
 use crate::eval::{parse_splits, progress};
@@ -156,16 +155,14 @@ pub(crate) fn generate(
                     for (j, &(split, k)) in
                         jobs.iter().enumerate().filter(|(j, _)| j % threads == w)
                     {
-                        let (map, index) = episode_slot(split, purpose, k);
-                        let world = match worlds.get(&(map, split)) {
-                            Some(w) => Arc::clone(w),
-                            None => {
-                                let w = Arc::new(World::for_split(split, map, &planner)?);
-                                worlds.insert((map, split), Arc::clone(&w));
-                                w
+                        let (world, spec) = find_episode(split, purpose, k, |s, map| {
+                            if let Some(w) = worlds.get(&(map, s)) {
+                                return Ok(Arc::clone(w));
                             }
-                        };
-                        let spec = sample_episode(&world, split, index)?;
+                            let w = Arc::new(World::for_split(s, map, &planner)?);
+                            worlds.insert((map, s), Arc::clone(&w));
+                            Ok(w)
+                        })?;
                         let ep = demonstration(&world, &spec, renderer);
                         write_episode(&out.join("episodes").join(&spec.id), &ep)
                             .with_context(|| format!("writing episode {}", spec.id))?;
@@ -240,9 +237,11 @@ mod tests {
 
     #[test]
     fn replaying_the_labels_in_the_simulator_reproduces_the_route() {
-        let (map, index) = episode_slot(Split::Seen, Purpose::Train, 2);
-        let world = World::for_split(Split::Seen, map, &PlannerConfig::default()).expect("world");
-        let spec = sample_episode(&world, Split::Seen, index).expect("episode");
+        let planner = PlannerConfig::default();
+        let (world, spec) = find_episode(Split::Seen, Purpose::Train, 2, |s, m| {
+            World::for_split(s, m, &planner).map(Arc::new)
+        })
+        .expect("episode");
         let renderer = Renderer::new(CameraConfig::default()).expect("valid");
         let demo = demonstration(&world, &spec, &renderer);
         let samples = build_samples(&demo.meta.id, &demo.meta.poses, &SampleConfig::default())

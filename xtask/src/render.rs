@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use forefly_anchors::{AnchorConfig, route_anchors};
 use forefly_sim::{
     CameraConfig, City, EpisodeSpec, Pose, Purpose, Renderer, SemanticClass, Solid, View, World,
-    episode_slot, sample_episode, write_rgb_png,
+    find_episode, write_rgb_png,
 };
 use nalgebra::Point3;
 use plotters::coord::Shift;
@@ -44,9 +44,10 @@ pub(crate) struct Args {
 
 pub(crate) fn run(args: &Args) -> Result<()> {
     let split = *parse_splits(&args.split)?.first().context("one split")?;
-    let (map, index) = episode_slot(split, Purpose::Eval, args.episode);
-    let world = World::for_split(split, map, &forefly_sim::PlannerConfig::default())?;
-    let spec = sample_episode(&world, split, index)?;
+    let planner = forefly_sim::PlannerConfig::default();
+    let (world, spec) = find_episode(split, Purpose::Eval, args.episode, |s, m| {
+        World::for_split(s, m, &planner).map(std::sync::Arc::new)
+    })?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
 

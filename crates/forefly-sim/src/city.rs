@@ -395,12 +395,14 @@ impl City {
         let area = (b[2] - b[0]) * (b[3] - b[1]);
         let trees = (area / 260.0) as usize;
         let centre = Point3::new((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0, 0.0);
-        // One landmark at the park centre, clear of trees.
-        let class = *rng.pick(&[
+        // One landmark at the park centre, clear of trees; the kinds take
+        // turns so a city with three parks has all three.
+        let kinds = [
             SemanticClass::Statue,
             SemanticClass::Tent,
             SemanticClass::Kiosk,
-        ]);
+        ];
+        let class = kinds[(self.parks.len() + (self.seed % 3) as usize) % 3];
         let colour = *rng.pick(&PALETTE);
         match class {
             SemanticClass::Statue => {

@@ -132,18 +132,20 @@ impl SimEnv {
 
     /// The world of an episode's map (generated on first use, then cached).
     pub fn world(&mut self, episode: &EpisodeSpec) -> Result<Arc<World>> {
-        let key = (
-            episode.map_seed,
-            episode.split == forefly_metrics::Split::UnseenMap,
-        );
+        self.world_for(episode.split, episode.map_seed)
+    }
+
+    /// The world of a split's map (generated on first use, then cached).
+    pub fn world_for(
+        &mut self,
+        split: forefly_metrics::Split,
+        map_seed: u64,
+    ) -> Result<Arc<World>> {
+        let key = (map_seed, split == forefly_metrics::Split::UnseenMap);
         if let Some(w) = self.worlds.get(&key) {
             return Ok(Arc::clone(w));
         }
-        let w = Arc::new(World::for_split(
-            episode.split,
-            episode.map_seed,
-            &self.config.planner,
-        )?);
+        let w = Arc::new(World::for_split(split, map_seed, &self.config.planner)?);
         self.worlds.insert(key, Arc::clone(&w));
         Ok(w)
     }

@@ -116,6 +116,37 @@ pub fn episode_slot(split: Split, purpose: Purpose, k: usize) -> (u64, usize) {
     (map, index)
 }
 
+/// The `k`-th episode of a split: sampled in the slot's map, or, when that
+/// map cannot host it (no target of the split's categories, say), in the next
+/// maps in turn. Deterministic. `world` supplies (and may cache) the worlds.
+pub fn find_episode(
+    split: Split,
+    purpose: Purpose,
+    k: usize,
+    mut world: impl FnMut(Split, u64) -> Result<std::sync::Arc<World>>,
+) -> Result<(std::sync::Arc<World>, EpisodeSpec)> {
+    let maps = match split {
+        Split::UnseenMap => UNSEEN_MAP_SEEDS,
+        _ => SEEN_MAP_SEEDS,
+    };
+    let n = (maps.end - maps.start) as usize;
+    let (_, index) = episode_slot(split, purpose, k);
+    let mut last = None;
+    for j in 0..n {
+        let map = maps.start + ((k + j) % n) as u64;
+        let w = world(split, map)?;
+        match sample_episode(&w, split, index) {
+            Ok(spec) => return Ok((w, spec)),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or(SimError::NoEpisode {
+        map_seed: maps.start,
+        split: split.to_string(),
+        tries: 0,
+    }))
+}
+
 /// The target of an episode.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TargetSpec {

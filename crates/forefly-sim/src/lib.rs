@@ -27,7 +27,8 @@ pub use city::{City, CityConfig, Landmark, Layout, Object, Solid};
 pub use env::{Env, EnvConfig, Observation, SimEnv, StepInfo, Transition};
 pub use episode::{
     EpisodeSpec, HELD_OUT_TARGETS, Purpose, SEEN_EVAL_OFFSET, SEEN_MAP_SEEDS, TRAIN_TARGETS,
-    TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_slot, sample_episode, target_classes,
+    TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_slot, find_episode, sample_episode,
+    target_classes,
 };
 pub use error::{Result, SimError};
 pub use image::{ViewImage, write_rgb_png};

@@ -4,7 +4,7 @@
 use forefly_metrics::{Evaluation, Group, Protocol, Split, Subset};
 use forefly_sim::{
     Action, CameraConfig, Env, EnvConfig, ExpertPolicy, FixedPolicy, Policy, Purpose, RandomPolicy,
-    Renderer, SemanticClass, SimEnv, View, World, episode_slot, sample_episode, target_classes,
+    Renderer, SemanticClass, SimEnv, View, find_episode, target_classes,
 };
 use nalgebra::Vector3;
 
@@ -16,9 +16,9 @@ fn episodes(
 ) -> Vec<forefly_sim::EpisodeSpec> {
     (0..n)
         .map(|k| {
-            let (map, index) = episode_slot(split, purpose, k);
-            let world = World::for_split(split, map, &env.config().planner).expect("world");
-            sample_episode(&world, split, index).expect("episode")
+            find_episode(split, purpose, k, |s, m| env.world_for(s, m))
+                .expect("episode")
+                .1
         })
         .collect()
 }
@@ -187,8 +187,15 @@ fn five_views_have_sky_ground_and_objects() {
         assert_eq!(v.rgb.len(), 3 * 32 * 32);
         assert!(v.depth_m.iter().all(|d| (0.0..=100.0).contains(d)));
     }
-    // The front view sees the sky at the top; the down view sees no sky.
-    assert_eq!(views[0].semantic[0], SemanticClass::Sky as u8);
+    // Some horizontal view sees sky in its top row, the down view sees none,
+    // and buildings are in sight.
+    let sky = SemanticClass::Sky as u8;
+    assert!(views[..4].iter().any(|v| v.semantic[..32].contains(&sky)));
+    assert!(
+        views
+            .iter()
+            .any(|v| v.semantic.contains(&(SemanticClass::Building as u8)))
+    );
     assert!(
         views[4]
             .semantic
