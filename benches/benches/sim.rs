@@ -111,7 +111,12 @@ fn episodes(c: &mut Criterion) {
 
 fn budget_summary() {
     let (world, spec) = setup();
-    let r = Renderer::new(CameraConfig::default()).expect("valid");
+    let r = Renderer::new(CameraConfig {
+        width: 32,
+        height: 32,
+        ..CameraConfig::default()
+    })
+    .expect("valid");
     let mut samples: Vec<f64> = spec
         .gt_path
         .iter()

@@ -35,8 +35,8 @@ pub(crate) struct Args {
     /// `train` (training demonstrations) or `eval` (evaluation episodes).
     #[arg(long, default_value = "train")]
     purpose: String,
-    /// View resolution, pixels.
-    #[arg(long, default_value_t = 32)]
+    /// View resolution, pixels (the simulator's default camera is 48x48).
+    #[arg(long, default_value_t = 48)]
     size: usize,
     /// Worker threads.
     #[arg(long, default_value_t = 2)]

@@ -60,6 +60,10 @@ impl View {
 }
 
 /// Camera parameters shared by the five views.
+///
+/// The default is 48x48: a pixel then spans 1.9 degrees, 1.3 m at 40 m, so a
+/// 5.2 x 2.4 x 2 m car covers several pixels from 40 m (a test checks it); at
+/// 32x32 a car that far falls between pixel rows as often as not.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraConfig {
     /// Image width, pixels.
@@ -78,8 +82,8 @@ pub struct CameraConfig {
 impl Default for CameraConfig {
     fn default() -> Self {
         Self {
-            width: 32,
-            height: 32,
+            width: 48,
+            height: 48,
             fov_deg: 90.0,
             max_depth_m: 100.0,
             visibility_m: 300.0,

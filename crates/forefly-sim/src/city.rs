@@ -508,7 +508,7 @@ impl City {
                 let (class, len, wid, hgt) = if rng.chance(0.25) {
                     (SemanticClass::Bus, 11.0, 2.6, 3.2)
                 } else {
-                    (SemanticClass::Car, 5.0, 2.2, 1.7)
+                    (SemanticClass::Car, 5.2, 2.4, 2.0)
                 };
                 let colour = *rng.pick(&PALETTE);
                 let half = if north_south {

@@ -183,14 +183,14 @@ fn five_views_have_sky_ground_and_objects() {
     let renderer = Renderer::new(CameraConfig::default()).expect("valid");
     assert_eq!(views.len(), View::ALL.len());
     for v in &views {
-        assert_eq!((v.width, v.height), (32, 32));
-        assert_eq!(v.rgb.len(), 3 * 32 * 32);
+        assert_eq!((v.width, v.height), (48, 48));
+        assert_eq!(v.rgb.len(), 3 * 48 * 48);
         assert!(v.depth_m.iter().all(|d| (0.0..=100.0).contains(d)));
     }
     // Some horizontal view sees sky in its top row, the down view sees none,
     // and buildings are in sight.
     let sky = SemanticClass::Sky as u8;
-    assert!(views[..4].iter().any(|v| v.semantic[..32].contains(&sky)));
+    assert!(views[..4].iter().any(|v| v.semantic[..48].contains(&sky)));
     assert!(
         views
             .iter()
@@ -209,4 +209,52 @@ fn five_views_have_sky_ground_and_objects() {
                 .expect("png");
         }
     }
+}
+
+#[test]
+fn a_target_car_is_visible_from_40_m_at_the_default_resolution() {
+    let world =
+        forefly_sim::World::for_split(Split::Seen, 0, &forefly_sim::PlannerConfig::default())
+            .expect("world");
+    let renderer = Renderer::new(CameraConfig::default()).expect("valid");
+    let mut checked = 0;
+    for car in world
+        .city
+        .landmarks
+        .iter()
+        .filter(|l| l.class == SemanticClass::Car)
+        .take(5)
+    {
+        // 40 m away at 10 m altitude, on whichever side has a clear line of sight.
+        for k in 0..8 {
+            let a = k as f64 * std::f64::consts::FRAC_PI_4;
+            let eye = car.position + Vector3::new(40.0 * a.cos(), 40.0 * a.sin(), 10.0);
+            let to = car.position + Vector3::new(0.0, 0.0, 0.8) - eye;
+            let hit = world.scene.cast_ray(&eye, &to.normalize(), 60.0);
+            let clear = hit
+                .and_then(|h| h.object)
+                .is_some_and(|o| world.city.objects[o].landmark == Some(car.id));
+            if !clear || world.scene.point_hits(&eye, 1.0) {
+                continue;
+            }
+            let pose = forefly_sim::Pose {
+                position: eye,
+                yaw_rad: to.y.atan2(to.x),
+            };
+            let img = renderer.render(&world.city, &world.scene, &pose, View::Front);
+            let pixels = img
+                .semantic
+                .iter()
+                .filter(|&&c| c == SemanticClass::Car as u8)
+                .count();
+            assert!(
+                pixels >= 2,
+                "car {} seen by {pixels} pixels from 40 m",
+                car.id
+            );
+            checked += 1;
+            break;
+        }
+    }
+    assert!(checked >= 2, "only {checked} cars had a clear view");
 }
