@@ -1,0 +1,101 @@
+//! The crate's one error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong building, loading or running a model.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// A file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A JSON file does not parse.
+    #[error("{path}: invalid JSON: {message}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// A field of a config file is missing or out of its domain.
+    #[error("{path}: field `{field}`: {reason}")]
+    ConfigField {
+        /// The file (or `<config>` for one built in code).
+        path: PathBuf,
+        /// Field name.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A safetensors file is malformed (truncated, hostile header, ...).
+    #[error("{path}: not a valid safetensors file: {message}")]
+    Safetensors {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// A weight the architecture needs is absent.
+    #[error("weight `{key}` is missing (looked in {path})")]
+    MissingWeight {
+        /// Checkpoint key.
+        key: String,
+        /// The file or index searched.
+        path: PathBuf,
+    },
+    /// A weight has the wrong shape.
+    #[error("{path}: weight `{key}` has shape {got:?}, expected {expected:?}")]
+    WeightShape {
+        /// The file.
+        path: PathBuf,
+        /// Checkpoint key.
+        key: String,
+        /// Shape the architecture needs.
+        expected: Vec<usize>,
+        /// Shape found.
+        got: Vec<usize>,
+    },
+    /// A weight has a dtype this loader does not read.
+    #[error("{path}: weight `{key}` has dtype {dtype}, expected F32, F16 or BF16")]
+    WeightDtype {
+        /// The file.
+        path: PathBuf,
+        /// Checkpoint key.
+        key: String,
+        /// The dtype found.
+        dtype: String,
+    },
+    /// A token id is outside the vocabulary.
+    #[error("token {index}: id {id} is outside the vocabulary of {vocab}")]
+    TokenOutOfRange {
+        /// Position in the input.
+        index: usize,
+        /// The id.
+        id: i64,
+        /// Vocabulary size.
+        vocab: usize,
+    },
+    /// A sequence is longer than the model's positions.
+    #[error("sequence of {len} positions exceeds the model's maximum of {max}")]
+    SequenceTooLong {
+        /// Length given.
+        len: usize,
+        /// `max_position_embeddings`.
+        max: usize,
+    },
+    /// The requested device cannot be used here.
+    #[error("device {name}: {reason}")]
+    Device {
+        /// `flex`, `ndarray` or `wgpu`.
+        name: String,
+        /// Why not.
+        reason: String,
+    },
+}
+
+/// Result alias of this crate.
+pub type Result<T> = std::result::Result<T, ModelError>;

@@ -1,0 +1,287 @@
+//! Loading Hugging Face Llama checkpoints: `config.json` plus
+//! `model.safetensors`, or shards listed in `model.safetensors.index.json`.
+//! Weights may be F32, F16 or BF16 (converted to f32). Linear weights are
+//! stored `[out, in]` by PyTorch and `[in, out]` by burn, so they are
+//! transposed here; every key the architecture needs must be present with the
+//! right shape, and any other problem is a typed error naming file and key.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use burn::module::Param;
+use burn::nn::Linear;
+use burn::tensor::{Device, Tensor, TensorData};
+use safetensors::SafeTensors;
+use safetensors::tensor::Dtype;
+use serde_json::Value;
+
+use crate::error::{ModelError, Result};
+use crate::llama::Llama;
+use crate::llama_config::LlamaConfig;
+
+/// The checkpoint files of a model folder, by key.
+struct Checkpoint {
+    /// file -> bytes
+    files: BTreeMap<PathBuf, Vec<u8>>,
+    /// key -> file
+    index: BTreeMap<String, PathBuf>,
+}
+
+impl Checkpoint {
+    fn open(dir: &Path) -> Result<Self> {
+        let read = |p: &Path| {
+            std::fs::read(p).map_err(|source| ModelError::Io {
+                path: p.into(),
+                source,
+            })
+        };
+        let index_path = dir.join("model.safetensors.index.json");
+        let shards: Vec<PathBuf> = if index_path.exists() {
+            let text = std::fs::read_to_string(&index_path).map_err(|source| ModelError::Io {
+                path: index_path.clone(),
+                source,
+            })?;
+            let v: Value = serde_json::from_str(&text).map_err(|e| ModelError::Json {
+                path: index_path.clone(),
+                message: e.to_string(),
+            })?;
+            let map = v
+                .get("weight_map")
+                .and_then(Value::as_object)
+                .ok_or_else(|| ModelError::ConfigField {
+                    path: index_path.clone(),
+                    field: "weight_map".into(),
+                    reason: "missing or not an object".into(),
+                })?;
+            let mut files: Vec<PathBuf> = Vec::new();
+            for (key, file) in map {
+                let name = file
+                    .as_str()
+                    .filter(|f| !f.contains(['/', '\\']) && !f.starts_with('.'))
+                    .ok_or_else(|| ModelError::ConfigField {
+                        path: index_path.clone(),
+                        field: format!("weight_map.{key}"),
+                        reason: "not a file name".into(),
+                    })?;
+                let p = dir.join(name);
+                if !files.contains(&p) {
+                    files.push(p);
+                }
+            }
+            files
+        } else {
+            vec![dir.join("model.safetensors")]
+        };
+        let mut files = BTreeMap::new();
+        let mut index = BTreeMap::new();
+        for p in shards {
+            let bytes = read(&p)?;
+            let st = SafeTensors::deserialize(&bytes).map_err(|e| ModelError::Safetensors {
+                path: p.clone(),
+                message: e.to_string(),
+            })?;
+            for name in st.names() {
+                index.insert(name.to_string(), p.clone());
+            }
+            files.insert(p, bytes);
+        }
+        Ok(Self { files, index })
+    }
+
+    /// The tensor `key` as f32 with its shape.
+    fn get(&self, key: &str, dir: &Path) -> Result<(Vec<f32>, Vec<usize>, PathBuf)> {
+        let path = self
+            .index
+            .get(key)
+            .ok_or_else(|| ModelError::MissingWeight {
+                key: key.into(),
+                path: dir.into(),
+            })?;
+        let bytes = &self.files[path];
+        let st = SafeTensors::deserialize(bytes).map_err(|e| ModelError::Safetensors {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let t = st.tensor(key).map_err(|e| ModelError::Safetensors {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let data = t.data();
+        let values: Vec<f32> = match t.dtype() {
+            Dtype::F32 => data
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect(),
+            Dtype::F16 => data
+                .chunks_exact(2)
+                .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
+                .collect(),
+            Dtype::BF16 => data
+                .chunks_exact(2)
+                .map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32())
+                .collect(),
+            other => {
+                return Err(ModelError::WeightDtype {
+                    path: path.clone(),
+                    key: key.into(),
+                    dtype: format!("{other:?}"),
+                });
+            }
+        };
+        Ok((values, t.shape().to_vec(), path.clone()))
+    }
+
+    fn tensor2(
+        &self,
+        key: &str,
+        shape: [usize; 2],
+        transpose: bool,
+        dir: &Path,
+        device: &Device,
+    ) -> Result<Tensor<2>> {
+        let (v, got, path) = self.get(key, dir)?;
+        let stored = if transpose {
+            [shape[1], shape[0]]
+        } else {
+            shape
+        };
+        if got != stored {
+            return Err(ModelError::WeightShape {
+                path,
+                key: key.into(),
+                expected: stored.to_vec(),
+                got,
+            });
+        }
+        let t = Tensor::<2>::from_data(TensorData::new(v, stored), device);
+        Ok(if transpose { t.transpose() } else { t })
+    }
+
+    fn tensor1(&self, key: &str, len: usize, dir: &Path, device: &Device) -> Result<Tensor<1>> {
+        let (v, got, path) = self.get(key, dir)?;
+        if got != [len] {
+            return Err(ModelError::WeightShape {
+                path,
+                key: key.into(),
+                expected: vec![len],
+                got,
+            });
+        }
+        Ok(Tensor::<1>::from_data(TensorData::new(v, [len]), device))
+    }
+}
+
+fn set_linear(l: &mut Linear, w: Tensor<2>) {
+    l.weight = Param::from_tensor(w);
+}
+
+/// Loads a Hugging Face Llama folder (`config.json` and its safetensors).
+pub fn load_llama(dir: &Path, device: &Device) -> Result<(LlamaConfig, Llama)> {
+    let cfg = LlamaConfig::from_hf_json(&dir.join("config.json"))?;
+    let ckpt = Checkpoint::open(dir)?;
+    let mut model = cfg.init(device)?;
+    let (d, ff, v) = (cfg.d_model, cfg.d_ff, cfg.vocab_size);
+    let (q, kv) = (cfg.n_heads * cfg.head_dim, cfg.n_kv_heads * cfg.head_dim);
+    model.embed_tokens.weight = Param::from_tensor(ckpt.tensor2(
+        "model.embed_tokens.weight",
+        [v, d],
+        false,
+        dir,
+        device,
+    )?);
+    for (i, layer) in model.layers.iter_mut().enumerate() {
+        let p = format!("model.layers.{i}");
+        let a = &mut layer.self_attn;
+        set_linear(
+            &mut a.q_proj,
+            ckpt.tensor2(
+                &format!("{p}.self_attn.q_proj.weight"),
+                [d, q],
+                true,
+                dir,
+                device,
+            )?,
+        );
+        set_linear(
+            &mut a.k_proj,
+            ckpt.tensor2(
+                &format!("{p}.self_attn.k_proj.weight"),
+                [d, kv],
+                true,
+                dir,
+                device,
+            )?,
+        );
+        set_linear(
+            &mut a.v_proj,
+            ckpt.tensor2(
+                &format!("{p}.self_attn.v_proj.weight"),
+                [d, kv],
+                true,
+                dir,
+                device,
+            )?,
+        );
+        set_linear(
+            &mut a.o_proj,
+            ckpt.tensor2(
+                &format!("{p}.self_attn.o_proj.weight"),
+                [q, d],
+                true,
+                dir,
+                device,
+            )?,
+        );
+        let m = &mut layer.mlp;
+        set_linear(
+            &mut m.gate_proj,
+            ckpt.tensor2(
+                &format!("{p}.mlp.gate_proj.weight"),
+                [d, ff],
+                true,
+                dir,
+                device,
+            )?,
+        );
+        set_linear(
+            &mut m.up_proj,
+            ckpt.tensor2(
+                &format!("{p}.mlp.up_proj.weight"),
+                [d, ff],
+                true,
+                dir,
+                device,
+            )?,
+        );
+        set_linear(
+            &mut m.down_proj,
+            ckpt.tensor2(
+                &format!("{p}.mlp.down_proj.weight"),
+                [ff, d],
+                true,
+                dir,
+                device,
+            )?,
+        );
+        layer.input_layernorm.gamma = Param::from_tensor(ckpt.tensor1(
+            &format!("{p}.input_layernorm.weight"),
+            d,
+            dir,
+            device,
+        )?);
+        layer.post_attention_layernorm.gamma = Param::from_tensor(ckpt.tensor1(
+            &format!("{p}.post_attention_layernorm.weight"),
+            d,
+            dir,
+            device,
+        )?);
+    }
+    model.norm.gamma = Param::from_tensor(ckpt.tensor1("model.norm.weight", d, dir, device)?);
+    if let Some(head) = model.lm_head.as_mut() {
+        set_linear(
+            head,
+            ckpt.tensor2("lm_head.weight", [d, v], true, dir, device)?,
+        );
+    }
+    Ok((cfg, model))
+}

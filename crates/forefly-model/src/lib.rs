@@ -1,0 +1,23 @@
+//! ForeFly's network in burn 0.22 (Sec. 3.3-3.5 of the paper), written once
+//! and run on whichever backend the `Device` names: flex or ndarray on a CPU,
+//! wgpu on a GPU ([`DeviceChoice`] is the one place that choice is made).
+//!
+//! This first part holds the LLM `f_theta`: a Llama decoder (RMSNorm, RoPE in
+//! Hugging Face's rotate-half form, SwiGLU, grouped-query attention) whose
+//! field names are the checkpoint keys, and a loader for Hugging Face
+//! safetensors checkpoints (single file or sharded), proven against
+//! transformers' logits on committed tiny checkpoints.
+
+mod device;
+mod error;
+mod hf;
+mod llama;
+mod llama_config;
+mod rope;
+
+pub use device::DeviceChoice;
+pub use error::{ModelError, Result};
+pub use hf::load_llama;
+pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};
+pub use llama_config::LlamaConfig;
+pub use rope::Rope;

@@ -1,0 +1,264 @@
+//! The Llama decoder `f_theta` (Sec. 3.4): token embedding, `n_layers`
+//! blocks of pre-norm grouped-query self-attention and SwiGLU, a final
+//! RMSNorm and the output projection. Field names follow the Hugging Face
+//! checkpoint keys (`model.layers.N.self_attn.q_proj.weight`, ...), so the
+//! loader in `hf.rs` is one table.
+
+use burn::module::Module;
+use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig, RmsNorm, RmsNormConfig};
+use burn::tensor::activation::{silu, softmax};
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+
+use crate::error::{ModelError, Result};
+use crate::llama_config::LlamaConfig;
+use crate::rope::Rope;
+
+/// Grouped-query self-attention.
+#[derive(Module, Debug)]
+pub struct SelfAttention {
+    /// `[d, H * hd]`.
+    pub q_proj: Linear,
+    /// `[d, KV * hd]`.
+    pub k_proj: Linear,
+    /// `[d, KV * hd]`.
+    pub v_proj: Linear,
+    /// `[H * hd, d]`.
+    pub o_proj: Linear,
+    n_heads: usize,
+    n_kv_heads: usize,
+    head_dim: usize,
+}
+
+impl SelfAttention {
+    /// # Shapes
+    /// - x: `[B, L, d]`; mask: `[B, 1, L, L]` (`true` = masked) -> `[B, L, d]`
+    pub fn forward(&self, x: Tensor<3>, rope: &Rope, mask: Tensor<4, Bool>) -> Tensor<3> {
+        let [b, l, _] = x.dims();
+        let (h, kv, hd) = (self.n_heads, self.n_kv_heads, self.head_dim);
+        let split = |t: Tensor<3>, heads: usize| t.reshape([b, l, heads, hd]).swap_dims(1, 2);
+        let q = rope.apply(split(self.q_proj.forward(x.clone()), h));
+        let k = rope.apply(split(self.k_proj.forward(x.clone()), kv));
+        let v = split(self.v_proj.forward(x), kv);
+        // Each key/value head serves h / kv query heads.
+        let repeat = |t: Tensor<4>| {
+            if kv == h {
+                t
+            } else {
+                t.unsqueeze_dim::<5>(2)
+                    .repeat_dim(2, h / kv)
+                    .reshape([b, h, l, hd])
+            }
+        };
+        let (k, v) = (repeat(k), repeat(v));
+        let scores = q.matmul(k.transpose()).div_scalar((hd as f64).sqrt());
+        let scores = scores.mask_fill(mask, f32::NEG_INFINITY);
+        let attn = softmax(scores, 3);
+        let out = attn.matmul(v).swap_dims(1, 2).reshape([b, l, h * hd]);
+        self.o_proj.forward(out)
+    }
+}
+
+/// SwiGLU feed-forward: `down(silu(gate(x)) * up(x))`.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    /// `[d, d_ff]`.
+    pub gate_proj: Linear,
+    /// `[d, d_ff]`.
+    pub up_proj: Linear,
+    /// `[d_ff, d]`.
+    pub down_proj: Linear,
+}
+
+impl Mlp {
+    /// # Shapes
+    /// - x: `[B, L, d]` -> `[B, L, d]`
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        self.down_proj
+            .forward(silu(self.gate_proj.forward(x.clone())) * self.up_proj.forward(x))
+    }
+}
+
+/// One pre-norm decoder block.
+#[derive(Module, Debug)]
+pub struct DecoderLayer {
+    /// Attention.
+    pub self_attn: SelfAttention,
+    /// Feed-forward.
+    pub mlp: Mlp,
+    /// Norm before attention.
+    pub input_layernorm: RmsNorm,
+    /// Norm before the feed-forward.
+    pub post_attention_layernorm: RmsNorm,
+}
+
+impl DecoderLayer {
+    /// # Shapes
+    /// - x: `[B, L, d]` -> `[B, L, d]`
+    pub fn forward(&self, x: Tensor<3>, rope: &Rope, mask: Tensor<4, Bool>) -> Tensor<3> {
+        let h = x.clone()
+            + self
+                .self_attn
+                .forward(self.input_layernorm.forward(x), rope, mask);
+        h.clone() + self.mlp.forward(self.post_attention_layernorm.forward(h))
+    }
+}
+
+/// The Llama model.
+#[derive(Module, Debug)]
+pub struct Llama {
+    /// `[vocab, d]`.
+    pub embed_tokens: Embedding,
+    /// The blocks.
+    pub layers: Vec<DecoderLayer>,
+    /// Final norm.
+    pub norm: RmsNorm,
+    /// `[d, vocab]`; `None` when tied to the embedding.
+    pub lm_head: Option<Linear>,
+    rope: Rope,
+    vocab_size: usize,
+    max_seq_len: usize,
+}
+
+impl LlamaConfig {
+    /// A randomly initialised model (checks the config first).
+    pub fn init(&self, device: &Device) -> Result<Llama> {
+        self.check()?;
+        let lin = |i, o| LinearConfig::new(i, o).with_bias(false).init(device);
+        let norm = || {
+            RmsNormConfig::new(self.d_model)
+                .with_epsilon(self.rms_norm_eps)
+                .init(device)
+        };
+        let (h, kv, hd) = (self.n_heads, self.n_kv_heads, self.head_dim);
+        let layers = (0..self.n_layers)
+            .map(|_| DecoderLayer {
+                self_attn: SelfAttention {
+                    q_proj: lin(self.d_model, h * hd),
+                    k_proj: lin(self.d_model, kv * hd),
+                    v_proj: lin(self.d_model, kv * hd),
+                    o_proj: lin(h * hd, self.d_model),
+                    n_heads: h,
+                    n_kv_heads: kv,
+                    head_dim: hd,
+                },
+                mlp: Mlp {
+                    gate_proj: lin(self.d_model, self.d_ff),
+                    up_proj: lin(self.d_model, self.d_ff),
+                    down_proj: lin(self.d_ff, self.d_model),
+                },
+                input_layernorm: norm(),
+                post_attention_layernorm: norm(),
+            })
+            .collect();
+        Ok(Llama {
+            embed_tokens: EmbeddingConfig::new(self.vocab_size, self.d_model).init(device),
+            layers,
+            norm: norm(),
+            lm_head: (!self.tie_word_embeddings).then(|| lin(self.d_model, self.vocab_size)),
+            rope: Rope::new(self.max_seq_len, hd, self.rope_theta, device),
+            vocab_size: self.vocab_size,
+            max_seq_len: self.max_seq_len,
+        })
+    }
+}
+
+impl Llama {
+    /// Vocabulary size.
+    pub fn vocab_size(&self) -> usize {
+        self.vocab_size
+    }
+
+    /// Longest sequence.
+    pub fn max_seq_len(&self) -> usize {
+        self.max_seq_len
+    }
+
+    /// Token embeddings.
+    ///
+    /// # Shapes
+    /// - tokens: `[B, L]` -> `[B, L, d]`
+    pub fn embed(&self, tokens: Tensor<2, Int>) -> Tensor<3> {
+        self.embed_tokens.forward(tokens)
+    }
+
+    /// The decoder over embeddings, causal, with optional key padding
+    /// (`true` = padded, never attended to). Returns the final-norm hidden states.
+    ///
+    /// # Shapes
+    /// - x: `[B, L, d]`; padding: `[B, L]` -> `[B, L, d]`
+    pub fn forward_embeddings(&self, x: Tensor<3>, padding: Option<Tensor<2, Bool>>) -> Tensor<3> {
+        let [b, l, _] = x.dims();
+        let device = x.device();
+        let mut mask = Tensor::<2, Bool>::tril_mask([l, l], 0, &device)
+            .unsqueeze::<4>()
+            .repeat_dim(0, b);
+        if let Some(p) = padding {
+            // Padded keys are masked for every query; each position still sees
+            // itself, so a padded query's softmax row stays defined.
+            let keys = p
+                .unsqueeze_dim::<3>(1)
+                .unsqueeze_dim::<4>(1)
+                .repeat_dim(2, l);
+            let off_diagonal: Vec<bool> = (0..l * l).map(|k| k / l != k % l).collect();
+            let off_diagonal =
+                Tensor::<2, Bool>::from_data(TensorData::new(off_diagonal, [l, l]), &device);
+            mask = mask.bool_or(keys.bool_and(off_diagonal.unsqueeze::<4>().repeat_dim(0, b)));
+        }
+        let mut h = x;
+        for layer in &self.layers {
+            h = layer.forward(h, &self.rope, mask.clone());
+        }
+        self.norm.forward(h)
+    }
+
+    /// Vocabulary logits of hidden states.
+    ///
+    /// # Shapes
+    /// - hidden: `[B, L, d]` -> `[B, L, vocab]`
+    pub fn logits(&self, hidden: Tensor<3>) -> Tensor<3> {
+        match &self.lm_head {
+            Some(head) => head.forward(hidden),
+            None => hidden.matmul(self.embed_tokens.weight.val().transpose().unsqueeze::<3>()),
+        }
+    }
+
+    /// Logits of a token sequence, validated (ids in range, length within
+    /// `max_seq_len`).
+    ///
+    /// # Shapes
+    /// - tokens: `L` ids -> `[L, vocab]` as rows of `f32`
+    pub fn token_logits(&self, tokens: &[i64], device: &Device) -> Result<Vec<Vec<f32>>> {
+        for (index, &id) in tokens.iter().enumerate() {
+            if id < 0 || id as usize >= self.vocab_size {
+                return Err(ModelError::TokenOutOfRange {
+                    index,
+                    id,
+                    vocab: self.vocab_size,
+                });
+            }
+        }
+        if tokens.len() > self.max_seq_len {
+            return Err(ModelError::SequenceTooLong {
+                len: tokens.len(),
+                max: self.max_seq_len,
+            });
+        }
+        if tokens.is_empty() {
+            return Ok(Vec::new());
+        }
+        let t = Tensor::<2, Int>::from_data(
+            TensorData::new(tokens.to_vec(), [1, tokens.len()]),
+            device,
+        );
+        let logits = self.logits(self.forward_embeddings(self.embed(t), None));
+        let flat: Vec<f32> = logits
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec()
+            .map_err(|e| ModelError::Device {
+                name: "tensor".into(),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(flat.chunks(self.vocab_size).map(<[f32]>::to_vec).collect())
+    }
+}

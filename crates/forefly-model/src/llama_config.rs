@@ -1,0 +1,177 @@
+//! Llama hyper-parameters, and the Hugging Face `config.json` they come
+//! from (both the older Llama-2 form and transformers 5's).
+
+use std::path::Path;
+
+use burn::config::Config;
+use serde_json::Value;
+
+use crate::error::ModelError;
+
+type Res<T> = std::result::Result<T, ModelError>;
+
+/// Llama architecture (RMSNorm, RoPE, SwiGLU, grouped-query attention).
+#[derive(Config, Debug, PartialEq)]
+pub struct LlamaConfig {
+    /// Vocabulary size.
+    pub vocab_size: usize,
+    /// Model width `d`.
+    pub d_model: usize,
+    /// Decoder layers.
+    pub n_layers: usize,
+    /// Query heads.
+    pub n_heads: usize,
+    /// Key/value heads (grouped-query attention; `n_heads` for plain MHA).
+    pub n_kv_heads: usize,
+    /// SwiGLU hidden width.
+    pub d_ff: usize,
+    /// Width of one head (`d_model / n_heads` in most checkpoints).
+    pub head_dim: usize,
+    /// RMSNorm epsilon.
+    #[config(default = 1e-5)]
+    pub rms_norm_eps: f64,
+    /// RoPE base.
+    #[config(default = 10000.0)]
+    pub rope_theta: f64,
+    /// Longest sequence.
+    #[config(default = 2048)]
+    pub max_seq_len: usize,
+    /// Whether the output projection reuses the token embedding.
+    #[config(default = false)]
+    pub tie_word_embeddings: bool,
+}
+
+impl LlamaConfig {
+    /// LLaMA-2-7B / Vicuna-7B dimensions (the paper's LLM).
+    pub fn llama2_7b() -> Self {
+        Self::new(32000, 4096, 32, 32, 32, 11008, 128).with_max_seq_len(4096)
+    }
+
+    /// Checks the relations between fields.
+    pub fn check(&self) -> Res<()> {
+        let bad = |field: &str, reason: String| ModelError::ConfigField {
+            path: "<config>".into(),
+            field: field.into(),
+            reason,
+        };
+        for (field, v) in [
+            ("vocab_size", self.vocab_size),
+            ("d_model", self.d_model),
+            ("n_layers", self.n_layers),
+            ("n_heads", self.n_heads),
+            ("n_kv_heads", self.n_kv_heads),
+            ("d_ff", self.d_ff),
+            ("head_dim", self.head_dim),
+            ("max_seq_len", self.max_seq_len),
+        ] {
+            if v == 0 {
+                return Err(bad(field, "must be > 0".into()));
+            }
+        }
+        if self.n_heads % self.n_kv_heads != 0 {
+            return Err(bad(
+                "n_kv_heads",
+                format!(
+                    "{} does not divide n_heads = {}",
+                    self.n_kv_heads, self.n_heads
+                ),
+            ));
+        }
+        if self.head_dim % 2 != 0 {
+            return Err(bad(
+                "head_dim",
+                format!("{} is odd; RoPE needs pairs", self.head_dim),
+            ));
+        }
+        if !(self.rms_norm_eps > 0.0 && self.rope_theta > 0.0) {
+            return Err(bad("rms_norm_eps/rope_theta", "must be > 0".into()));
+        }
+        Ok(())
+    }
+
+    /// Parses a Hugging Face `config.json`: `hidden_size`, `intermediate_size`,
+    /// `num_hidden_layers`, `num_attention_heads`, `num_key_value_heads`
+    /// (default: MHA), `head_dim` (default `hidden_size / heads`), `rms_norm_eps`,
+    /// `rope_theta` at the top level or in `rope_parameters` (default 10000),
+    /// `max_position_embeddings`, `tie_word_embeddings`. Rope scaling other than
+    /// the default is refused rather than silently ignored.
+    pub fn from_hf_json(path: &Path) -> Res<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: path.into(),
+            source,
+        })?;
+        let v: Value = serde_json::from_str(&text).map_err(|e| ModelError::Json {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+        let field = |name: &str, reason: &str| ModelError::ConfigField {
+            path: path.into(),
+            field: name.into(),
+            reason: reason.into(),
+        };
+        let uint = |name: &str| -> Res<usize> {
+            v.get(name)
+                .and_then(Value::as_u64)
+                .map(|x| x as usize)
+                .ok_or_else(|| field(name, "missing or not a non-negative integer"))
+        };
+        let opt_uint = |name: &str| {
+            v.get(name)
+                .filter(|x| !x.is_null())
+                .map(|_| uint(name))
+                .transpose()
+        };
+        let d_model = uint("hidden_size")?;
+        let n_heads = uint("num_attention_heads")?;
+        let n_kv_heads = opt_uint("num_key_value_heads")?.unwrap_or(n_heads);
+        let head_dim =
+            opt_uint("head_dim")?.unwrap_or(if n_heads > 0 { d_model / n_heads } else { 0 });
+        let rope = v.get("rope_parameters").filter(|x| x.is_object());
+        let rope_theta = match (v.get("rope_theta"), rope.and_then(|r| r.get("rope_theta"))) {
+            (Some(x), _) | (None, Some(x)) => x
+                .as_f64()
+                .ok_or_else(|| field("rope_theta", "not a number"))?,
+            (None, None) => 10000.0,
+        };
+        let scaling = v.get("rope_scaling").filter(|x| !x.is_null()).or(rope);
+        if let Some(kind) = scaling
+            .and_then(|s| s.get("rope_type").or_else(|| s.get("type")))
+            .and_then(Value::as_str)
+        {
+            if kind != "default" {
+                return Err(field(
+                    "rope_scaling",
+                    "only the default RoPE is implemented",
+                ));
+            }
+        }
+        let cfg = Self {
+            vocab_size: uint("vocab_size")?,
+            d_model,
+            n_layers: uint("num_hidden_layers")?,
+            n_heads,
+            n_kv_heads,
+            d_ff: uint("intermediate_size")?,
+            head_dim,
+            rms_norm_eps: v
+                .get("rms_norm_eps")
+                .and_then(Value::as_f64)
+                .unwrap_or(1e-6),
+            rope_theta,
+            max_seq_len: opt_uint("max_position_embeddings")?.unwrap_or(2048),
+            tie_word_embeddings: v
+                .get("tie_word_embeddings")
+                .and_then(Value::as_bool)
+                .unwrap_or(false),
+        };
+        cfg.check().map_err(|e| match e {
+            ModelError::ConfigField { field, reason, .. } => ModelError::ConfigField {
+                path: path.into(),
+                field,
+                reason,
+            },
+            other => other,
+        })?;
+        Ok(cfg)
+    }
+}
