@@ -7,6 +7,7 @@ mod anchors;
 mod bench_metrics;
 mod eval;
 mod gen_data;
+mod llm_logits;
 mod memory_trace;
 mod render;
 mod trajectory_file;
@@ -34,6 +35,8 @@ enum Command {
     Render(render::Args),
     /// Expert demonstrations with rendered views, as a dataset folder.
     GenData(gen_data::Args),
+    /// Logits of a Hugging Face Llama checkpoint for a token sequence (JSON).
+    LlmLogits(llm_logits::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -45,6 +48,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
         Command::GenData(a) => gen_data::run(&a),
+        Command::LlmLogits(a) => llm_logits::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -209,3 +209,58 @@ fn render_writes_views_and_the_map() {
         assert_eq!(&bytes[1..4], b"PNG");
     }
 }
+
+#[test]
+fn llm_logits_prints_transformers_logits() {
+    let fixtures = "../crates/forefly-model/tests/fixtures";
+    let reference: Value = serde_json::from_str(
+        &std::fs::read_to_string(format!("{fixtures}/logits.json")).expect("fixture"),
+    )
+    .expect("json");
+    let tokens: Vec<String> = reference["llama-tiny"]["tokens"]
+        .as_array()
+        .expect("tokens")
+        .iter()
+        .map(|t| t.to_string())
+        .collect();
+    let model = format!("{fixtures}/llama-tiny-sharded");
+    let v = stdout_json(&xtask(&[
+        "llm-logits",
+        "--model",
+        &model,
+        "--tokens",
+        &tokens.join(","),
+    ]));
+    let got = v["logits"].as_array().expect("rows");
+    let want = reference["llama-tiny"]["logits"].as_array().expect("rows");
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(want) {
+        for (a, b) in g
+            .as_array()
+            .expect("row")
+            .iter()
+            .zip(w.as_array().expect("row"))
+        {
+            let (a, b) = (a.as_f64().expect("f"), b.as_f64().expect("f"));
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+    let out = xtask(&["llm-logits", "--model", &model, "--tokens", "1,999"]);
+    assert!(
+        !out.status.success()
+            && String::from_utf8_lossy(&out.stderr).contains("outside the vocabulary")
+    );
+    let out = xtask(&[
+        "llm-logits",
+        "--model",
+        &model,
+        "--tokens",
+        "1",
+        "--device",
+        "tpu",
+    ]);
+    assert!(
+        !out.status.success()
+            && String::from_utf8_lossy(&out.stderr).contains("expected flex, ndarray or wgpu")
+    );
+}

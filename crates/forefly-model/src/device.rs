@@ -66,16 +66,16 @@ impl DeviceChoice {
 
 #[cfg(feature = "wgpu")]
 fn wgpu_device() -> Result<Device> {
-    use burn::tensor::DeviceKind;
-    let none = || ModelError::Device {
-        name: "wgpu".into(),
-        reason: "no wgpu adapter found on this machine".into(),
-    };
-    let found = std::panic::catch_unwind(|| Device::enumerate_physical()).map_err(|_| none())?;
-    if found.is_empty() {
-        return Err(none());
+    use burn::tensor::DeviceType;
+    // Enumerate first: with no adapter the first tensor operation would panic.
+    let found = std::panic::catch_unwind(|| Device::enumerate(DeviceType::Wgpu));
+    match found {
+        Ok(devices) => devices.first().cloned().ok_or_else(|| ModelError::Device {
+            name: "wgpu".into(),
+            reason: "no wgpu adapter found on this machine".into(),
+        }),
+        Err(_) => Err(ModelError::Device { name: "wgpu".into(), reason: "enumerating wgpu adapters failed".into() }),
     }
-    Ok(Device::wgpu(DeviceKind::default()))
 }
 
 #[cfg(not(feature = "wgpu"))]
