@@ -74,7 +74,10 @@ fn wgpu_device() -> Result<Device> {
             name: "wgpu".into(),
             reason: "no wgpu adapter found on this machine".into(),
         }),
-        Err(_) => Err(ModelError::Device { name: "wgpu".into(), reason: "enumerating wgpu adapters failed".into() }),
+        Err(_) => Err(ModelError::Device {
+            name: "wgpu".into(),
+            reason: "enumerating wgpu adapters failed".into(),
+        }),
     }
 }
 
