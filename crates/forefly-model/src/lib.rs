@@ -2,7 +2,8 @@
 //! and run on whichever backend the `Device` names: flex or ndarray on a CPU,
 //! wgpu on a GPU ([`DeviceChoice`] is the one place that choice is made).
 //!
-//! This first part holds the LLM `f_theta`: a Llama decoder (RMSNorm, RoPE in
+//! So far it holds the action heads of Table 5 (MLP, Direct Dual-Future, FGAR
+//! without `B^c`, FGAR) and the LLM `f_theta`: a Llama decoder (RMSNorm, RoPE in
 //! Hugging Face's rotate-half form, SwiGLU, grouped-query attention) whose
 //! field names are the checkpoint keys, and a loader for Hugging Face
 //! safetensors checkpoints (single file or sharded), proven against
@@ -10,6 +11,7 @@
 
 mod device;
 mod error;
+mod heads;
 mod hf;
 mod llama;
 mod llama_config;
@@ -17,6 +19,7 @@ mod rope;
 
 pub use device::DeviceChoice;
 pub use error::{ModelError, Result};
+pub use heads::{ActionHead, ActionHeadConfig, ActionMlp, ActionOutput, HeadVariant};
 pub use hf::load_llama;
 pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};
 pub use llama_config::LlamaConfig;

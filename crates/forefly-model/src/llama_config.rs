@@ -124,8 +124,7 @@ impl LlamaConfig {
         let d_model = uint("hidden_size")?;
         let n_heads = uint("num_attention_heads")?;
         let n_kv_heads = opt_uint("num_key_value_heads")?.unwrap_or(n_heads);
-        let head_dim =
-            opt_uint("head_dim")?.unwrap_or(if n_heads > 0 { d_model / n_heads } else { 0 });
+        let head_dim = opt_uint("head_dim")?.unwrap_or(d_model.checked_div(n_heads).unwrap_or(0));
         let rope = v.get("rope_parameters").filter(|x| x.is_object());
         let rope_theta = match (v.get("rope_theta"), rope.and_then(|r| r.get("rope_theta"))) {
             (Some(x), _) | (None, Some(x)) => x

@@ -1,0 +1,29 @@
+//! The action loss `L_A` (eq. `training_objective`):
+//!
+//! ```text
+//! L_A = E[ 1 − d̂ᵀ d + |Δρ̂ − Δρ| ]
+//! ```
+
+use burn::tensor::Tensor;
+
+use crate::batch::LossBatch;
+use crate::term::LossTerm;
+
+/// `L_A`: cosine term on the direction plus L1 on the magnitude.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ActionLoss;
+
+impl LossTerm for ActionLoss {
+    fn name(&self) -> &'static str {
+        "action"
+    }
+
+    fn forward(&self, b: &LossBatch) -> Tensor<1> {
+        let [n, _] = b.direction.dims();
+        let cos = (b.direction.clone() * b.target_direction.clone())
+            .sum_dim(1)
+            .reshape([n]);
+        let l1 = (b.magnitude.clone() - b.target_magnitude.clone()).abs();
+        (cos.neg().add_scalar(1.0) + l1).mean()
+    }
+}

@@ -1,0 +1,26 @@
+//! What the loss terms read: predictions, targets and per-sample validity.
+
+use burn::tensor::Tensor;
+
+/// One batch of predictions and labels (`B` samples).
+#[derive(Debug, Clone)]
+pub struct LossBatch {
+    /// Predicted proximal latent `Ẑ^p_{t+1}`, `[B, N_p, d]`.
+    pub z_proximal: Tensor<3>,
+    /// Target `ψ(o_{t+1})`, `[B, N_p, d]` (detached by the loss).
+    pub target_proximal: Tensor<3>,
+    /// Predicted route-critical latent `Ẑ^c_{t+κ_t}`, `[B, N_c, d]`.
+    pub z_route: Tensor<3>,
+    /// Target `ψ(o_{a_t^+})`, `[B, N_c, d]` (detached by the loss).
+    pub target_route: Tensor<3>,
+    /// 1 where the sample has latent targets, 0 at terminal (stop) samples, `[B]`.
+    pub has_targets: Tensor<1>,
+    /// Predicted unit direction `d̂`, `[B, 3]`.
+    pub direction: Tensor<2>,
+    /// Label direction `d`, `[B, 3]`.
+    pub target_direction: Tensor<2>,
+    /// Predicted magnitude `Δρ̂`, `[B]`.
+    pub magnitude: Tensor<1>,
+    /// Label magnitude `Δρ`, `[B]`.
+    pub target_magnitude: Tensor<1>,
+}

@@ -1,0 +1,77 @@
+//! Exact values, detached targets, terminal samples and composition.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use forefly_losses::{ActionLoss, LossBatch, LossTerm, Objective, WorldLoss};
+
+fn t3(v: Vec<f32>, s: [usize; 3], d: &Device) -> Tensor<3> {
+    Tensor::from_data(TensorData::new(v, s), d)
+}
+fn t2(v: Vec<f32>, s: [usize; 2], d: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(v, s), d)
+}
+fn t1(v: Vec<f32>, d: &Device) -> Tensor<1> {
+    let n = v.len();
+    Tensor::from_data(TensorData::new(v, [n]), d)
+}
+fn scalar(t: Tensor<1>) -> f32 {
+    t.into_data()
+        .convert::<f32>()
+        .try_to_vec::<f32>()
+        .expect("f32")[0]
+}
+
+/// Two samples, N = 2 tokens of d = 2; the second sample is terminal.
+fn batch(d: &Device) -> LossBatch {
+    LossBatch {
+        z_proximal: t3(vec![1.0, 2.0, 3.0, 4.0, 9.0, 9.0, 9.0, 9.0], [2, 2, 2], d),
+        target_proximal: t3(vec![0.0, 2.0, 3.0, 2.0, 0.0, 0.0, 0.0, 0.0], [2, 2, 2], d),
+        z_route: t3(vec![1.0; 8], [2, 2, 2], d),
+        target_route: t3(vec![3.0; 8], [2, 2, 2], d),
+        has_targets: t1(vec![1.0, 0.0], d),
+        direction: t2(vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0], [2, 3], d),
+        target_direction: t2(vec![0.0, 1.0, 0.0, 0.0, 1.0, 0.0], [2, 3], d),
+        magnitude: t1(vec![5.0, 0.5], d),
+        target_magnitude: t1(vec![3.0, 0.0], d),
+    }
+}
+
+#[test]
+fn exact_values() {
+    let d = Device::flex();
+    let b = batch(&d);
+    // Proximal: (1 + 0 + 0 + 4) / 4 = 1.25 for sample 0; route: 4; sample 1 ignored.
+    assert_eq!(scalar(WorldLoss.forward(&b)), 1.25 + 4.0);
+    // Action: sample 0: 1 - 0 + 2 = 3; sample 1: 1 - 1 + 0.5 = 0.5; mean 1.75.
+    assert_eq!(scalar(ActionLoss.forward(&b)), 1.75);
+    let (total, terms) = Objective::paper().forward(&b);
+    assert_eq!(scalar(total), 5.25 + 1.75);
+    assert_eq!(
+        terms.iter().map(|t| t.name).collect::<Vec<_>>(),
+        ["world", "action"]
+    );
+    let (total, _) = Objective::new()
+        .with(0.5, WorldLoss)
+        .with(2.0, ActionLoss)
+        .forward(&b);
+    assert_eq!(scalar(total), 0.5 * 5.25 + 2.0 * 1.75);
+}
+
+#[test]
+fn targets_are_detached_and_predictions_get_gradient() {
+    let d = Device::flex().autodiff();
+    let mut b = batch(&d);
+    b.z_proximal = b.z_proximal.require_grad();
+    b.target_proximal = b.target_proximal.require_grad();
+    let (total, _) = Objective::paper().forward(&b);
+    let grads = total.backward();
+    let g = b.z_proximal.grad(&grads).expect("prediction gradient");
+    // d/dz of (z - t)^2 / 4 for sample 0 = (z - t) / 2; sample 1 is terminal: 0.
+    let g: Vec<f32> = g.into_data().convert::<f32>().try_to_vec().expect("f32");
+    assert_eq!(g, vec![0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+    assert!(
+        b.target_proximal
+            .grad(&grads)
+            .is_none_or(|g| g.abs().sum().into_scalar::<f32>() == 0.0),
+        "no gradient reaches the target"
+    );
+}
