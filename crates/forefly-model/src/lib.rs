@@ -2,7 +2,8 @@
 //! and run on whichever backend the `Device` names: flex or ndarray on a CPU,
 //! wgpu on a GPU ([`DeviceChoice`] is the one place that choice is made).
 //!
-//! So far it holds the action heads of Table 5 (MLP, Direct Dual-Future, FGAR
+//! So far it holds the trajectory encoder, the dual-memory foresight query
+//! priming, the action heads of Table 5 (MLP, Direct Dual-Future, FGAR
 //! without `B^c`, FGAR) and the LLM `f_theta`: a Llama decoder (RMSNorm, RoPE in
 //! Hugging Face's rotate-half form, SwiGLU, grouped-query attention) whose
 //! field names are the checkpoint keys, and a loader for Hugging Face
@@ -15,7 +16,9 @@ mod heads;
 mod hf;
 mod llama;
 mod llama_config;
+mod priming;
 mod rope;
+mod trajectory;
 
 pub use device::DeviceChoice;
 pub use error::{ModelError, Result};
@@ -23,4 +26,6 @@ pub use heads::{ActionHead, ActionHeadConfig, ActionMlp, ActionOutput, HeadVaria
 pub use hf::load_llama;
 pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};
 pub use llama_config::LlamaConfig;
+pub use priming::{ForesightQueries, ForesightQueriesConfig};
 pub use rope::Rope;
+pub use trajectory::{TrajectoryEncoder, TrajectoryEncoderConfig, body_frame_history};
