@@ -2,7 +2,7 @@
 //! and run on whichever backend the `Device` names: flex or ndarray on a CPU,
 //! wgpu on a GPU ([`DeviceChoice`] is the one place that choice is made).
 //!
-//! So far it holds the trajectory encoder, the dual-memory foresight query
+//! So far it holds the ViT visual encoder `ψ`, the trajectory encoder, the dual-memory foresight query
 //! priming, the action heads of Table 5 (MLP, Direct Dual-Future, FGAR
 //! without `B^c`, FGAR) and the LLM `f_theta`: a Llama decoder (RMSNorm, RoPE in
 //! Hugging Face's rotate-half form, SwiGLU, grouped-query attention) whose
@@ -19,6 +19,7 @@ mod llama_config;
 mod priming;
 mod rope;
 mod trajectory;
+mod visual;
 
 pub use device::DeviceChoice;
 pub use error::{ModelError, Result};
@@ -29,3 +30,4 @@ pub use llama_config::LlamaConfig;
 pub use priming::{ForesightQueries, ForesightQueriesConfig};
 pub use rope::Rope;
 pub use trajectory::{TrajectoryEncoder, TrajectoryEncoderConfig, body_frame_history};
+pub use visual::{TOKENS_PER_VIEW, VisualEncoder, VisualEncoderConfig};

@@ -1,0 +1,142 @@
+//! The visual encoder `ψ` (Sec. 3.3, appendix A.2): a ViT over one view
+//! `[B, C, H, W]` giving one global token (the class token) and 16 local
+//! tokens (a 4x4 average pooling of the patch grid), projected to the LLM
+//! width. The five views share it and get a learned view embedding.
+//!
+//! ForeFly keeps `ψ` frozen (EVA-ViT-G in the paper), so its features are
+//! fixed targets for `L_W` and cannot collapse: [`VisualEncoder::frozen`]
+//! turns gradients off for every parameter.
+
+use burn::config::Config;
+use burn::module::{Module, Param};
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::transformer::{
+    TransformerEncoder, TransformerEncoderConfig, TransformerEncoderInput,
+};
+use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::tensor::module::adaptive_avg_pool2d;
+use burn::tensor::{Device, Tensor};
+
+/// Tokens per view: 1 global + 4 x 4 local.
+pub const TOKENS_PER_VIEW: usize = 17;
+
+/// Configuration of the ViT encoder.
+#[derive(Config, Debug)]
+pub struct VisualEncoderConfig {
+    /// Input channels (3 for RGB).
+    #[config(default = 3)]
+    pub channels: usize,
+    /// Image side, pixels.
+    pub image_size: usize,
+    /// Patch side, pixels (must divide `image_size`).
+    pub patch_size: usize,
+    /// ViT width.
+    pub d_vit: usize,
+    /// ViT layers.
+    pub n_layers: usize,
+    /// ViT heads.
+    pub n_heads: usize,
+    /// Output width (the LLM's `d`).
+    pub d_model: usize,
+    /// Number of views sharing the encoder.
+    #[config(default = 5)]
+    pub n_views: usize,
+}
+
+/// The shared ViT, its projection, and the view embeddings.
+#[derive(Module, Debug)]
+pub struct VisualEncoder {
+    patch: Conv2d,
+    cls: Param<Tensor<2>>,
+    pos: Param<Tensor<2>>,
+    encoder: TransformerEncoder,
+    norm: LayerNorm,
+    proj: Linear,
+    /// `[n_views, d_model]`.
+    views: Param<Tensor<2>>,
+}
+
+impl VisualEncoderConfig {
+    /// Builds the encoder; `patch_size` must divide `image_size` and the grid
+    /// must be at least 4x4.
+    pub fn init(&self, device: &Device) -> crate::Result<VisualEncoder> {
+        let grid = self.image_size / self.patch_size.max(1);
+        if self.patch_size == 0 || self.image_size % self.patch_size != 0 || grid < 4 {
+            return Err(crate::ModelError::ConfigField {
+                path: "<config>".into(),
+                field: "patch_size".into(),
+                reason: format!(
+                    "{} must divide image_size {} into a grid of at least 4x4",
+                    self.patch_size, self.image_size
+                ),
+            });
+        }
+        let init = Initializer::Normal {
+            mean: 0.0,
+            std: 0.02,
+        };
+        Ok(VisualEncoder {
+            patch: Conv2dConfig::new(
+                [self.channels, self.d_vit],
+                [self.patch_size, self.patch_size],
+            )
+            .with_stride([self.patch_size, self.patch_size])
+            .init(device),
+            cls: init.init([1, self.d_vit], device),
+            pos: init.init([1 + grid * grid, self.d_vit], device),
+            encoder: TransformerEncoderConfig::new(
+                self.d_vit,
+                4 * self.d_vit,
+                self.n_heads,
+                self.n_layers,
+            )
+            .with_dropout(0.0)
+            .with_norm_first(true)
+            .init(device),
+            norm: LayerNormConfig::new(self.d_vit).init(device),
+            proj: LinearConfig::new(self.d_vit, self.d_model).init(device),
+            views: init.init([self.n_views, self.d_model], device),
+        })
+    }
+}
+
+impl VisualEncoder {
+    /// The same encoder with gradients off for every parameter.
+    pub fn frozen(self) -> Self {
+        self.no_grad()
+    }
+
+    /// Tokens of single images (no view embedding).
+    ///
+    /// # Shapes
+    /// - images: `[B, C, H, W]` (values in `[0, 1]`) -> `[B, 17, d_model]`
+    pub fn encode(&self, images: Tensor<4>) -> Tensor<3> {
+        let x = self.patch.forward(images);
+        let [b, d, g, _] = x.dims();
+        let patches = x.clone().reshape([b, d, g * g]).swap_dims(1, 2);
+        let cls = self.cls.val().unsqueeze::<3>().repeat_dim(0, b);
+        let tokens = Tensor::cat(vec![cls, patches], 1) + self.pos.val().unsqueeze::<3>();
+        let h = self
+            .norm
+            .forward(self.encoder.forward(TransformerEncoderInput::new(tokens)));
+        let global = h.clone().narrow(1, 0, 1);
+        let grid = h.narrow(1, 1, g * g).swap_dims(1, 2).reshape([b, d, g, g]);
+        let local = adaptive_avg_pool2d(grid, [4, 4])
+            .reshape([b, d, 16])
+            .swap_dims(1, 2);
+        self.proj.forward(Tensor::cat(vec![global, local], 1))
+    }
+
+    /// Tokens of all views with their view embeddings, views in order.
+    ///
+    /// # Shapes
+    /// - images: `[B, V, C, H, W]` -> `[B, V, 17, d_model]`
+    pub fn forward(&self, images: Tensor<5>) -> Tensor<4> {
+        let [b, v, c, h, w] = images.dims();
+        let t = self.encode(images.reshape([b * v, c, h, w]));
+        let d = t.dims()[2];
+        let t = t.reshape([b, v, TOKENS_PER_VIEW, d]);
+        let views = self.views.val().narrow(0, 0, v).reshape([1, v, 1, d]);
+        t + views
+    }
+}
