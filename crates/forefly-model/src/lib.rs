@@ -12,6 +12,7 @@
 
 mod device;
 mod error;
+mod forefly;
 mod heads;
 mod hf;
 mod llama;
@@ -23,6 +24,7 @@ mod visual;
 
 pub use device::DeviceChoice;
 pub use error::{ModelError, Result};
+pub use forefly::{ForeFly, ForeFlyConfig, ForeFlyInput, ForeFlyOutput};
 pub use heads::{ActionHead, ActionHeadConfig, ActionMlp, ActionOutput, HeadVariant};
 pub use hf::load_llama;
 pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};

@@ -32,12 +32,22 @@ pub struct SelfAttention {
 impl SelfAttention {
     /// # Shapes
     /// - x: `[B, L, d]`; mask: `[B, 1, L, L]` (`true` = masked) -> `[B, L, d]`
-    pub fn forward(&self, x: Tensor<3>, rope: &Rope, mask: Tensor<4, Bool>) -> Tensor<3> {
+    pub fn forward(
+        &self,
+        x: Tensor<3>,
+        rope: &Rope,
+        mask: Tensor<4, Bool>,
+        positions: Option<&Tensor<2, Int>>,
+    ) -> Tensor<3> {
         let [b, l, _] = x.dims();
         let (h, kv, hd) = (self.n_heads, self.n_kv_heads, self.head_dim);
         let split = |t: Tensor<3>, heads: usize| t.reshape([b, l, heads, hd]).swap_dims(1, 2);
-        let q = rope.apply(split(self.q_proj.forward(x.clone()), h));
-        let k = rope.apply(split(self.k_proj.forward(x.clone()), kv));
+        let rot = |t: Tensor<4>| match positions {
+            Some(p) => rope.apply_at(t, p.clone()),
+            None => rope.apply(t),
+        };
+        let q = rot(split(self.q_proj.forward(x.clone()), h));
+        let k = rot(split(self.k_proj.forward(x.clone()), kv));
         let v = split(self.v_proj.forward(x), kv);
         // Each key/value head serves h / kv query heads.
         let repeat = |t: Tensor<4>| {
@@ -94,11 +104,17 @@ pub struct DecoderLayer {
 impl DecoderLayer {
     /// # Shapes
     /// - x: `[B, L, d]` -> `[B, L, d]`
-    pub fn forward(&self, x: Tensor<3>, rope: &Rope, mask: Tensor<4, Bool>) -> Tensor<3> {
+    pub fn forward(
+        &self,
+        x: Tensor<3>,
+        rope: &Rope,
+        mask: Tensor<4, Bool>,
+        positions: Option<&Tensor<2, Int>>,
+    ) -> Tensor<3> {
         let h = x.clone()
             + self
                 .self_attn
-                .forward(self.input_layernorm.forward(x), rope, mask);
+                .forward(self.input_layernorm.forward(x), rope, mask, positions);
         h.clone() + self.mlp.forward(self.post_attention_layernorm.forward(h))
     }
 }
@@ -162,6 +178,25 @@ impl LlamaConfig {
     }
 }
 
+/// Position of each token: the number of unpadded tokens before it.
+fn padded_positions(padding: Tensor<2, Bool>, device: &Device) -> Tensor<2, Int> {
+    let [b, l] = padding.dims();
+    let flags: Vec<bool> = padding
+        .into_data()
+        .convert::<bool>()
+        .try_to_vec::<bool>()
+        .unwrap_or_else(|_| vec![false; b * l]);
+    let mut pos = Vec::with_capacity(b * l);
+    for row in flags.chunks(l) {
+        let mut n = 0i64;
+        for &padded in row {
+            pos.push(n);
+            n += i64::from(!padded);
+        }
+    }
+    Tensor::from_data(TensorData::new(pos, [b, l]), device)
+}
+
 impl Llama {
     /// Vocabulary size.
     pub fn vocab_size(&self) -> usize {
@@ -182,7 +217,9 @@ impl Llama {
     }
 
     /// The decoder over embeddings, causal, with optional key padding
-    /// (`true` = padded, never attended to). Returns the final-norm hidden states.
+    /// (`true` = padded, never attended to; positions skip padded tokens, so
+    /// padding anywhere in the sequence leaves the other outputs unchanged).
+    /// Returns the final-norm hidden states.
     ///
     /// # Shapes
     /// - x: `[B, L, d]`; padding: `[B, L]` -> `[B, L, d]`
@@ -192,6 +229,9 @@ impl Llama {
         let mut mask = Tensor::<2, Bool>::tril_mask([l, l], 0, &device)
             .unsqueeze::<4>()
             .repeat_dim(0, b);
+        let positions = padding
+            .as_ref()
+            .map(|p| padded_positions(p.clone(), &device));
         if let Some(p) = padding {
             // Padded keys are masked for every query; each position still sees
             // itself, so a padded query's softmax row stays defined.
@@ -206,7 +246,7 @@ impl Llama {
         }
         let mut h = x;
         for layer in &self.layers {
-            h = layer.forward(h, &self.rope, mask.clone());
+            h = layer.forward(h, &self.rope, mask.clone(), positions.as_ref());
         }
         self.norm.forward(h)
     }

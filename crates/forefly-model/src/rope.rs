@@ -8,7 +8,7 @@
 //! match checkpoints trained with the half split.)
 
 use burn::module::Module;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 
 /// Precomputed cosine and sine tables.
 #[derive(Module, Debug)]
@@ -47,9 +47,31 @@ impl Rope {
     /// # Shapes
     /// - x: `[B, H, L, head_dim]` -> `[B, H, L, head_dim]`
     pub fn apply(&self, x: Tensor<4>) -> Tensor<4> {
-        let [_, _, l, d] = x.dims();
+        let l = x.dims()[2];
         let cos = self.cos.clone().narrow(0, 0, l).unsqueeze::<4>();
         let sin = self.sin.clone().narrow(0, 0, l).unsqueeze::<4>();
+        Self::rotate(x, cos, sin)
+    }
+
+    /// Rotates at explicit positions (padding skipped, so padded and unpadded
+    /// sequences see the same relative positions).
+    ///
+    /// # Shapes
+    /// - x: `[B, H, L, head_dim]`, positions: `[B, L]` -> `[B, H, L, head_dim]`
+    pub fn apply_at(&self, x: Tensor<4>, positions: Tensor<2, Int>) -> Tensor<4> {
+        let [b, _, l, d] = x.dims();
+        let idx = positions.reshape([b * l]);
+        let cos = self
+            .cos
+            .clone()
+            .select(0, idx.clone())
+            .reshape([b, 1, l, d]);
+        let sin = self.sin.clone().select(0, idx).reshape([b, 1, l, d]);
+        Self::rotate(x, cos, sin)
+    }
+
+    fn rotate(x: Tensor<4>, cos: Tensor<4>, sin: Tensor<4>) -> Tensor<4> {
+        let d = x.dims()[3];
         let a = x.clone().narrow(3, 0, d / 2);
         let b = x.clone().narrow(3, d / 2, d / 2);
         let rotated = Tensor::cat(vec![b.neg(), a], 3);

@@ -1,0 +1,231 @@
+//! The assembled ForeFly network (Sec. 3.3-3.5, eq. `wam_factorization`):
+//!
+//! ```text
+//! (H^p_{t+1}, H^c_{t+κ_t}, H^a_t) = f_θ(ℓ, e^traj_{<=t}, x_t ; Q̃^p_t, Q̃^c_t, Q^a)
+//! Ẑ^p = g(H^p),  Ẑ^c = g(H^c)                     shared projection g
+//! â_t = Φ_FGAR(H^a, Ẑ^p, Ẑ^c)
+//! ```
+//! The LLM reads `[instruction; trajectory; current 5 x 17 view tokens;
+//! Q̃^p; Q̃^c; Q^a]`. Visual tokens enter as `ψ` features (the encoder is
+//! frozen, so a training loop caches them). The ablation switches of Tables 3
+//! and 5 remove the proximal or route-critical branch, the priming, or swap
+//! the head.
+
+use burn::config::Config;
+use burn::module::{Module, Param};
+use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::tensor::{Bool, Device, Int, Tensor};
+
+use crate::heads::{ActionHead, ActionHeadConfig, ActionOutput, HeadVariant};
+use crate::llama::Llama;
+use crate::llama_config::LlamaConfig;
+use crate::priming::{ForesightQueries, ForesightQueriesConfig};
+use crate::trajectory::{TrajectoryEncoder, TrajectoryEncoderConfig};
+use crate::visual::{VisualEncoder, VisualEncoderConfig};
+
+/// Everything that defines a ForeFly network.
+#[derive(Config, Debug)]
+pub struct ForeFlyConfig {
+    /// The LLM.
+    pub llm: LlamaConfig,
+    /// The visual encoder `ψ` (its `d_model` must equal the LLM's).
+    pub visual: VisualEncoderConfig,
+    /// Positions kept by the trajectory encoder.
+    #[config(default = 16)]
+    pub trajectory_points: usize,
+    /// `N_p = N_c` (paper: 17).
+    #[config(default = 17)]
+    pub n_foresight: usize,
+    /// `N_a`.
+    #[config(default = 4)]
+    pub n_action_queries: usize,
+    /// Proximal foresight on (Table 3).
+    #[config(default = true)]
+    pub proximal: bool,
+    /// Route-critical foresight on (Table 3).
+    #[config(default = true)]
+    pub route_critical: bool,
+    /// Query priming on (Table 3).
+    #[config(default = true)]
+    pub priming: bool,
+    /// The action head (Table 5).
+    #[config(default = "HeadVariant::Fgar")]
+    pub head: HeadVariant,
+}
+
+impl ForeFlyConfig {
+    /// For tests: seconds on a CPU.
+    pub fn tiny() -> Self {
+        let llm = LlamaConfig::new(512, 32, 2, 4, 2, 64, 8).with_max_seq_len(512);
+        Self::new(llm, VisualEncoderConfig::new(48, 12, 32, 1, 2, 32))
+    }
+
+    /// For CPU training in minutes.
+    pub fn small() -> Self {
+        let llm = LlamaConfig::new(2048, 128, 4, 4, 2, 352, 32).with_max_seq_len(512);
+        Self::new(llm, VisualEncoderConfig::new(48, 12, 96, 2, 4, 128))
+    }
+
+    /// The paper's dimensions: LLaMA-2-7B / Vicuna-7B and an EVA-ViT-G-sized
+    /// encoder (1408 wide, 40 layers, 16 heads, 14-pixel patches on 224 px).
+    /// Too large to construct on a CPU machine; nothing here builds it.
+    pub fn paper() -> Self {
+        Self::new(
+            LlamaConfig::llama2_7b(),
+            VisualEncoderConfig::new(224, 14, 1408, 40, 16, 4096),
+        )
+    }
+
+    /// Builds the network.
+    pub fn init(&self, device: &Device) -> crate::Result<ForeFly> {
+        let d = self.llm.d_model;
+        if self.visual.d_model != d {
+            return Err(crate::ModelError::ConfigField {
+                path: "<config>".into(),
+                field: "visual.d_model".into(),
+                reason: format!("{} must equal llm.d_model {d}", self.visual.d_model),
+            });
+        }
+        let init = Initializer::Normal {
+            mean: 0.0,
+            std: 0.02,
+        };
+        let head = if self.proximal || self.route_critical {
+            self.head
+        } else {
+            HeadVariant::Mlp
+        };
+        Ok(ForeFly {
+            llm: self.llm.init(device)?,
+            visual: self.visual.init(device)?.frozen(),
+            trajectory: TrajectoryEncoderConfig::new(d)
+                .with_max_points(self.trajectory_points)
+                .init(device),
+            queries: ForesightQueriesConfig::new(d)
+                .with_n_proximal(self.n_foresight)
+                .with_n_route(self.n_foresight)
+                .with_priming(self.priming)
+                .init(device),
+            action_queries: init.init([self.n_action_queries, d], device),
+            g: LinearConfig::new(d, d).init(device),
+            head: ActionHeadConfig::new(d, head).init(device),
+            proximal: self.proximal,
+            route_critical: self.route_critical,
+        })
+    }
+}
+
+/// One batch of model inputs (`B` samples).
+#[derive(Debug, Clone)]
+pub struct ForeFlyInput {
+    /// Instruction token ids `[B, L_i]`, and padding `[B, L_i]` (`true` = pad).
+    pub instruction: Tensor<2, Int>,
+    /// Instruction padding.
+    pub instruction_pad: Tensor<2, Bool>,
+    /// Body-frame trajectory points `[B, K, 3]` and padding `[B, K]`.
+    pub trajectory: Tensor<3>,
+    /// Trajectory padding.
+    pub trajectory_pad: Tensor<2, Bool>,
+    /// `ψ(o_t)` of the five current views, `[B, 5 * 17, d]`.
+    pub views: Tensor<3>,
+    /// Recent memory `[B, R * 17, d]` and padding.
+    pub recent: Tensor<3>,
+    /// Recent-memory padding.
+    pub recent_pad: Tensor<2, Bool>,
+    /// Route memory (global tokens of `A_t`) `[B, A, d]` and padding.
+    pub route: Tensor<3>,
+    /// Route-memory padding.
+    pub route_pad: Tensor<2, Bool>,
+}
+
+/// The network's predictions.
+#[derive(Debug, Clone)]
+pub struct ForeFlyOutput {
+    /// `Ẑ^p = g(H^p)`, `[B, N_p, d]` (zeros when the branch is off).
+    pub z_proximal: Tensor<3>,
+    /// `Ẑ^c = g(H^c)`, `[B, N_c, d]` (zeros when the branch is off).
+    pub z_route: Tensor<3>,
+    /// The action.
+    pub action: ActionOutput,
+}
+
+/// The ForeFly network.
+#[derive(Module, Debug)]
+pub struct ForeFly {
+    /// `f_θ`.
+    pub llm: Llama,
+    /// `ψ`, frozen.
+    pub visual: VisualEncoder,
+    /// `e^traj`.
+    pub trajectory: TrajectoryEncoder,
+    /// `Q^p`, `Q^c` and their priming.
+    pub queries: ForesightQueries,
+    /// `Q^a`, `[N_a, d]`.
+    pub action_queries: Param<Tensor<2>>,
+    /// The shared projection `g`.
+    pub g: Linear,
+    /// The action head.
+    pub head: ActionHead,
+    proximal: bool,
+    route_critical: bool,
+}
+
+impl ForeFly {
+    /// # Shapes
+    /// See [`ForeFlyInput`] and [`ForeFlyOutput`].
+    pub fn forward(&self, x: ForeFlyInput) -> ForeFlyOutput {
+        let device = x.views.device();
+        let [b, _, d] = x.views.dims();
+        let (qp, qc) = self
+            .queries
+            .forward(x.recent, x.recent_pad, x.route, x.route_pad);
+        let (np, nc) = (qp.dims()[1], qc.dims()[1]);
+        let qa = self.action_queries.val().unsqueeze::<3>().repeat_dim(0, b);
+        let na = qa.dims()[1];
+        let mut parts = vec![
+            self.llm.embed(x.instruction),
+            self.trajectory
+                .forward(x.trajectory, x.trajectory_pad.clone()),
+            x.views.clone(),
+        ];
+        let mut pads = vec![
+            x.instruction_pad,
+            x.trajectory_pad,
+            Tensor::<2, Bool>::full([b, x.views.dims()[1]], false, &device),
+        ];
+        if self.proximal {
+            parts.push(qp);
+            pads.push(Tensor::full([b, np], false, &device));
+        }
+        if self.route_critical {
+            parts.push(qc);
+            pads.push(Tensor::full([b, nc], false, &device));
+        }
+        parts.push(qa);
+        pads.push(Tensor::full([b, na], false, &device));
+        let seq = Tensor::cat(parts, 1);
+        let l = seq.dims()[1];
+        let h = self.llm.forward_embeddings(seq, Some(Tensor::cat(pads, 1)));
+        // Queries sit at the end: [..., Q^p?, Q^c?, Q^a].
+        let h_a = h.clone().narrow(1, l - na, na);
+        let mut end = l - na;
+        let z_route = if self.route_critical {
+            end -= nc;
+            self.g.forward(h.clone().narrow(1, end, nc))
+        } else {
+            Tensor::zeros([b, nc, d], &device)
+        };
+        let z_proximal = if self.proximal {
+            end -= np;
+            self.g.forward(h.narrow(1, end, np))
+        } else {
+            Tensor::zeros([b, np, d], &device)
+        };
+        let action = self.head.forward(h_a, z_proximal.clone(), z_route.clone());
+        ForeFlyOutput {
+            z_proximal,
+            z_route,
+            action,
+        }
+    }
+}
