@@ -105,3 +105,39 @@ fn presets_are_consistent() {
     assert_eq!(ForeFlyConfig::paper().llm.d_model, 4096);
     assert_eq!(ForeFlyConfig::paper().llm.n_layers, 32);
 }
+
+#[test]
+fn the_same_tiny_forward_agrees_on_flex_and_ndarray() {
+    use burn::module::Module;
+    let flex = DeviceChoice::Flex.device().expect("flex");
+    let ndarray = DeviceChoice::Ndarray.device().expect("ndarray");
+    let model = ForeFlyConfig::tiny().init(&flex).expect("valid");
+    let x = input(2, 5, 2, 3, 1, &flex);
+    let a = model.forward(x.clone());
+    let on_nd = model.to_device(&ndarray);
+    let move_input = |x: ForeFlyInput| ForeFlyInput {
+        instruction: x.instruction.to_device(&ndarray),
+        instruction_pad: x.instruction_pad.to_device(&ndarray),
+        trajectory: x.trajectory.to_device(&ndarray),
+        trajectory_pad: x.trajectory_pad.to_device(&ndarray),
+        views: x.views.to_device(&ndarray),
+        recent: x.recent.to_device(&ndarray),
+        recent_pad: x.recent_pad.to_device(&ndarray),
+        route: x.route.to_device(&ndarray),
+        route_pad: x.route_pad.to_device(&ndarray),
+    };
+    let b = on_nd.forward(move_input(x));
+    let host =
+        |t: Tensor<3>| -> Vec<f32> { t.into_data().convert::<f32>().try_to_vec().expect("f32") };
+    let (za, zb) = (host(a.z_route), host(b.z_route));
+    let d = za
+        .iter()
+        .zip(&zb)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0f32, f32::max);
+    assert!(d < 1e-4, "flex vs ndarray: {d}");
+    let host2 =
+        |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().try_to_vec().expect("f32") };
+    let (da, db) = (host2(a.action.direction), host2(b.action.direction));
+    assert!(da.iter().zip(&db).all(|(p, q)| (p - q).abs() < 1e-4));
+}
