@@ -17,6 +17,7 @@ mod heads;
 mod hf;
 mod llama;
 mod llama_config;
+mod lora;
 mod priming;
 mod rope;
 mod trajectory;
@@ -29,6 +30,7 @@ pub use heads::{ActionHead, ActionHeadConfig, ActionMlp, ActionOutput, HeadVaria
 pub use hf::load_llama;
 pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};
 pub use llama_config::LlamaConfig;
+pub use lora::{LoraConfig, ParamCounts, param_counts};
 pub use priming::{ForesightQueries, ForesightQueriesConfig};
 pub use rope::Rope;
 pub use trajectory::{TrajectoryEncoder, TrajectoryEncoderConfig, body_frame_history};
