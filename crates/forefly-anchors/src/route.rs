@@ -114,10 +114,10 @@ pub fn route_anchors(positions: &[Point3<f64>], config: &AnchorConfig) -> Result
         check_finite(index, &pair[1])?;
         let step = Step::between(&pair[0], &pair[1]);
         d.push(accumulate(index, d[i], &step)?);
-        if let Some(into) = &prev_step {
-            if is_turn(into, &step, &th) {
-                turns.push(i);
-            }
+        if let Some(into) = &prev_step
+            && is_turn(into, &step, &th)
+        {
+            turns.push(i);
         }
         prev_step = Some(step);
     }

@@ -85,13 +85,13 @@ impl Frames {
             ));
         }
         for (name, t) in [("depth", &self.depth), ("semantic", &self.semantic)] {
-            if let Some(t) = t {
-                if t.len() != pixels {
-                    return Err(bad(
-                        name,
-                        format!("{} bytes for shape {:?}", t.len(), self.shape(None)),
-                    ));
-                }
+            if let Some(t) = t
+                && t.len() != pixels
+            {
+                return Err(bad(
+                    name,
+                    format!("{} bytes for shape {:?}", t.len(), self.shape(None)),
+                ));
             }
         }
         Ok(())

@@ -68,7 +68,7 @@ impl LlamaConfig {
                 return Err(bad(field, "must be > 0".into()));
             }
         }
-        if self.n_heads % self.n_kv_heads != 0 {
+        if !self.n_heads.is_multiple_of(self.n_kv_heads) {
             return Err(bad(
                 "n_kv_heads",
                 format!(
@@ -77,7 +77,7 @@ impl LlamaConfig {
                 ),
             ));
         }
-        if self.head_dim % 2 != 0 {
+        if !self.head_dim.is_multiple_of(2) {
             return Err(bad(
                 "head_dim",
                 format!("{} is odd; RoPE needs pairs", self.head_dim),
@@ -136,13 +136,12 @@ impl LlamaConfig {
         if let Some(kind) = scaling
             .and_then(|s| s.get("rope_type").or_else(|| s.get("type")))
             .and_then(Value::as_str)
+            && kind != "default"
         {
-            if kind != "default" {
-                return Err(field(
-                    "rope_scaling",
-                    "only the default RoPE is implemented",
-                ));
-            }
+            return Err(field(
+                "rope_scaling",
+                "only the default RoPE is implemented",
+            ));
         }
         let cfg = Self {
             vocab_size: uint("vocab_size")?,

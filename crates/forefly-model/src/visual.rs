@@ -61,7 +61,7 @@ impl VisualEncoderConfig {
     /// must be at least 4x4.
     pub fn init(&self, device: &Device) -> crate::Result<VisualEncoder> {
         let grid = self.image_size / self.patch_size.max(1);
-        if self.patch_size == 0 || self.image_size % self.patch_size != 0 || grid < 4 {
+        if self.patch_size == 0 || !self.image_size.is_multiple_of(self.patch_size) || grid < 4 {
             return Err(crate::ModelError::ConfigField {
                 path: "<config>".into(),
                 field: "patch_size".into(),

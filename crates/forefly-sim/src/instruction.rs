@@ -58,10 +58,10 @@ fn landmark_near(
 }
 
 fn place_of_turn(city: &City, target: usize, at: Point2<f64>, rng: &mut Rng) -> String {
-    if let Some(l) = landmark_near(city, target, 22.0, |p| (p - at).norm()) {
-        if salience(l.class) >= 2 || rng.chance(0.5) {
-            return format!("the {}", l.description());
-        }
+    if let Some(l) = landmark_near(city, target, 22.0, |p| (p - at).norm())
+        && (salience(l.class) >= 2 || rng.chance(0.5))
+    {
+        return format!("the {}", l.description());
     }
     let near_park = city.parks.iter().any(|p| {
         let dx = (p[0] - at.x).max(at.x - p[2]).max(0.0);
@@ -139,10 +139,10 @@ pub fn instruction(city: &City, corners: &[Point3<f64>], target: &Landmark, seed
         .to_string();
     if xy.len() >= 2 {
         let (a, b) = (xy[0], turns.first().map_or(xy[xy.len() - 1], |t| t.1));
-        if let Some(l) = landmark_near(city, target.id, 20.0, |p| dist_to_segment(p, a, b)) {
-            if salience(l.class) >= 2 {
-                s.push_str(&format!(" past the {}", l.description()));
-            }
+        if let Some(l) = landmark_near(city, target.id, 20.0, |p| dist_to_segment(p, a, b))
+            && salience(l.class) >= 2
+        {
+            s.push_str(&format!(" past the {}", l.description()));
         }
     }
     let shown = turns.len().min(4);
