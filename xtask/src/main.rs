@@ -10,6 +10,7 @@ mod gen_data;
 mod llm_logits;
 mod memory_trace;
 mod render;
+mod train_tokenizer;
 mod trajectory_file;
 
 use clap::{Parser, Subcommand};
@@ -37,6 +38,8 @@ enum Command {
     GenData(gen_data::Args),
     /// Logits of a Hugging Face Llama checkpoint for a token sequence (JSON).
     LlmLogits(llm_logits::Args),
+    /// Trains the built-in instruction tokenizer (byte-level BPE) on the world's instructions.
+    TrainTokenizer(train_tokenizer::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -49,6 +52,7 @@ fn main() -> std::process::ExitCode {
         Command::Render(a) => render::run(&a),
         Command::GenData(a) => gen_data::run(&a),
         Command::LlmLogits(a) => llm_logits::run(&a),
+        Command::TrainTokenizer(a) => train_tokenizer::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

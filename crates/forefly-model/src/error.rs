@@ -60,7 +60,7 @@ pub enum ModelError {
         got: Vec<usize>,
     },
     /// A weight has a dtype this loader does not read.
-    #[error("{path}: weight `{key}` has dtype {dtype}, expected F32, F16 or BF16")]
+    #[error("{path}: weight `{key}` has dtype {dtype}, expected {expected}")]
     WeightDtype {
         /// The file.
         path: PathBuf,
@@ -68,6 +68,24 @@ pub enum ModelError {
         key: String,
         /// The dtype found.
         dtype: String,
+        /// What the reader accepts.
+        expected: String,
+    },
+    /// A checkpoint holds a weight the model does not have (another config).
+    #[error("{path}: weight `{key}` is not part of this model (a checkpoint of another config?)")]
+    UnexpectedWeight {
+        /// Checkpoint key.
+        key: String,
+        /// The file.
+        path: PathBuf,
+    },
+    /// A `tokenizer.json` does not parse, lacks `<pad>`, or cannot encode.
+    #[error("{path}: tokenizer: {message}")]
+    Tokenizer {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
     },
     /// A token id is outside the vocabulary.
     #[error("token {index}: id {id} is outside the vocabulary of {vocab}")]

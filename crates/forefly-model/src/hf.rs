@@ -125,6 +125,7 @@ impl Checkpoint {
                     path: path.clone(),
                     key: key.into(),
                     dtype: format!("{other:?}"),
+                    expected: "F32, F16 or BF16".into(),
                 });
             }
         };

@@ -10,6 +10,7 @@
 //! safetensors checkpoints (single file or sharded), proven against
 //! transformers' logits on committed tiny checkpoints.
 
+mod checkpoint;
 mod device;
 mod error;
 mod forefly;
@@ -20,9 +21,13 @@ mod llama_config;
 mod lora;
 mod priming;
 mod rope;
+mod tokenizer;
 mod trajectory;
 mod visual;
 
+pub use checkpoint::{
+    CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, load_weights, save_checkpoint, save_weights,
+};
 pub use device::DeviceChoice;
 pub use error::{ModelError, Result};
 pub use forefly::{ForeFly, ForeFlyConfig, ForeFlyInput, ForeFlyOutput};
@@ -33,5 +38,6 @@ pub use llama_config::LlamaConfig;
 pub use lora::{LoraConfig, ParamCounts, param_counts};
 pub use priming::{ForesightQueries, ForesightQueriesConfig};
 pub use rope::Rope;
+pub use tokenizer::{InstructionTokenizer, PAD_TOKEN};
 pub use trajectory::{TrajectoryEncoder, TrajectoryEncoderConfig, body_frame_history};
 pub use visual::{TOKENS_PER_VIEW, VisualEncoder, VisualEncoderConfig};

@@ -1,57 +1,11 @@
 //! The assembled network on the tiny preset: shapes, every ablation of
 //! Tables 3 and 5, and padding honoured end to end.
 
-use burn::tensor::{Bool, Distribution, Int, Tensor, TensorData};
-use forefly_model::{DeviceChoice, ForeFlyConfig, ForeFlyInput, HeadVariant};
+mod common;
 
-fn input(
-    b: usize,
-    instr: usize,
-    pad_instr: usize,
-    route: usize,
-    pad_route: usize,
-    device: &burn::tensor::Device,
-) -> ForeFlyInput {
-    let d = 32;
-    let mask = |valid: usize, total: usize| {
-        let v: Vec<bool> = (0..b * total).map(|i| i % total >= valid).collect();
-        Tensor::<2, Bool>::from_data(TensorData::new(v, [b, total]), device)
-    };
-    let ids: Vec<i64> = (0..b * (instr + pad_instr))
-        .map(|i| {
-            if i % (instr + pad_instr) < instr {
-                3 + (i % 7) as i64
-            } else {
-                0
-            }
-        })
-        .collect();
-    device.seed(5);
-    let views = Tensor::<3>::random([b, 85, d], Distribution::Normal(0.0, 1.0), device);
-    let recent = Tensor::<3>::random([b, 2 * 17, d], Distribution::Normal(0.0, 1.0), device);
-    let route_t = Tensor::<3>::random([b, route, d], Distribution::Normal(0.0, 1.0), device);
-    let traj = Tensor::<3>::random([b, 16, 3], Distribution::Normal(0.0, 1.0), device);
-    let route_all = if pad_route == 0 {
-        route_t
-    } else {
-        let junk = Tensor::<3>::random([b, pad_route, d], Distribution::Normal(3.0, 2.0), device);
-        Tensor::cat(vec![route_t, junk], 1)
-    };
-    ForeFlyInput {
-        instruction: Tensor::<2, Int>::from_data(
-            TensorData::new(ids, [b, instr + pad_instr]),
-            device,
-        ),
-        instruction_pad: mask(instr, instr + pad_instr),
-        trajectory: traj,
-        trajectory_pad: mask(10, 16),
-        views,
-        recent,
-        recent_pad: mask(34, 34),
-        route: route_all,
-        route_pad: mask(route, route + pad_route),
-    }
-}
+use burn::tensor::{Device, Tensor};
+use common::{input, max_diff, to_device};
+use forefly_model::{DeviceChoice, ForeFlyConfig, HeadVariant};
 
 #[test]
 fn tiny_forward_shapes_for_every_ablation() {
@@ -106,38 +60,40 @@ fn presets_are_consistent() {
     assert_eq!(ForeFlyConfig::paper().llm.n_layers, 32);
 }
 
-#[test]
-fn the_same_tiny_forward_agrees_on_flex_and_ndarray() {
+/// The tiny forward on flex and on `other` agree to 1e-4.
+fn agrees_with_flex_on(other: &Device) {
     use burn::module::Module;
     let flex = DeviceChoice::Flex.device().expect("flex");
-    let ndarray = DeviceChoice::Ndarray.device().expect("ndarray");
     let model = ForeFlyConfig::tiny().init(&flex).expect("valid");
     let x = input(2, 5, 2, 3, 1, &flex);
     let a = model.forward(x.clone());
-    let on_nd = model.to_device(&ndarray);
-    let move_input = |x: ForeFlyInput| ForeFlyInput {
-        instruction: x.instruction.to_device(&ndarray),
-        instruction_pad: x.instruction_pad.to_device(&ndarray),
-        trajectory: x.trajectory.to_device(&ndarray),
-        trajectory_pad: x.trajectory_pad.to_device(&ndarray),
-        views: x.views.to_device(&ndarray),
-        recent: x.recent.to_device(&ndarray),
-        recent_pad: x.recent_pad.to_device(&ndarray),
-        route: x.route.to_device(&ndarray),
-        route_pad: x.route_pad.to_device(&ndarray),
-    };
-    let b = on_nd.forward(move_input(x));
-    let host =
-        |t: Tensor<3>| -> Vec<f32> { t.into_data().convert::<f32>().try_to_vec().expect("f32") };
-    let (za, zb) = (host(a.z_route), host(b.z_route));
-    let d = za
-        .iter()
-        .zip(&zb)
-        .map(|(p, q)| (p - q).abs())
-        .fold(0.0f32, f32::max);
-    assert!(d < 1e-4, "flex vs ndarray: {d}");
-    let host2 =
-        |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().try_to_vec().expect("f32") };
-    let (da, db) = (host2(a.action.direction), host2(b.action.direction));
-    assert!(da.iter().zip(&db).all(|(p, q)| (p - q).abs() < 1e-4));
+    let b = model.to_device(other).forward(to_device(x, other));
+    let dz = max_diff(a.z_route, b.z_route.to_device(&flex));
+    assert!(dz < 1e-4, "z_route, flex vs {other:?}: {dz}");
+    let dp = max_diff(a.z_proximal, b.z_proximal.to_device(&flex));
+    assert!(dp < 1e-4, "z_proximal, flex vs {other:?}: {dp}");
+    let da = max_diff(a.action.direction, b.action.direction.to_device(&flex));
+    assert!(da < 1e-4, "direction, flex vs {other:?}: {da}");
+    let dm = max_diff(a.action.magnitude, b.action.magnitude.to_device(&flex));
+    assert!(dm < 1e-4, "magnitude, flex vs {other:?}: {dm}");
+}
+
+#[test]
+fn the_same_tiny_forward_agrees_on_flex_and_ndarray() {
+    agrees_with_flex_on(&DeviceChoice::Ndarray.device().expect("ndarray"));
+}
+
+/// Runs where an adapter exists (CI installs Mesa's software Vulkan driver);
+/// without one the device is a typed error, and the test says so and fails
+/// unless `FOREFLY_ALLOW_NO_WGPU=1`.
+#[cfg(feature = "wgpu")]
+#[test]
+fn the_same_tiny_forward_agrees_on_flex_and_wgpu() {
+    match DeviceChoice::Wgpu.device() {
+        Ok(device) => agrees_with_flex_on(&device),
+        Err(e) if std::env::var("FOREFLY_ALLOW_NO_WGPU").as_deref() == Ok("1") => {
+            eprintln!("skipped: {e}");
+        }
+        Err(e) => panic!("{e} (set FOREFLY_ALLOW_NO_WGPU=1 to skip)"),
+    }
 }

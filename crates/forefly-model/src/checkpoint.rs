@@ -1,0 +1,236 @@
+//! Whole-model weights as safetensors, readable by PyTorch
+//! (`safetensors.torch.load_file`): keys are the module paths
+//! (`llm.model.layers.0.self_attn.q_proj.weight`, see docs/weights.md),
+//! linear weights stored `[out, in]` as `torch.nn.Linear` keeps them, norms
+//! as `weight`/`bias`. Written by burn-store, which saves to a scratch file and
+//! renames it into place, so a crash never leaves a half-written checkpoint.
+//!
+//! Loading is strict: every tensor of the module must be in the file with its
+//! shape and dtype, and the file must hold nothing else; any difference is a
+//! typed error naming the key.
+
+use std::path::Path;
+
+use burn::store::{
+    ApplyError, BurnToPyTorchAdapter, ModuleSnapshot, PyTorchToBurnAdapter, SafetensorsStore,
+    SafetensorsStoreError,
+};
+use burn::tensor::Device;
+
+use crate::error::{ModelError, Result};
+use crate::forefly::{ForeFly, ForeFlyConfig};
+
+/// File names inside a checkpoint folder.
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+/// The [`ForeFlyConfig`] as JSON.
+pub const CONFIG_FILE: &str = "config.json";
+
+/// Writes every parameter of `module` to `path` (replacing it atomically).
+pub fn save_weights<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()> {
+    let mut store = SafetensorsStore::from_file(path)
+        .with_to_adapter(BurnToPyTorchAdapter)
+        .metadata("format", "pt")
+        .overwrite(true);
+    module
+        .save_into(&mut store)
+        .map_err(|e| store_error(e, path))
+}
+
+/// Loads `path` into `module`, returning it; on any mismatch the partly
+/// loaded module is dropped and the error names the first offending key.
+pub fn load_weights<M: ModuleSnapshot>(mut module: M, path: &Path) -> Result<M> {
+    if !path.is_file() {
+        return Err(ModelError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        });
+    }
+    check_header(&module, path)?;
+    let mut store = SafetensorsStore::from_file(path)
+        .with_from_adapter(PyTorchToBurnAdapter)
+        .allow_partial(true)
+        .validate(false);
+    let result = module
+        .load_from(&mut store)
+        .map_err(|e| store_error(e, path))?;
+    if let Some(e) = result.errors.first() {
+        return Err(apply_error(e, path));
+    }
+    if let Some((key, _)) = result.missing.first() {
+        return Err(ModelError::MissingWeight {
+            key: key.clone(),
+            path: path.to_path_buf(),
+        });
+    }
+    if let Some(key) = result.unused.first() {
+        return Err(ModelError::UnexpectedWeight {
+            key: key.clone(),
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(module)
+}
+
+/// Checks `path` against `module` from the header alone (bounded by the
+/// file's size, so a hostile length allocates nothing): every tensor present,
+/// F32 (burn-store would cast F64 or F16 silently), with the module's shape
+/// in the file's PyTorch layout, and nothing else in the file.
+fn check_header<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()> {
+    use std::io::Read;
+    let bad = |message: String| ModelError::Safetensors {
+        path: path.to_path_buf(),
+        message,
+    };
+    let io = |source| ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    let size = file.metadata().map_err(io)?.len();
+    let mut len = [0u8; 8];
+    file.read_exact(&mut len)
+        .map_err(|_| bad(format!("{size} bytes: too short for a header")))?;
+    let n = u64::from_le_bytes(len);
+    if n > size.saturating_sub(8) {
+        return Err(bad(format!(
+            "header length {n} exceeds the file's {size} bytes"
+        )));
+    }
+    let mut header = vec![0u8; n as usize];
+    file.read_exact(&mut header).map_err(io)?;
+    let mut json: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_slice(&header).map_err(|e| bad(format!("header: {e}")))?;
+    json.remove("__metadata__");
+    let expected = module.collect(None, Some(Box::new(BurnToPyTorchAdapter)), false);
+    for t in &expected {
+        let info = json
+            .remove(&t.name)
+            .ok_or_else(|| ModelError::MissingWeight {
+                key: t.name.clone(),
+                path: path.to_path_buf(),
+            })?;
+        let dtype = info
+            .get("dtype")
+            .and_then(|d| d.as_str())
+            .unwrap_or("<none>");
+        if dtype != "F32" {
+            return Err(ModelError::WeightDtype {
+                path: path.to_path_buf(),
+                key: t.name.clone(),
+                dtype: dtype.into(),
+                expected: "F32".into(),
+            });
+        }
+        let got: Vec<usize> = info
+            .get("shape")
+            .and_then(|s| s.as_array())
+            .map(|a| {
+                a.iter()
+                    .filter_map(|v| v.as_u64())
+                    .map(|v| v as usize)
+                    .collect()
+            })
+            .unwrap_or_default();
+        if got != t.shape.to_vec() {
+            return Err(ModelError::WeightShape {
+                path: path.to_path_buf(),
+                key: t.name.clone(),
+                expected: t.shape.to_vec(),
+                got,
+            });
+        }
+    }
+    if let Some(key) = json.keys().next() {
+        return Err(ModelError::UnexpectedWeight {
+            key: key.clone(),
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(())
+}
+
+/// Writes a checkpoint folder: [`CONFIG_FILE`] and [`WEIGHTS_FILE`].
+pub fn save_checkpoint(dir: &Path, config: &ForeFlyConfig, model: &ForeFly) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    save_weights(model, &dir.join(WEIGHTS_FILE))?;
+    let json = serde_json::to_string_pretty(config).map_err(|e| ModelError::Json {
+        path: dir.join(CONFIG_FILE),
+        message: e.to_string(),
+    })?;
+    write_atomic(&dir.join(CONFIG_FILE), json.as_bytes())
+}
+
+/// Reads a checkpoint folder written by [`save_checkpoint`].
+pub fn load_checkpoint(dir: &Path, device: &Device) -> Result<(ForeFlyConfig, ForeFly)> {
+    let path = dir.join(CONFIG_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    let config: ForeFlyConfig = serde_json::from_str(&text).map_err(|e| ModelError::Json {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    let model = load_weights(config.init(device)?, &dir.join(WEIGHTS_FILE))?;
+    Ok((config, model))
+}
+
+/// Writes `bytes` to a sibling scratch file, then renames it onto `path`.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".{}.tmp", std::process::id()));
+    let tmp = std::path::PathBuf::from(tmp);
+    let io = |source| ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+fn store_error(e: SafetensorsStoreError, path: &Path) -> ModelError {
+    match e {
+        SafetensorsStoreError::Io(source) => ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        },
+        other => ModelError::Safetensors {
+            path: path.to_path_buf(),
+            message: other.to_string(),
+        },
+    }
+}
+
+fn apply_error(e: &ApplyError, path: &Path) -> ModelError {
+    let path = path.to_path_buf();
+    match e {
+        ApplyError::ShapeMismatch {
+            path: key,
+            expected,
+            found,
+        } => ModelError::WeightShape {
+            path,
+            key: key.clone(),
+            expected: expected.to_vec(),
+            got: found.to_vec(),
+        },
+        ApplyError::DTypeMismatch {
+            path: key,
+            expected,
+            found,
+        } => ModelError::WeightDtype {
+            path,
+            key: key.clone(),
+            dtype: format!("{found:?}"),
+            expected: format!("{expected:?}"),
+        },
+        ApplyError::AdapterError { path: key, message }
+        | ApplyError::LoadError { path: key, message } => ModelError::Safetensors {
+            path,
+            message: format!("`{key}`: {message}"),
+        },
+    }
+}

@@ -1,0 +1,83 @@
+//! Inputs shared by the model's integration tests.
+
+#![allow(dead_code, unreachable_pub)]
+
+use burn::tensor::{Bool, Device, Distribution, Int, Tensor, TensorData};
+use forefly_model::ForeFlyInput;
+
+/// A tiny-preset batch: `b` samples, `instr` instruction tokens then
+/// `pad_instr` padding, `route` route tokens then `pad_route` padding (junk).
+pub fn input(
+    b: usize,
+    instr: usize,
+    pad_instr: usize,
+    route: usize,
+    pad_route: usize,
+    device: &Device,
+) -> ForeFlyInput {
+    let d = 32;
+    let mask = |valid: usize, total: usize| {
+        let v: Vec<bool> = (0..b * total).map(|i| i % total >= valid).collect();
+        Tensor::<2, Bool>::from_data(TensorData::new(v, [b, total]), device)
+    };
+    let ids: Vec<i64> = (0..b * (instr + pad_instr))
+        .map(|i| {
+            if i % (instr + pad_instr) < instr {
+                3 + (i % 7) as i64
+            } else {
+                0
+            }
+        })
+        .collect();
+    device.seed(5);
+    let views = Tensor::<3>::random([b, 85, d], Distribution::Normal(0.0, 1.0), device);
+    let recent = Tensor::<3>::random([b, 2 * 17, d], Distribution::Normal(0.0, 1.0), device);
+    let route_t = Tensor::<3>::random([b, route, d], Distribution::Normal(0.0, 1.0), device);
+    let traj = Tensor::<3>::random([b, 16, 3], Distribution::Normal(0.0, 1.0), device);
+    let route_all = if pad_route == 0 {
+        route_t
+    } else {
+        let junk = Tensor::<3>::random([b, pad_route, d], Distribution::Normal(3.0, 2.0), device);
+        Tensor::cat(vec![route_t, junk], 1)
+    };
+    ForeFlyInput {
+        instruction: Tensor::<2, Int>::from_data(
+            TensorData::new(ids, [b, instr + pad_instr]),
+            device,
+        ),
+        instruction_pad: mask(instr, instr + pad_instr),
+        trajectory: traj,
+        trajectory_pad: mask(10, 16),
+        views,
+        recent,
+        recent_pad: mask(34, 34),
+        route: route_all,
+        route_pad: mask(route, route + pad_route),
+    }
+}
+
+/// `x` on `device`.
+pub fn to_device(x: ForeFlyInput, device: &Device) -> ForeFlyInput {
+    ForeFlyInput {
+        instruction: x.instruction.to_device(device),
+        instruction_pad: x.instruction_pad.to_device(device),
+        trajectory: x.trajectory.to_device(device),
+        trajectory_pad: x.trajectory_pad.to_device(device),
+        views: x.views.to_device(device),
+        recent: x.recent.to_device(device),
+        recent_pad: x.recent_pad.to_device(device),
+        route: x.route.to_device(device),
+        route_pad: x.route_pad.to_device(device),
+    }
+}
+
+/// Largest absolute difference of two tensors' values (on the host).
+pub fn max_diff<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
+    let host =
+        |t: Tensor<D>| -> Vec<f32> { t.into_data().convert::<f32>().try_to_vec().expect("f32") };
+    host(a)
+        .iter()
+        .zip(&host(b))
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0f32, f32::max)
+}
