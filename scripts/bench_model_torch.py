@@ -133,7 +133,6 @@ class ForeFly(nn.Module):
         h_a = h[:, l - 4 :]
         z_c = self.g(h[:, l - 4 - n : l - 4])
         z_p = self.g(h[:, l - 4 - 2 * n : l - 4 - n])
-        c_p = h_a + 0 * h_a
         c_p = self.attn_p(h_a, z_p, z_p)[0]
         r_c = self.attn_c(c_p, z_c, z_c)[0]
         gamma, beta = self.film(r_c).split(d, -1)

@@ -5,6 +5,7 @@
 
 mod anchors;
 mod bench_metrics;
+mod bench_model;
 mod eval;
 mod gen_data;
 mod llm_logits;
@@ -30,6 +31,8 @@ enum Command {
     MemoryTrace(memory_trace::Args),
     /// NE/SR/OSR/SPL table of evaluated episodes (JSONL).
     BenchMetrics(bench_metrics::Args),
+    /// Forward and train-step throughput of the model presets vs PyTorch CPU.
+    BenchModel(bench_model::Args),
     /// Closed-loop evaluation of a baseline policy in the built-in world.
     Eval(eval::Args),
     /// Five views of one step as PNG and a bird's-eye map with the route's anchors.
@@ -48,6 +51,7 @@ fn main() -> std::process::ExitCode {
         Command::Anchors(a) => anchors::run(&a),
         Command::MemoryTrace(a) => memory_trace::run(&a),
         Command::BenchMetrics(a) => bench_metrics::run(&a),
+        Command::BenchModel(a) => bench_model::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
         Command::GenData(a) => gen_data::run(&a),
