@@ -83,9 +83,10 @@ fn the_same_tiny_forward_agrees_on_flex_and_ndarray() {
     agrees_with_flex_on(&DeviceChoice::Ndarray.device().expect("ndarray"));
 }
 
-/// Runs where an adapter exists (CI installs Mesa's software Vulkan driver);
-/// without one the device is a typed error, and the test says so and fails
-/// unless `FOREFLY_ALLOW_NO_WGPU=1`.
+/// Built only with `--features wgpu` (CI does not build it: see
+/// docs/perf.md). Runs on any adapter, Mesa's software Vulkan driver
+/// (`mesa-vulkan-drivers`) included; without one the device is a typed error,
+/// and the test fails saying so unless `FOREFLY_ALLOW_NO_WGPU=1`.
 #[cfg(feature = "wgpu")]
 #[test]
 fn the_same_tiny_forward_agrees_on_flex_and_wgpu() {
