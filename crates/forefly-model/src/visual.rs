@@ -101,6 +101,13 @@ impl VisualEncoderConfig {
 }
 
 impl VisualEncoder {
+    /// Image side the encoder reads, pixels (its patch side times the grid).
+    pub fn image_size(&self) -> usize {
+        let cells = self.pos.val().dims()[0].saturating_sub(1);
+        let grid = (cells as f64).sqrt().round() as usize;
+        grid * self.patch.kernel_size[0]
+    }
+
     /// The same encoder with gradients off for every parameter.
     pub fn frozen(self) -> Self {
         self.no_grad()

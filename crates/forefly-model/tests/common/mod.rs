@@ -2,7 +2,7 @@
 
 #![allow(dead_code, unreachable_pub)]
 
-use burn::tensor::{Bool, Device, Distribution, Int, Tensor, TensorData};
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use forefly_model::ForeFlyInput;
 
 /// A tiny-preset batch: `b` samples, `instr` instruction tokens then
@@ -29,15 +29,16 @@ pub fn input(
             }
         })
         .collect();
-    device.seed(5);
-    let views = Tensor::<3>::random([b, 85, d], Distribution::Normal(0.0, 1.0), device);
-    let recent = Tensor::<3>::random([b, 2 * 17, d], Distribution::Normal(0.0, 1.0), device);
-    let route_t = Tensor::<3>::random([b, route, d], Distribution::Normal(0.0, 1.0), device);
-    let traj = Tensor::<3>::random([b, 16, 3], Distribution::Normal(0.0, 1.0), device);
+    // Host-generated values: the device's seeded generator is shared by the
+    // tests running in parallel threads, so two draws would not repeat.
+    let views = values([b, 85, d], 0.0, 1.0, 1.0, device);
+    let recent = values([b, 2 * 17, d], 0.0, 1.0, 2.0, device);
+    let route_t = values([b, route, d], 0.0, 1.0, 3.0, device);
+    let traj = values([b, 16, 3], 0.0, 1.0, 4.0, device);
     let route_all = if pad_route == 0 {
         route_t
     } else {
-        let junk = Tensor::<3>::random([b, pad_route, d], Distribution::Normal(3.0, 2.0), device);
+        let junk = values([b, pad_route, d], 3.0, 2.0, 5.0, device);
         Tensor::cat(vec![route_t, junk], 1)
     };
     ForeFlyInput {
@@ -54,6 +55,18 @@ pub fn input(
         route: route_all,
         route_pad: mask(route, route + pad_route),
     }
+}
+
+/// Deterministic pseudo-random values in `mean ± scale` (stream `salt`).
+pub fn values(dims: [usize; 3], mean: f32, scale: f32, salt: f32, device: &Device) -> Tensor<3> {
+    let n = dims.iter().product::<usize>();
+    let v: Vec<f32> = (0..n)
+        .map(|i| {
+            let h = ((i as f32 * 12.9898 + salt * 78.233).sin() * 43758.547).fract();
+            mean + scale * (2.0 * h - 1.0)
+        })
+        .collect();
+    Tensor::from_data(TensorData::new(v, dims), device)
 }
 
 /// `x` on `device`.

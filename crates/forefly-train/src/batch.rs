@@ -1,0 +1,153 @@
+//! Model inputs and training targets of a set of samples (appendix A.1-A.3):
+//! the instruction, the body-frame trajectory, the five current views, the
+//! recent memory (front-view tokens of `M_t^p`), the route memory (front-view
+//! global tokens of `A_t`), the latent targets `ψ(o_{t+1})` and
+//! `ψ(o_{a_t^+})` (front view, 17 tokens), and the action label. Inputs read
+//! only frames `<= t` ([`Sample::input_frames`]); targets are the only future.
+
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+use forefly_data::{Sample, VIEWS};
+use forefly_model::{ForeFlyInput, TOKENS_PER_VIEW, TrajectoryEncoder, body_frame_history};
+
+use crate::features::EpisodeFeatures;
+
+/// What a batch needs of one demonstration.
+#[derive(Debug, Clone, Copy)]
+pub struct EpisodeView<'a> {
+    /// Instruction token ids.
+    pub tokens: &'a [u32],
+    /// Positions `p_0..p_{T-1}` (metres, z up).
+    pub positions: &'a [[f64; 3]],
+    /// Yaw of every state (radians).
+    pub yaws: &'a [f64],
+    /// `ψ` of every frame.
+    pub features: &'a EpisodeFeatures,
+}
+
+/// Inputs and targets of `B` samples.
+#[derive(Debug, Clone)]
+pub struct TrainBatch {
+    /// Model inputs.
+    pub input: ForeFlyInput,
+    /// `ψ(o_{t+1})`, front view, `[B, 17, d]` (zeros at terminal samples).
+    pub target_proximal: Tensor<3>,
+    /// `ψ(o_{a_t^+})`, front view, `[B, 17, d]` (zeros at terminal samples).
+    pub target_route: Tensor<3>,
+    /// 1 where the sample has latent targets, `[B]`.
+    pub has_targets: Tensor<1>,
+    /// Label direction (body frame), `[B, 3]`.
+    pub direction: Tensor<2>,
+    /// Label magnitude, metres, `[B]`.
+    pub magnitude: Tensor<1>,
+}
+
+/// Limits of a batch's variable-length parts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BatchShape {
+    /// Recent frames `R` (memory of `R * 17` tokens).
+    pub recent: usize,
+    /// Instruction tokens kept.
+    pub max_instruction: usize,
+    /// The padding token id.
+    pub pad_id: u32,
+}
+
+/// Builds the batch of `items` (`(episode, sample)` pairs).
+///
+/// # Shapes
+/// See [`ForeFlyInput`] and [`TrainBatch`]; `L_i` is the longest kept
+/// instruction, `A` the largest route memory (at least 1, padded).
+pub fn make_batch(
+    items: &[(EpisodeView<'_>, &Sample)],
+    trajectory: &TrajectoryEncoder,
+    shape: BatchShape,
+    device: &Device,
+) -> TrainBatch {
+    let b = items.len();
+    let d = items.first().map_or(0, |(e, _)| e.features.d());
+    let tok = TOKENS_PER_VIEW;
+    let views_len = VIEWS.len() * tok;
+
+    let instr: Vec<&[u32]> = items
+        .iter()
+        .map(|(e, _)| &e.tokens[..e.tokens.len().min(shape.max_instruction.max(1))])
+        .collect();
+    let l_i = instr.iter().map(|t| t.len()).max().unwrap_or(0).max(1);
+    let a_max = items
+        .iter()
+        .map(|(_, s)| s.route.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    let r_len = shape.recent.max(1) * tok;
+
+    let (mut ids, mut ids_pad) = (Vec::with_capacity(b * l_i), Vec::with_capacity(b * l_i));
+    let mut views = Vec::with_capacity(b * views_len * d);
+    let (mut recent, mut recent_pad) = (Vec::with_capacity(b * r_len * d), Vec::new());
+    let (mut route, mut route_pad) = (Vec::with_capacity(b * a_max * d), Vec::new());
+    let (mut tp, mut tc) = (
+        Vec::with_capacity(b * tok * d),
+        Vec::with_capacity(b * tok * d),
+    );
+    let (mut has, mut dir, mut mag) = (Vec::new(), Vec::new(), Vec::new());
+    let mut histories = Vec::with_capacity(b);
+
+    for ((e, s), text) in items.iter().zip(&instr) {
+        for j in 0..l_i {
+            ids.push(i64::from(text.get(j).copied().unwrap_or(shape.pad_id)));
+            ids_pad.push(j >= text.len());
+        }
+        views.extend_from_slice(e.features.frame(s.t));
+        // Recent memory: the newest `R` frames of M_t^p, oldest first, padding after.
+        let kept = &s.recent[s.recent.len().saturating_sub(shape.recent.max(1))..];
+        for &f in kept {
+            recent.extend_from_slice(e.features.view(f, 0));
+        }
+        recent.resize(recent.len() + (r_len - kept.len() * tok) * d, 0.0);
+        recent_pad.extend((0..r_len).map(|j| j >= kept.len() * tok));
+        for &f in &s.route {
+            route.extend_from_slice(e.features.global(f));
+        }
+        route.resize(route.len() + (a_max - s.route.len()) * d, 0.0);
+        route_pad.extend((0..a_max).map(|j| j >= s.route.len()));
+        let zeros = vec![0.0; tok * d];
+        tp.extend_from_slice(
+            s.proximal_target
+                .map_or(&zeros[..], |f| e.features.view(f, 0)),
+        );
+        tc.extend_from_slice(s.route_target.map_or(&zeros[..], |f| e.features.view(f, 0)));
+        has.push(if s.is_terminal() { 0.0f32 } else { 1.0 });
+        dir.extend(s.action.direction.iter().map(|&v| v as f32));
+        mag.push(s.action.magnitude_m as f32);
+        histories.push(body_frame_history(
+            &e.positions[..s.t],
+            e.positions[s.t],
+            e.yaws[s.t],
+            trajectory.max_points(),
+        ));
+    }
+    let (traj, traj_pad) = trajectory.batch(&histories, device);
+    let f3 =
+        |v: Vec<f32>, dims: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v, dims), device);
+    let m2 = |v: Vec<bool>, dims: [usize; 2]| {
+        Tensor::<2, Bool>::from_data(TensorData::new(v, dims), device)
+    };
+    TrainBatch {
+        input: ForeFlyInput {
+            instruction: Tensor::<2, Int>::from_data(TensorData::new(ids, [b, l_i]), device),
+            instruction_pad: m2(ids_pad, [b, l_i]),
+            trajectory: traj,
+            trajectory_pad: traj_pad,
+            views: f3(views, [b, views_len, d]),
+            recent: f3(recent, [b, r_len, d]),
+            recent_pad: m2(recent_pad, [b, r_len]),
+            route: f3(route, [b, a_max, d]),
+            route_pad: m2(route_pad, [b, a_max]),
+        },
+        target_proximal: f3(tp, [b, tok, d]),
+        target_route: f3(tc, [b, tok, d]),
+        has_targets: Tensor::from_data(TensorData::new(has, [b]), device),
+        direction: Tensor::from_data(TensorData::new(dir, [b, 3]), device),
+        magnitude: Tensor::from_data(TensorData::new(mag, [b]), device),
+    }
+}

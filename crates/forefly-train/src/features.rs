@@ -1,0 +1,285 @@
+//! `ψ(o_t)` of every frame of an episode, computed once: the visual encoder
+//! is frozen during ForeFly training (Sec. 3.4), so its features, the model's
+//! view tokens, its memories (appendix A.2: front-view tokens only) and the
+//! latent targets of eq. `supp_dual_targets`, never change between epochs.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use burn::tensor::{Device, Tensor, TensorData};
+use forefly_data::{Frames, VIEWS};
+use forefly_model::{TOKENS_PER_VIEW, VisualEncoder};
+use safetensors::{Dtype, SafeTensors};
+
+use crate::error::{Result, TrainError};
+
+/// The tensor name inside a feature file.
+pub const FEATURES_KEY: &str = "features";
+/// Metadata key naming the encoder the features came from.
+const ENCODER_KEY: &str = "encoder";
+
+/// Features `[T, 5, 17, d]` (row-major f32) of one episode's frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeFeatures {
+    steps: usize,
+    d: usize,
+    values: Vec<f32>,
+}
+
+impl EpisodeFeatures {
+    /// Encodes every frame of `frames` with `encoder`, `chunk` frames per
+    /// forward pass.
+    ///
+    /// # Shapes
+    /// RGB `[T, 5, H, W, 3]` bytes -> `[T, 5, 17, d]`.
+    pub fn encode(
+        encoder: &VisualEncoder,
+        frames: &Frames,
+        device: &Device,
+        chunk: usize,
+    ) -> Result<Self> {
+        let size = encoder.image_size();
+        if frames.height != size || frames.width != size {
+            return Err(forefly_model::ModelError::ConfigField {
+                path: "<frames>".into(),
+                field: "image size".into(),
+                reason: format!(
+                    "frames are {}x{}, the encoder reads {size}x{size}",
+                    frames.width, frames.height
+                ),
+            }
+            .into());
+        }
+        let (v, h, w) = (VIEWS.len(), frames.height, frames.width);
+        let per_frame = v * h * w * 3;
+        let mut values = Vec::new();
+        let mut d = 0;
+        for start in (0..frames.steps).step_by(chunk.max(1)) {
+            let n = chunk.max(1).min(frames.steps - start);
+            let bytes = &frames.rgb[start * per_frame..(start + n) * per_frame];
+            let pixels: Vec<f32> = bytes.iter().map(|&b| f32::from(b) / 255.0).collect();
+            let images = Tensor::<5>::from_data(TensorData::new(pixels, [n, v, h, w, 3]), device)
+                .permute([0, 1, 4, 2, 3]);
+            let out = encoder.forward(images);
+            d = out.dims()[3];
+            let host: Vec<f32> =
+                out.into_data()
+                    .convert::<f32>()
+                    .try_to_vec()
+                    .map_err(|e| TrainError::Cache {
+                        path: "<encode>".into(),
+                        reason: format!("{e:?}"),
+                    })?;
+            values.extend(host);
+        }
+        Ok(Self {
+            steps: frames.steps,
+            d,
+            values,
+        })
+    }
+
+    /// Features from values computed elsewhere (another encoder), laid out
+    /// `[T, 5, 17, d]` row-major; the length must match.
+    pub fn from_values(steps: usize, d: usize, values: Vec<f32>) -> Result<Self> {
+        let want = steps * VIEWS.len() * TOKENS_PER_VIEW * d;
+        if steps == 0 || d == 0 || values.len() != want {
+            return Err(TrainError::Cache {
+                path: "<values>".into(),
+                reason: format!(
+                    "{} values for T = {steps}, d = {d}: expected {want} (T, d >= 1)",
+                    values.len()
+                ),
+            });
+        }
+        Ok(Self { steps, d, values })
+    }
+
+    /// Frames `T`.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Token width `d`.
+    pub fn d(&self) -> usize {
+        self.d
+    }
+
+    /// The 17 tokens of view `v` (0 = front) of frame `t`, `17 * d` values.
+    pub fn view(&self, t: usize, v: usize) -> &[f32] {
+        let n = TOKENS_PER_VIEW * self.d;
+        let k = (t * VIEWS.len() + v) * n;
+        &self.values[k..k + n]
+    }
+
+    /// All five views of frame `t`, `5 * 17 * d` values.
+    pub fn frame(&self, t: usize) -> &[f32] {
+        let n = VIEWS.len() * TOKENS_PER_VIEW * self.d;
+        &self.values[t * n..(t + 1) * n]
+    }
+
+    /// The front view's global token `g_t`, `d` values (the route memory's
+    /// entry, appendix A.2).
+    pub fn global(&self, t: usize) -> &[f32] {
+        &self.view(t, 0)[..self.d]
+    }
+
+    /// Writes the features as safetensors, recording `encoder` (any string
+    /// that identifies the encoder's weights) so a stale cache is refused.
+    pub fn save(&self, path: &Path, encoder: &str) -> Result<()> {
+        let bytes: Vec<u8> = self.values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let shape = vec![self.steps, VIEWS.len(), TOKENS_PER_VIEW, self.d];
+        let bad = |reason: String| TrainError::Cache {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let view = safetensors::tensor::TensorView::new(Dtype::F32, shape, &bytes)
+            .map_err(|e| bad(e.to_string()))?;
+        let meta = HashMap::from([(ENCODER_KEY.to_string(), encoder.to_string())]);
+        let data = safetensors::serialize([(FEATURES_KEY, view)], Some(meta))
+            .map_err(|e| bad(e.to_string()))?;
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let io = |source| TrainError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        std::fs::write(&tmp, data).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+
+    /// Reads features written by [`save`](Self::save) for the encoder
+    /// `encoder` with width `d`.
+    pub fn load(path: &Path, encoder: &str, d: usize) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let bad = |reason: String| TrainError::Cache {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| bad(e.to_string()))?;
+        let found = meta
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get(ENCODER_KEY))
+            .cloned()
+            .unwrap_or_default();
+        if found != encoder {
+            return Err(bad(format!(
+                "made by encoder `{found}`, expected `{encoder}` (stale cache)"
+            )));
+        }
+        let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(e.to_string()))?;
+        let t = st
+            .tensor(FEATURES_KEY)
+            .map_err(|e| bad(format!("`{FEATURES_KEY}`: {e}")))?;
+        if t.dtype() != Dtype::F32 {
+            return Err(bad(format!("dtype {:?}, expected F32", t.dtype())));
+        }
+        let shape = t.shape();
+        if shape.len() != 4
+            || shape[0] == 0
+            || shape[1] != VIEWS.len()
+            || shape[2] != TOKENS_PER_VIEW
+            || shape[3] != d
+        {
+            return Err(bad(format!(
+                "shape {shape:?}, expected [T >= 1, {}, {TOKENS_PER_VIEW}, {d}]",
+                VIEWS.len()
+            )));
+        }
+        let values = t
+            .data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        Ok(Self {
+            steps: shape[0],
+            d,
+            values,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use forefly_model::{DeviceChoice, VisualEncoderConfig};
+
+    fn frames(steps: usize, size: usize) -> Frames {
+        let n = steps * VIEWS.len() * size * size * 3;
+        Frames {
+            steps,
+            height: size,
+            width: size,
+            rgb: (0..n).map(|i| (i * 31 % 251) as u8).collect(),
+            depth: None,
+            semantic: None,
+        }
+    }
+
+    fn temp(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("forefly-feat-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("temp");
+        d
+    }
+
+    #[test]
+    fn cached_features_equal_a_direct_forward_and_survive_a_round_trip() {
+        let device = DeviceChoice::Flex.device().expect("flex");
+        device.seed(1);
+        let enc = VisualEncoderConfig::new(48, 12, 16, 1, 2, 16)
+            .init(&device)
+            .expect("valid");
+        let f = frames(5, 48);
+        // Chunks of 2 (uneven) give the same numbers as one pass of 5.
+        let a = EpisodeFeatures::encode(&enc, &f, &device, 2).expect("encode");
+        let b = EpisodeFeatures::encode(&enc, &f, &device, 5).expect("encode");
+        assert_eq!((a.steps(), a.d()), (5, 16));
+        let diff = a
+            .values
+            .iter()
+            .zip(&b.values)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0f32, f32::max);
+        assert!(diff < 1e-5, "{diff}");
+        assert_eq!(a.frame(3).len(), 5 * 17 * 16);
+        assert_eq!(a.global(3), &a.view(3, 0)[..16]);
+        assert_eq!(&a.frame(3)[17 * 16..2 * 17 * 16], a.view(3, 1));
+
+        let dir = temp("roundtrip");
+        let path = dir.join("f.safetensors");
+        a.save(&path, "enc-v1").expect("save");
+        assert_eq!(EpisodeFeatures::load(&path, "enc-v1", 16).expect("load"), a);
+        let stale = EpisodeFeatures::load(&path, "enc-v2", 16).expect_err("stale");
+        assert!(stale.to_string().contains("stale"), "{stale}");
+        assert!(matches!(
+            EpisodeFeatures::load(&path, "enc-v1", 32),
+            Err(TrainError::Cache { .. })
+        ));
+        let bytes = std::fs::read(&path).expect("read");
+        std::fs::write(&path, &bytes[..bytes.len() - 7]).expect("write");
+        assert!(matches!(
+            EpisodeFeatures::load(&path, "enc-v1", 16),
+            Err(TrainError::Cache { .. })
+        ));
+        assert!(matches!(
+            EpisodeFeatures::load(&dir.join("none"), "enc-v1", 16),
+            Err(TrainError::Io { .. })
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn frames_of_another_size_are_refused() {
+        let device = DeviceChoice::Flex.device().expect("flex");
+        let enc = VisualEncoderConfig::new(48, 12, 16, 1, 2, 16)
+            .init(&device)
+            .expect("valid");
+        let e = EpisodeFeatures::encode(&enc, &frames(2, 36), &device, 4).expect_err("size");
+        assert!(e.to_string().contains("36x36"), "{e}");
+    }
+}

@@ -1,0 +1,183 @@
+//! One training stage (Sec. 3.4, eq. `training_objective`): mini-batches of
+//! samples, `L = L_W + L_A` (or any [`Objective`]), backward, gradient-norm
+//! clipping and AdamW with the [`Schedule`]'s rate. Batches are a pure
+//! function of `(seed, step)`, so a run resumed at step `k` sees the batches
+//! the uninterrupted run saw. A NaN or infinite loss stops the stage with an
+//! error before the step is applied.
+
+use burn::optim::grad_clipping::GradientClippingConfig;
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::Device;
+use forefly_data::Sample;
+use forefly_losses::{LossBatch, Objective};
+use forefly_model::ForeFly;
+use forefly_sim::Rng;
+
+use crate::batch::{BatchShape, EpisodeView, make_batch};
+use crate::error::{Result, TrainError};
+use crate::schedule::Schedule;
+
+/// Every sample of a set of demonstrations.
+#[derive(Debug, Clone)]
+pub struct TrainSet<'a> {
+    episodes: Vec<EpisodeView<'a>>,
+    samples: Vec<Vec<Sample>>,
+    index: Vec<(usize, usize)>,
+}
+
+impl<'a> TrainSet<'a> {
+    /// The samples of `episodes` (`samples[i]` those of `episodes[i]`).
+    pub fn new(episodes: Vec<EpisodeView<'a>>, samples: Vec<Vec<Sample>>) -> Self {
+        let index = samples
+            .iter()
+            .enumerate()
+            .flat_map(|(e, s)| (0..s.len()).map(move |k| (e, k)))
+            .collect();
+        Self {
+            episodes,
+            samples,
+            index,
+        }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    /// Whether there is no sample.
+    pub fn is_empty(&self) -> bool {
+        self.index.is_empty()
+    }
+
+    /// The `(episode, sample)` pairs of step `step`: the epoch's shuffled
+    /// order (a permutation drawn from `(seed, epoch)`), `batch` at a time.
+    pub fn batch_indices(&self, seed: u64, step: usize, batch: usize) -> Vec<(usize, usize)> {
+        let n = self.index.len();
+        let mut out = Vec::with_capacity(batch);
+        let mut cached: Option<(usize, Vec<usize>)> = None;
+        for j in 0..batch {
+            let global = step * batch + j;
+            let epoch = global / n;
+            if cached.as_ref().is_none_or(|c| c.0 != epoch) {
+                cached = Some((epoch, permutation(n, seed, epoch as u64)));
+            }
+            if let Some((_, perm)) = &cached {
+                out.push(self.index[perm[global % n]]);
+            }
+        }
+        out
+    }
+}
+
+/// A Fisher-Yates permutation of `0..n` from `(seed, epoch)`.
+fn permutation(n: usize, seed: u64, epoch: u64) -> Vec<usize> {
+    let mut rng = Rng::derive(seed, 0x5eed_0000 ^ epoch);
+    let mut p: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        p.swap(i, rng.below(i + 1));
+    }
+    p
+}
+
+/// What one step reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepLog {
+    /// Step index within the stage (0-based).
+    pub step: usize,
+    /// Learning rate used.
+    pub lr: f64,
+    /// Total loss.
+    pub loss: f64,
+    /// Each term of the objective, by name.
+    pub terms: Vec<(String, f64)>,
+}
+
+/// Parameters of a stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StageConfig {
+    /// Learning-rate schedule (its `total` is the stage's step count).
+    pub schedule: Schedule,
+    /// Samples per step.
+    pub batch: usize,
+    /// Global gradient-norm clip.
+    pub grad_clip: f32,
+    /// AdamW weight decay.
+    pub weight_decay: f32,
+    /// Seed of the batch order.
+    pub seed: u64,
+}
+
+impl StageConfig {
+    /// The AdamW optimizer of this stage (with clipping).
+    pub fn optimizer(&self) -> ModuleOptimizer {
+        AdamWConfig::new()
+            .with_weight_decay(self.weight_decay)
+            .with_grad_clipping(Some(GradientClippingConfig::Norm(self.grad_clip)))
+            .init()
+    }
+}
+
+/// Runs `steps` of a stage (all of it is `0..cfg.schedule.total`; a resumed
+/// run starts later) on `model`, which lives on the autodiff `device`, calling
+/// `after` with the model, the optimizer and the log of every step (logging,
+/// checkpoints; an error from it stops the stage).
+#[allow(clippy::too_many_arguments)]
+pub fn run_stage(
+    mut model: ForeFly,
+    set: &TrainSet<'_>,
+    shape: BatchShape,
+    objective: &Objective,
+    cfg: &StageConfig,
+    optim: &mut ModuleOptimizer,
+    steps: std::ops::Range<usize>,
+    device: &Device,
+    mut after: impl FnMut(&ForeFly, &ModuleOptimizer, &StepLog) -> Result<()>,
+) -> Result<ForeFly> {
+    if set.is_empty() {
+        return Err(TrainError::EmptyTrainSet);
+    }
+    for step in steps {
+        let picks = set.batch_indices(cfg.seed, step, cfg.batch.max(1));
+        let items: Vec<_> = picks
+            .iter()
+            .map(|&(e, k)| (set.episodes[e], &set.samples[e][k]))
+            .collect();
+        let b = make_batch(&items, &model.trajectory, shape, device);
+        let out = model.forward(b.input);
+        let batch = LossBatch {
+            z_proximal: out.z_proximal,
+            target_proximal: b.target_proximal,
+            z_route: out.z_route,
+            target_route: b.target_route,
+            has_targets: b.has_targets,
+            direction: out.action.direction,
+            target_direction: b.direction,
+            magnitude: out.action.magnitude,
+            target_magnitude: b.magnitude,
+        };
+        let (loss, terms) = objective.forward(&batch);
+        let value: f64 = loss.clone().into_scalar::<f32>().into();
+        let terms: Vec<(String, f64)> = terms
+            .into_iter()
+            .map(|t| (t.name.to_string(), f64::from(t.value.into_scalar::<f32>())))
+            .collect();
+        if !value.is_finite() {
+            return Err(TrainError::NonFiniteLoss { step, terms });
+        }
+        let lr = cfg.schedule.lr(step);
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(lr, model, grads);
+        after(
+            &model,
+            optim,
+            &StepLog {
+                step,
+                lr,
+                loss: value,
+                terms,
+            },
+        )?;
+    }
+    Ok(model)
+}

@@ -1,0 +1,116 @@
+//! Batches from a demonstration: shapes, padding, exact targets and labels,
+//! and no input reading a frame after `t`.
+
+mod common;
+
+use common::{D, features, flight, frame_of, host, mask};
+use forefly_data::{SampleConfig, build_samples};
+use forefly_model::{DeviceChoice, TrajectoryEncoderConfig};
+use forefly_train::{BatchShape, EpisodeView, make_batch};
+
+#[test]
+fn batches_read_only_the_past_and_target_the_right_frames() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    let poses = flight();
+    let samples = build_samples("e", &poses, &SampleConfig::default()).expect("samples");
+    let feats = features(poses.len());
+    let positions: Vec<[f64; 3]> = poses.iter().map(|p| p.position).collect();
+    let yaws: Vec<f64> = poses.iter().map(|p| p.yaw_rad).collect();
+    let tokens = [5u32, 6, 7];
+    let ep = EpisodeView {
+        tokens: &tokens,
+        positions: &positions,
+        yaws: &yaws,
+        features: &feats,
+    };
+    let traj = TrajectoryEncoderConfig::new(D)
+        .with_max_points(8)
+        .init(&device);
+    let shape = BatchShape {
+        recent: 5,
+        max_instruction: 2,
+        pad_id: 0,
+    };
+    let last = samples.len() - 1;
+    let picks = [0, 7, 20, last];
+    let items: Vec<_> = picks.iter().map(|&i| (ep, &samples[i])).collect();
+    let batch = make_batch(&items, &traj, shape, &device);
+    let b = picks.len();
+    let a_max = picks
+        .iter()
+        .map(|&i| samples[i].route.len())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+
+    assert_eq!(batch.input.instruction.dims(), [b, 2]);
+    assert!(mask(batch.input.instruction_pad.clone()).iter().all(|p| !p));
+    assert_eq!(batch.input.trajectory.dims(), [b, 8, 3]);
+    assert_eq!(batch.input.views.dims(), [b, 85, D]);
+    assert_eq!(batch.input.recent.dims(), [b, 5 * 17, D]);
+    assert_eq!(batch.input.route.dims(), [b, a_max, D]);
+    assert_eq!(batch.target_proximal.dims(), [b, 17, D]);
+
+    let views = host(batch.input.views);
+    let recent = host(batch.input.recent);
+    let recent_pad = mask(batch.input.recent_pad);
+    let route = host(batch.input.route);
+    let route_pad = mask(batch.input.route_pad);
+    let tp = host(batch.target_proximal);
+    let tc = host(batch.target_route);
+    let has = host(batch.has_targets);
+    let mag = host(batch.magnitude);
+    for (row, &i) in picks.iter().enumerate() {
+        let s = &samples[i];
+        // Current views: exactly frame t.
+        let v = &views[row * 85 * D..(row + 1) * 85 * D];
+        assert_eq!(v, feats.frame(s.t));
+        // Recent memory: front views of M_t^p in order, never after t, padded after.
+        let r = &recent[row * 85 * D..(row + 1) * 85 * D];
+        let kept = &s.recent[s.recent.len().saturating_sub(5)..];
+        for (k, &f) in kept.iter().enumerate() {
+            assert!(f <= s.t);
+            assert_eq!(&r[k * 17 * D..(k + 1) * 17 * D], feats.view(f, 0));
+        }
+        let rp = &recent_pad[row * 85..(row + 1) * 85];
+        assert_eq!(rp.iter().filter(|p| !**p).count(), kept.len() * 17);
+        // Route memory: the global tokens of A_t, never after t.
+        for (k, &f) in s.route.iter().enumerate() {
+            assert!(f <= s.t);
+            assert_eq!(
+                &route[(row * a_max + k) * D..(row * a_max + k + 1) * D],
+                feats.global(f)
+            );
+        }
+        let ap = &route_pad[row * a_max..(row + 1) * a_max];
+        assert_eq!(ap.iter().filter(|p| !**p).count(), s.route.len());
+        // Targets: t + 1 and a_t^+, front view.
+        let p = &tp[row * 17 * D..(row + 1) * 17 * D];
+        let c = &tc[row * 17 * D..(row + 1) * 17 * D];
+        match (s.proximal_target, s.route_target) {
+            (Some(fp), Some(fc)) => {
+                assert_eq!(fp, s.t + 1);
+                assert_eq!(p, feats.view(fp, 0));
+                assert_eq!(c, feats.view(fc, 0));
+                assert_eq!(frame_of(c[0]), s.t + s.kappa.expect("kappa"));
+                assert_eq!(has[row], 1.0);
+            }
+            _ => {
+                assert_eq!(i, last);
+                assert!(p.iter().chain(c).all(|&x| x == 0.0));
+                assert_eq!(has[row], 0.0);
+                assert_eq!(mag[row], 0.0);
+            }
+        }
+    }
+    // The first sample has no past: all of its trajectory is padding.
+    let tpad = mask(batch.input.trajectory_pad);
+    assert!(tpad[..8].iter().all(|&p| p));
+    // At t = 7 the last 7 slots hold p_0..p_6, body frame (yaw 0): x = 3k - 21.
+    assert!(tpad[8..9].iter().all(|&p| p) && tpad[9..16].iter().all(|&p| !p));
+    let tr = host(batch.input.trajectory);
+    let scale = 50.0f32; // TrajectoryEncoderConfig's default scale_m
+    assert!((tr[(8 + 1) * 3] * scale - (-21.0)).abs() < 1e-4);
+    // Straight moves of 3 m.
+    assert!((mag[0] - 3.0).abs() < 1e-6);
+}

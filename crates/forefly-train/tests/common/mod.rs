@@ -1,0 +1,61 @@
+//! Demonstrations shared by the training tests.
+
+#![allow(dead_code, unreachable_pub)]
+
+use burn::tensor::{Bool, Tensor};
+use forefly_data::PoseRecord;
+use forefly_train::EpisodeFeatures;
+
+/// Token width of [`features`].
+pub const D: usize = 4;
+
+/// Every feature value encodes its frame: `1000 * (t + 1) + position`.
+pub fn features(steps: usize) -> EpisodeFeatures {
+    let per = 5 * 17 * D;
+    let values = (0..steps * per)
+        .map(|i| (1000 * (i / per + 1) + i % per) as f32)
+        .collect();
+    EpisodeFeatures::from_values(steps, D, values).expect("valid")
+}
+
+/// 40 m east in 3 m steps, then north: a turn, coverage anchors, a stop.
+pub fn flight() -> Vec<PoseRecord> {
+    let mut out = Vec::new();
+    for k in 0..14 {
+        out.push(PoseRecord {
+            position: [3.0 * k as f64, 0.0, 30.0],
+            yaw_rad: 0.0,
+        });
+    }
+    for k in 1..12 {
+        out.push(PoseRecord {
+            position: [39.0, 3.0 * k as f64, 30.0],
+            yaw_rad: std::f64::consts::FRAC_PI_2,
+        });
+    }
+    out
+}
+
+pub fn frame_of(v: f32) -> usize {
+    (v as usize) / 1000 - 1
+}
+
+pub fn host<const N: usize>(t: Tensor<N>) -> Vec<f32> {
+    t.into_data().convert::<f32>().try_to_vec().expect("f32")
+}
+
+pub fn mask(t: Tensor<2, Bool>) -> Vec<bool> {
+    t.into_data().try_to_vec().expect("bool")
+}
+
+/// Smooth, unit-scale features of width `d` (frame `t` differs from `t+1`).
+pub fn smooth_features(steps: usize, d: usize) -> EpisodeFeatures {
+    let per = 5 * 17 * d;
+    let values = (0..steps * per)
+        .map(|i| {
+            let (t, k) = ((i / per) as f32, (i % per) as f32);
+            (0.37 * k + 0.21 * t).sin() + 0.3 * (0.11 * k * t.sqrt()).cos()
+        })
+        .collect();
+    EpisodeFeatures::from_values(steps, d, values).expect("valid")
+}

@@ -1,0 +1,136 @@
+//! The stage loop on the tiny preset: it fits a small set, a run continued
+//! from step k repeats the uninterrupted run's losses exactly, and a
+//! non-finite loss stops it before the step is applied.
+
+mod common;
+
+use common::{flight, smooth_features};
+use forefly_data::{SampleConfig, build_samples};
+use forefly_losses::Objective;
+use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, HeadVariant};
+use forefly_train::{
+    BatchShape, EpisodeFeatures, EpisodeView, Schedule, StageConfig, StepLog, TrainError, TrainSet,
+    run_stage,
+};
+
+const SHAPE: BatchShape = BatchShape {
+    recent: 5,
+    max_instruction: 16,
+    pad_id: 0,
+};
+
+fn stage(total: usize) -> StageConfig {
+    StageConfig {
+        schedule: Schedule {
+            peak: 3e-3,
+            warmup: 3,
+            total,
+            min_ratio: 0.1,
+        },
+        batch: 8,
+        grad_clip: 1.0,
+        weight_decay: 0.0,
+        seed: 11,
+    }
+}
+
+fn device() -> burn::tensor::Device {
+    DeviceChoice::Flex.device().expect("flex").autodiff()
+}
+
+fn tiny(device: &burn::tensor::Device) -> ForeFly {
+    ForeFlyConfig::tiny()
+        .with_head(HeadVariant::Mlp)
+        .init(device)
+        .expect("valid")
+}
+
+/// The losses of a 40-step stage from `model`, run in one go or stopped
+/// after `split_at` steps and continued.
+fn losses(
+    features: &EpisodeFeatures,
+    model: ForeFly,
+    split_at: Option<usize>,
+) -> Result<Vec<f64>, TrainError> {
+    let device = device();
+    let poses = flight();
+    let samples = build_samples("e", &poses, &SampleConfig::default()).expect("samples");
+    let positions: Vec<[f64; 3]> = poses.iter().map(|p| p.position).collect();
+    let yaws: Vec<f64> = poses.iter().map(|p| p.yaw_rad).collect();
+    let tokens = [5u32, 9, 17, 4, 33];
+    let ep = EpisodeView {
+        tokens: &tokens,
+        positions: &positions,
+        yaws: &yaws,
+        features,
+    };
+    let set = TrainSet::new(vec![ep], vec![samples]);
+    let sc = stage(40);
+    let objective = Objective::paper();
+    let mut optim = sc.optimizer();
+    let mut out = Vec::new();
+    let mut log = |_: &ForeFly, _: &burn::optim::ModuleOptimizer, l: &StepLog| {
+        out.push(l.loss);
+        Ok(())
+    };
+    let cut = split_at.unwrap_or(40);
+    let model = run_stage(
+        model,
+        &set,
+        SHAPE,
+        &objective,
+        &sc,
+        &mut optim,
+        0..cut,
+        &device,
+        &mut log,
+    )?;
+    run_stage(
+        model,
+        &set,
+        SHAPE,
+        &objective,
+        &sc,
+        &mut optim,
+        cut..40,
+        &device,
+        &mut log,
+    )?;
+    Ok(out)
+}
+
+#[test]
+fn a_stage_fits_a_small_set_and_a_continued_run_repeats_it() {
+    let features = smooth_features(flight().len(), 32);
+    // One initial model for both runs (the device's seeded generator is
+    // shared with tests running in parallel).
+    let model = tiny(&device());
+    let all = losses(&features, model.clone(), None).expect("train");
+    assert_eq!(all.len(), 40);
+    let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
+    let (first, last) = (mean(&all[..5]), mean(&all[35..]));
+    assert!(last < 0.7 * first, "loss {first:.4} -> {last:.4}");
+    // Stopping after step 17 and going on with the same model and optimizer
+    // state gives the same 40 losses, bit for bit: batches are a function of
+    // (seed, step) and nothing else carries over.
+    let split = losses(&features, model, Some(17)).expect("train");
+    assert_eq!(all, split);
+}
+
+#[test]
+fn a_non_finite_loss_stops_the_stage() {
+    let steps = flight().len();
+    let good = smooth_features(steps, 32);
+    let mut values: Vec<f32> = (0..steps).flat_map(|t| good.frame(t).to_vec()).collect();
+    for t in 0..steps {
+        values[t * 5 * 17 * 32 + 3] = f32::NAN; // every frame's front global token
+    }
+    let bad = EpisodeFeatures::from_values(steps, 32, values).expect("valid");
+    match losses(&bad, tiny(&device()), None) {
+        Err(TrainError::NonFiniteLoss { step, terms }) => {
+            assert_eq!(step, 0);
+            assert!(!terms.is_empty());
+        }
+        other => panic!("expected a non-finite loss, got {other:?}"),
+    }
+}
