@@ -11,7 +11,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamWConfig, GradientsParams};
-use burn::tensor::{Bool, Device, Distribution, Int, Tensor, TensorData};
+use burn::tensor::{Device, Distribution, Int, Tensor, TensorData};
 use forefly_losses::{LossBatch, Objective};
 use forefly_model::{DeviceChoice, ForeFlyConfig, ForeFlyInput};
 
@@ -69,7 +69,7 @@ fn input(cfg: &ForeFlyConfig, b: usize, device: &Device) -> ForeFlyInput {
     let (instr, k, recent, route) = (24, cfg.trajectory_points, 4 * 17, 6);
     let mask = |f: &dyn Fn(usize) -> bool, total: usize| {
         let v: Vec<bool> = (0..b * total).map(|i| f(i % total)).collect();
-        Tensor::<2, Bool>::from_data(TensorData::new(v, [b, total]), device)
+        forefly_model::mask(&v, [b, total], device)
     };
     let ids: Vec<i64> = (0..b * instr)
         .map(|i| 1 + (i * 7919 % (cfg.llm.vocab_size - 1)) as i64)

@@ -1,5 +1,6 @@
-//! `cargo xtask eval --policy random|fixed|expert`: closed-loop episodes in
-//! the built-in world, written in the `bench-metrics` format, and the table.
+//! `cargo xtask eval --checkpoint DIR` (a trained ForeFly) or `--policy
+//! random|fixed|expert`: closed-loop episodes in the built-in world, written
+//! in the `bench-metrics` format, and the table.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -14,9 +15,16 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
-    /// Baseline policy: random, fixed or expert.
+    /// Baseline policy: random, fixed or expert (ignored with --checkpoint).
     #[arg(long, default_value = "expert")]
     policy: String,
+    /// A ForeFly checkpoint folder (config.json + model.safetensors), e.g.
+    /// runs/train-small-s0/model.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Device for --checkpoint: flex, ndarray or wgpu.
+    #[arg(long, default_value = "flex")]
+    device: String,
     /// Split: seen, unseen_map, unseen_object, or all.
     #[arg(long, default_value = "all")]
     split: String,
@@ -54,6 +62,46 @@ pub(crate) fn baseline(name: &str, seed: u64, env: &EnvConfig) -> Result<Box<dyn
     })
 }
 
+fn run_checkpoint(args: &Args, dir: &std::path::Path, splits: &[Split]) -> Result<()> {
+    let device = crate::train::devices(&args.device)?.plain;
+    let (_, model) = forefly_model::load_checkpoint(dir, &device)
+        .with_context(|| format!("loading {}", dir.display()))?;
+    let tokenizer = forefly_model::InstructionTokenizer::builtin()?;
+    let started = std::time::Instant::now();
+    let episodes = crate::train::eval_model(
+        &model,
+        &tokenizer,
+        splits,
+        args.episodes,
+        &device,
+        "forefly",
+    )?;
+    let mut eval = Evaluation::new(Protocol {
+        success_radius_m: args.radius,
+        ..Protocol::default()
+    })?;
+    for e in &episodes {
+        eval.add(e)?;
+    }
+    if let Some(p) = &args.out {
+        let mut w = std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
+        );
+        for e in &episodes {
+            writeln!(w, "{}", episode_to_json(e))?;
+        }
+        w.flush()?;
+        eprintln!("wrote {}", p.display());
+    }
+    eprintln!(
+        "{} episodes in {:.1} s",
+        episodes.len(),
+        started.elapsed().as_secs_f64()
+    );
+    print!("{}", eval.report().to_markdown());
+    Ok(())
+}
+
 pub(crate) fn progress(len: usize, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(len as u64);
     bar.set_style(
@@ -67,6 +115,9 @@ pub(crate) fn progress(len: usize, what: &str) -> ProgressBar {
 
 pub(crate) fn run(args: &Args) -> Result<()> {
     let splits = parse_splits(&args.split)?;
+    if let Some(dir) = &args.checkpoint {
+        return run_checkpoint(args, dir, &splits);
+    }
     let mut config = EnvConfig::default();
     let mut policy = baseline(&args.policy, args.seed, &config)?;
     config.render = policy.needs_views();

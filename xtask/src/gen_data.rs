@@ -133,6 +133,26 @@ pub(crate) fn generate(
     size: usize,
     threads: usize,
 ) -> Result<Vec<String>> {
+    let ids = produce(splits, purpose, n, seed, size, threads, |spec, ep| {
+        write_episode(&out.join("episodes").join(&spec.id), &ep)
+            .with_context(|| format!("writing episode {}", spec.id))?;
+        Ok(spec.id.clone())
+    })?;
+    write_manifest(out, &ids)?;
+    Ok(ids)
+}
+
+/// Renders `n` demonstrations per split on `threads` threads, handing each
+/// to `keep`; returns what `keep` returned, in episode order.
+pub(crate) fn produce<T: Send>(
+    splits: &[Split],
+    purpose: Purpose,
+    n: usize,
+    seed: u64,
+    size: usize,
+    threads: usize,
+    keep: impl Fn(&EpisodeSpec, EpisodeData) -> Result<T> + Sync,
+) -> Result<Vec<T>> {
     let renderer = Renderer::new(CameraConfig {
         width: size,
         height: size,
@@ -145,11 +165,11 @@ pub(crate) fn generate(
     let bar = progress(jobs.len(), "gen-data");
     let planner = PlannerConfig::default();
     let threads = threads.clamp(1, 16);
-    let results: Vec<Result<Vec<(usize, String)>>> = std::thread::scope(|scope| {
+    let results: Vec<Result<Vec<(usize, T)>>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|w| {
-                let (jobs, renderer, bar) = (&jobs, &renderer, bar.clone());
-                scope.spawn(move || -> Result<Vec<(usize, String)>> {
+                let (jobs, renderer, bar, keep) = (&jobs, &renderer, bar.clone(), &keep);
+                scope.spawn(move || -> Result<Vec<(usize, T)>> {
                     let mut worlds: HashMap<(u64, Split), Arc<World>> = HashMap::new();
                     let mut done = Vec::new();
                     for (j, &(split, k)) in
@@ -164,9 +184,7 @@ pub(crate) fn generate(
                             Ok(w)
                         })?;
                         let ep = demonstration(&world, &spec, renderer);
-                        write_episode(&out.join("episodes").join(&spec.id), &ep)
-                            .with_context(|| format!("writing episode {}", spec.id))?;
-                        done.push((j, spec.id));
+                        done.push((j, keep(&spec, ep)?));
                         bar.inc(1);
                     }
                     Ok(done)
@@ -182,14 +200,12 @@ pub(crate) fn generate(
             .collect()
     });
     bar.finish_and_clear();
-    let mut ids: Vec<(usize, String)> = Vec::with_capacity(jobs.len());
+    let mut out: Vec<(usize, T)> = Vec::with_capacity(jobs.len());
     for r in results {
-        ids.extend(r?);
+        out.extend(r?);
     }
-    ids.sort();
-    let ids: Vec<String> = ids.into_iter().map(|(_, id)| id).collect();
-    write_manifest(out, &ids)?;
-    Ok(ids)
+    out.sort_by_key(|(j, _)| *j);
+    Ok(out.into_iter().map(|(_, t)| t).collect())
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {

@@ -10,7 +10,9 @@ mod eval;
 mod gen_data;
 mod llm_logits;
 mod memory_trace;
+mod plot;
 mod render;
+mod train;
 mod train_tokenizer;
 mod trajectory_file;
 
@@ -41,6 +43,10 @@ enum Command {
     GenData(gen_data::Args),
     /// Logits of a Hugging Face Llama checkpoint for a token sequence (JSON).
     LlmLogits(llm_logits::Args),
+    /// Bird's-eye PNGs of executed vs ground-truth trajectories.
+    Plot(plot::Args),
+    /// Trains ForeFly on the built-in world (both stages, DAgger) and evaluates it closed loop.
+    Train(train::Args),
     /// Trains the built-in instruction tokenizer (byte-level BPE) on the world's instructions.
     TrainTokenizer(train_tokenizer::Args),
 }
@@ -57,6 +63,8 @@ fn main() -> std::process::ExitCode {
         Command::GenData(a) => gen_data::run(&a),
         Command::LlmLogits(a) => llm_logits::run(&a),
         Command::TrainTokenizer(a) => train_tokenizer::run(&a),
+        Command::Train(a) => train::run(&a),
+        Command::Plot(a) => plot::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -125,15 +125,15 @@ fn draw_map(city: &City, spec: &EpisodeSpec, pose: &Pose, size: u32, path: &Path
     Ok(())
 }
 
-type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
-fn draw(
-    root: &Area<'_>,
+/// The city seen from above, north up: ground classes on a 4 m raster and
+/// every object (darker when taller); returns the metric area and its bounds.
+pub(crate) fn draw_city<'a>(
+    root: &Area<'a>,
     city: &City,
-    spec: &EpisodeSpec,
-    pose: &Pose,
     size: u32,
-) -> Result<(), Box<dyn std::error::Error>> {
+) -> Result<(MapArea<'a>, f64, f64), Box<dyn std::error::Error>> {
     let pad = city.config.street_m;
     let lo = -pad;
     let hi = city.config.size_m + pad;
@@ -179,6 +179,21 @@ fn draw(
             }
         }
     }
+    Ok((area, lo, hi))
+}
+
+/// A drawing area in metres.
+pub(crate) type MapArea<'a> =
+    DrawingArea<BitMapBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+fn draw(
+    root: &Area<'_>,
+    city: &City,
+    spec: &EpisodeSpec,
+    pose: &Pose,
+    size: u32,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let (area, lo, hi) = draw_city(root, city, size)?;
     // Target ring.
     let t = spec.target.position;
     let ring = (20.0 / (hi - lo) * f64::from(size)) as i32;

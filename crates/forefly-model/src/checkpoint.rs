@@ -179,7 +179,7 @@ pub fn load_checkpoint(dir: &Path, device: &Device) -> Result<(ForeFlyConfig, Fo
 }
 
 /// Writes `bytes` to a sibling scratch file, then renames it onto `path`.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(format!(".{}.tmp", std::process::id()));
     let tmp = std::path::PathBuf::from(tmp);

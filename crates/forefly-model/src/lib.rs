@@ -19,6 +19,7 @@ mod hf;
 mod llama;
 mod llama_config;
 mod lora;
+mod mask;
 mod priming;
 mod rope;
 mod tokenizer;
@@ -27,6 +28,7 @@ mod visual;
 
 pub use checkpoint::{
     CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, load_weights, save_checkpoint, save_weights,
+    write_atomic,
 };
 pub use device::DeviceChoice;
 pub use error::{ModelError, Result};
@@ -36,6 +38,7 @@ pub use hf::load_llama;
 pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};
 pub use llama_config::LlamaConfig;
 pub use lora::{LoraConfig, ParamCounts, param_counts};
+pub use mask::{mask, mask_to_device};
 pub use priming::{ForesightQueries, ForesightQueriesConfig};
 pub use rope::Rope;
 pub use tokenizer::{InstructionTokenizer, PAD_TOKEN};

@@ -179,22 +179,10 @@ impl LlamaConfig {
 }
 
 /// Position of each token: the number of unpadded tokens before it.
-fn padded_positions(padding: Tensor<2, Bool>, device: &Device) -> Tensor<2, Int> {
-    let [b, l] = padding.dims();
-    let flags: Vec<bool> = padding
-        .into_data()
-        .convert::<bool>()
-        .try_to_vec::<bool>()
-        .unwrap_or_else(|_| vec![false; b * l]);
-    let mut pos = Vec::with_capacity(b * l);
-    for row in flags.chunks(l) {
-        let mut n = 0i64;
-        for &padded in row {
-            pos.push(n);
-            n += i64::from(!padded);
-        }
-    }
-    Tensor::from_data(TensorData::new(pos, [b, l]), device)
+/// Computed on the device (a cumulative sum), with no host round trip.
+fn padded_positions(padding: Tensor<2, Bool>) -> Tensor<2, Int> {
+    let kept = padding.bool_not().int();
+    kept.clone().cumsum(1) - kept
 }
 
 impl Llama {
@@ -229,9 +217,7 @@ impl Llama {
         let mut mask = Tensor::<2, Bool>::tril_mask([l, l], 0, &device)
             .unsqueeze::<4>()
             .repeat_dim(0, b);
-        let positions = padding
-            .as_ref()
-            .map(|p| padded_positions(p.clone(), &device));
+        let positions = padding.as_ref().map(|p| padded_positions(p.clone()));
         if let Some(p) = padding {
             // Padded keys are masked for every query; each position still sees
             // itself, so a padded query's softmax row stays defined.
@@ -240,8 +226,7 @@ impl Llama {
                 .unsqueeze_dim::<4>(1)
                 .repeat_dim(2, l);
             let off_diagonal: Vec<bool> = (0..l * l).map(|k| k / l != k % l).collect();
-            let off_diagonal =
-                Tensor::<2, Bool>::from_data(TensorData::new(off_diagonal, [l, l]), &device);
+            let off_diagonal = crate::mask::mask(&off_diagonal, [l, l], &device);
             mask = mask.bool_or(keys.bool_and(off_diagonal.unsqueeze::<4>().repeat_dim(0, b)));
         }
         let mut h = x;

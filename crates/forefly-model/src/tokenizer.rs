@@ -135,7 +135,7 @@ pub(crate) fn pad_rows(
     }
     (
         Tensor::from_data(TensorData::new(ids, [b, l]), device),
-        Tensor::from_data(TensorData::new(mask, [b, l]), device),
+        crate::mask::mask(&mask, [b, l], device),
     )
 }
 

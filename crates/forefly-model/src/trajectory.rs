@@ -94,7 +94,7 @@ impl TrajectoryEncoder {
             .collect();
         (
             Tensor::from_data(TensorData::new(coords, [b, k, 3]), device),
-            Tensor::from_data(TensorData::new(mask, [b, k]), device),
+            crate::mask::mask(&mask, [b, k], device),
         )
     }
 

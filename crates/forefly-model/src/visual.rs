@@ -108,6 +108,11 @@ impl VisualEncoder {
         grid * self.patch.kernel_size[0]
     }
 
+    /// Width of the tokens it outputs (`d_model`).
+    pub fn d_model(&self) -> usize {
+        self.proj.weight.val().dims()[1]
+    }
+
     /// The same encoder with gradients off for every parameter.
     pub fn frozen(self) -> Self {
         self.no_grad()

@@ -5,7 +5,7 @@
 //! `ψ(o_{a_t^+})` (front view, 17 tokens), and the action label. Inputs read
 //! only frames `<= t` ([`Sample::input_frames`]); targets are the only future.
 
-use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use forefly_data::{Sample, VIEWS};
 use forefly_model::{ForeFlyInput, TOKENS_PER_VIEW, TrajectoryEncoder, body_frame_history};
 
@@ -129,9 +129,7 @@ pub fn make_batch(
     let (traj, traj_pad) = trajectory.batch(&histories, device);
     let f3 =
         |v: Vec<f32>, dims: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v, dims), device);
-    let m2 = |v: Vec<bool>, dims: [usize; 2]| {
-        Tensor::<2, Bool>::from_data(TensorData::new(v, dims), device)
-    };
+    let m2 = |v: Vec<bool>, dims: [usize; 2]| forefly_model::mask(&v, dims, device);
     TrainBatch {
         input: ForeFlyInput {
             instruction: Tensor::<2, Int>::from_data(TensorData::new(ids, [b, l_i]), device),

@@ -32,6 +32,32 @@ pub enum TrainError {
         /// Each term's value at that step.
         terms: Vec<(String, f64)>,
     },
+    /// Two parts of an episode disagree in length.
+    #[error("episode {episode}: {got} {what}, expected {expected}")]
+    Mismatch {
+        /// Episode id.
+        episode: String,
+        /// What was counted.
+        what: &'static str,
+        /// Expected count.
+        expected: usize,
+        /// Found count.
+        got: usize,
+    },
+    /// A training checkpoint is missing, malformed or does not match.
+    #[error("{path}: checkpoint: {reason}")]
+    Checkpoint {
+        /// The file or folder.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The data crate refused something.
+    #[error(transparent)]
+    Data(#[from] forefly_data::DataError),
+    /// The simulator refused something.
+    #[error(transparent)]
+    Sim(#[from] forefly_sim::SimError),
     /// The model crate refused something.
     #[error(transparent)]
     Model(#[from] forefly_model::ModelError),

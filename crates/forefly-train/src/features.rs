@@ -50,28 +50,15 @@ impl EpisodeFeatures {
             }
             .into());
         }
-        let (v, h, w) = (VIEWS.len(), frames.height, frames.width);
-        let per_frame = v * h * w * 3;
+        let (h, w) = (frames.height, frames.width);
+        let per_frame = VIEWS.len() * h * w * 3;
         let mut values = Vec::new();
-        let mut d = 0;
         for start in (0..frames.steps).step_by(chunk.max(1)) {
             let n = chunk.max(1).min(frames.steps - start);
             let bytes = &frames.rgb[start * per_frame..(start + n) * per_frame];
-            let pixels: Vec<f32> = bytes.iter().map(|&b| f32::from(b) / 255.0).collect();
-            let images = Tensor::<5>::from_data(TensorData::new(pixels, [n, v, h, w, 3]), device)
-                .permute([0, 1, 4, 2, 3]);
-            let out = encoder.forward(images);
-            d = out.dims()[3];
-            let host: Vec<f32> =
-                out.into_data()
-                    .convert::<f32>()
-                    .try_to_vec()
-                    .map_err(|e| TrainError::Cache {
-                        path: "<encode>".into(),
-                        reason: format!("{e:?}"),
-                    })?;
-            values.extend(host);
+            values.extend(encode_rgb(encoder, bytes, [n, h, w], device)?);
         }
+        let d = values.len() / (frames.steps.max(1) * VIEWS.len() * TOKENS_PER_VIEW);
         Ok(Self {
             steps: frames.steps,
             d,
@@ -93,6 +80,24 @@ impl EpisodeFeatures {
             });
         }
         Ok(Self { steps, d, values })
+    }
+
+    /// Appends frame `T` (`5 * 17 * d` values, as [`frame`](Self::frame)).
+    pub(crate) fn push(&mut self, frame: &[f32]) {
+        debug_assert_eq!(frame.len(), VIEWS.len() * TOKENS_PER_VIEW * self.d);
+        self.values.extend_from_slice(frame);
+        self.steps += 1;
+    }
+
+    /// The first `steps` frames (all of them when `steps >= T`).
+    pub(crate) fn truncated(&self, steps: usize) -> Self {
+        let steps = steps.min(self.steps);
+        let n = VIEWS.len() * TOKENS_PER_VIEW * self.d;
+        Self {
+            steps,
+            d: self.d,
+            values: self.values[..steps * n].to_vec(),
+        }
     }
 
     /// Frames `T`.
@@ -138,14 +143,7 @@ impl EpisodeFeatures {
         let meta = HashMap::from([(ENCODER_KEY.to_string(), encoder.to_string())]);
         let data = safetensors::serialize([(FEATURES_KEY, view)], Some(meta))
             .map_err(|e| bad(e.to_string()))?;
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".tmp");
-        let io = |source| TrainError::Io {
-            path: path.to_path_buf(),
-            source,
-        };
-        std::fs::write(&tmp, data).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        Ok(forefly_model::write_atomic(path, &data)?)
     }
 
     /// Reads features written by [`save`](Self::save) for the encoder
@@ -201,6 +199,28 @@ impl EpisodeFeatures {
             values,
         })
     }
+}
+
+/// `ψ` of `n` frames of five RGB views (`[n, 5, h, w, 3]` bytes), as
+/// `[n, 5, 17, d]` values.
+pub(crate) fn encode_rgb(
+    encoder: &VisualEncoder,
+    bytes: &[u8],
+    [n, h, w]: [usize; 3],
+    device: &Device,
+) -> Result<Vec<f32>> {
+    let pixels: Vec<f32> = bytes.iter().map(|&b| f32::from(b) / 255.0).collect();
+    let images = Tensor::<5>::from_data(TensorData::new(pixels, [n, VIEWS.len(), h, w, 3]), device)
+        .permute([0, 1, 4, 2, 3]);
+    encoder
+        .forward(images)
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .map_err(|e| TrainError::Cache {
+            path: "<encode>".into(),
+            reason: format!("{e:?}"),
+        })
 }
 
 #[cfg(test)]

@@ -40,6 +40,14 @@ impl<'a> TrainSet<'a> {
         }
     }
 
+    /// Every sample of `demos`.
+    pub fn from_demos(demos: &'a [crate::demo::Demo]) -> Self {
+        Self::new(
+            demos.iter().map(crate::demo::Demo::view).collect(),
+            demos.iter().map(|d| d.samples.clone()).collect(),
+        )
+    }
+
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.index.len()

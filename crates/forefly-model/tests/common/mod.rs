@@ -2,7 +2,7 @@
 
 #![allow(dead_code, unreachable_pub)]
 
-use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use forefly_model::ForeFlyInput;
 
 /// A tiny-preset batch: `b` samples, `instr` instruction tokens then
@@ -18,7 +18,7 @@ pub fn input(
     let d = 32;
     let mask = |valid: usize, total: usize| {
         let v: Vec<bool> = (0..b * total).map(|i| i % total >= valid).collect();
-        Tensor::<2, Bool>::from_data(TensorData::new(v, [b, total]), device)
+        forefly_model::mask(&v, [b, total], device)
     };
     let ids: Vec<i64> = (0..b * (instr + pad_instr))
         .map(|i| {
@@ -73,14 +73,14 @@ pub fn values(dims: [usize; 3], mean: f32, scale: f32, salt: f32, device: &Devic
 pub fn to_device(x: ForeFlyInput, device: &Device) -> ForeFlyInput {
     ForeFlyInput {
         instruction: x.instruction.to_device(device),
-        instruction_pad: x.instruction_pad.to_device(device),
+        instruction_pad: forefly_model::mask_to_device(x.instruction_pad, device),
         trajectory: x.trajectory.to_device(device),
-        trajectory_pad: x.trajectory_pad.to_device(device),
+        trajectory_pad: forefly_model::mask_to_device(x.trajectory_pad, device),
         views: x.views.to_device(device),
         recent: x.recent.to_device(device),
-        recent_pad: x.recent_pad.to_device(device),
+        recent_pad: forefly_model::mask_to_device(x.recent_pad, device),
         route: x.route.to_device(device),
-        route_pad: x.route_pad.to_device(device),
+        route_pad: forefly_model::mask_to_device(x.route_pad, device),
     }
 }
 

@@ -1,0 +1,298 @@
+//! ForeFly flying closed loop in the built-in world, many episodes in
+//! lockstep so every step is one batched forward: each observation's five
+//! views are encoded by `ψ`, the online dual memory (Algorithm 1) is updated
+//! with the new position, and the model reads exactly what a training batch
+//! holds ([`make_batch`] on the states so far), so training and flying cannot
+//! drift apart. The visited states are kept, for DAgger and for plots.
+
+use burn::tensor::Device;
+use forefly_data::{ActionLabel, PoseRecord, Sample, SampleConfig};
+use forefly_memory::{DualMemory, FrameTokens};
+use forefly_metrics::Episode;
+use forefly_model::{ForeFly, InstructionTokenizer};
+use forefly_sim::{Action, Env, EnvConfig, EpisodeSpec, Expert, Pose, SimEnv};
+use nalgebra::Vector3;
+
+use crate::batch::{BatchShape, EpisodeView, make_batch};
+use crate::demo::Demo;
+use crate::error::{Result, TrainError};
+use crate::features::{EpisodeFeatures, encode_rgb};
+
+/// One closed-loop episode of the model.
+#[derive(Debug, Clone)]
+pub struct Rollout {
+    /// The `bench-metrics` record.
+    pub episode: Episode,
+    /// The episode.
+    pub spec: EpisodeSpec,
+    /// Instruction tokens.
+    pub tokens: Vec<u32>,
+    /// The states the policy acted in (the final pose of a stop or a
+    /// collision included, the pose after the last timed-out step not).
+    pub poses: Vec<PoseRecord>,
+    /// `ψ` of the views of each of those states.
+    pub features: EpisodeFeatures,
+}
+
+struct Running {
+    index: usize,
+    env: SimEnv,
+    spec: EpisodeSpec,
+    tokens: Vec<u32>,
+    memory: DualMemory<usize>,
+    positions: Vec<[f64; 3]>,
+    yaws: Vec<f64>,
+    features: Option<EpisodeFeatures>,
+    views: Vec<u8>,
+}
+
+fn memory_error(episode: &str, e: forefly_memory::MemoryError) -> TrainError {
+    TrainError::Data(forefly_data::DataError::Memory {
+        episode: episode.to_owned(),
+        source: e,
+    })
+}
+
+fn host<const N: usize>(t: burn::tensor::Tensor<N>) -> Result<Vec<f32>> {
+    t.into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .map_err(|e| TrainError::Cache {
+            path: "<forward>".into(),
+            reason: format!("{e:?}"),
+        })
+}
+
+/// Flies `model` (on the plain `device`) on every episode of `specs`, at
+/// most `lockstep` at a time; `on_done` is called after each finished
+/// episode. Results are in the order of `specs`.
+#[allow(clippy::too_many_arguments)]
+pub fn fly(
+    model: &ForeFly,
+    tokenizer: &InstructionTokenizer,
+    specs: &[EpisodeSpec],
+    env: EnvConfig,
+    shape: BatchShape,
+    sample: &SampleConfig,
+    lockstep: usize,
+    device: &Device,
+    mut on_done: impl FnMut(&Rollout),
+) -> Result<Vec<Rollout>> {
+    let env = EnvConfig {
+        render: true,
+        ..env
+    };
+    let (w, h) = (env.camera.width, env.camera.height);
+    let memory = forefly_memory::MemoryConfig {
+        local_tokens: 0,
+        ..sample.memory
+    };
+    let mut out: Vec<Option<Rollout>> = vec![None; specs.len()];
+    let mut queue = specs.iter().enumerate();
+    let mut running: Vec<Running> = Vec::new();
+    loop {
+        while running.len() < lockstep.max(1) {
+            let Some((index, spec)) = queue.next() else {
+                break;
+            };
+            let mut e = SimEnv::new(env)?;
+            let obs = e.reset(spec)?;
+            let mut r = Running {
+                index,
+                env: e,
+                spec: spec.clone(),
+                tokens: tokenizer.encode(&spec.instruction)?,
+                memory: DualMemory::new(memory).map_err(|e| memory_error(&spec.id, e))?,
+                positions: Vec::new(),
+                yaws: Vec::new(),
+                features: None,
+                views: Vec::new(),
+            };
+            r.observe(&obs)?;
+            running.push(r);
+        }
+        if running.is_empty() {
+            break;
+        }
+        // One forward of ψ over the current views of every running episode.
+        let n = running.len();
+        let bytes: Vec<u8> = running
+            .iter()
+            .flat_map(|r| r.views.iter().copied())
+            .collect();
+        let values = encode_rgb(&model.visual, &bytes, [n, h, w], device)?;
+        let per = values.len() / n;
+        for (r, f) in running.iter_mut().zip(values.chunks_exact(per)) {
+            r.push_features(f)?;
+        }
+        let samples: Vec<Sample> = running.iter().map(Running::sample).collect();
+        let items = running
+            .iter()
+            .zip(&samples)
+            .map(|(r, s)| Ok((r.view()?, s)))
+            .collect::<Result<Vec<(EpisodeView<'_>, &Sample)>>>()?;
+        let batch = make_batch(&items, &model.trajectory, shape, device);
+        let action = model.forward(batch.input).action;
+        let dir = host(action.direction)?;
+        let mag = host(action.magnitude)?;
+        let mut still = Vec::with_capacity(n);
+        for (j, mut r) in running.drain(..).enumerate() {
+            let a = Action {
+                direction: Vector3::new(
+                    f64::from(dir[3 * j]),
+                    f64::from(dir[3 * j + 1]),
+                    f64::from(dir[3 * j + 2]),
+                ),
+                magnitude_m: f64::from(mag[j]),
+            };
+            let t = r.env.step(&a)?;
+            if !t.done {
+                r.observe(&t.observation)?;
+                still.push(r);
+                continue;
+            }
+            let episode = r
+                .env
+                .record()
+                .ok_or(forefly_sim::SimError::NotRunning { last_step: None })?;
+            let features = r.features.ok_or_else(|| missing_features(&r.spec.id))?;
+            let done = Rollout {
+                episode,
+                poses: r
+                    .positions
+                    .iter()
+                    .zip(&r.yaws)
+                    .map(|(&position, &yaw_rad)| PoseRecord { position, yaw_rad })
+                    .collect(),
+                spec: r.spec,
+                tokens: r.tokens,
+                features,
+            };
+            on_done(&done);
+            out[r.index] = Some(done);
+        }
+        running = still;
+    }
+    Ok(out.into_iter().flatten().collect())
+}
+
+fn missing_features(id: &str) -> TrainError {
+    TrainError::Mismatch {
+        episode: id.to_owned(),
+        what: "encoded frames",
+        expected: 1,
+        got: 0,
+    }
+}
+
+impl Running {
+    fn observe(&mut self, obs: &forefly_sim::Observation) -> Result<()> {
+        let views = obs.views.as_ref().ok_or_else(|| TrainError::Mismatch {
+            episode: self.spec.id.clone(),
+            what: "rendered views",
+            expected: 5,
+            got: 0,
+        })?;
+        self.views.clear();
+        for v in views {
+            self.views.extend_from_slice(&v.rgb);
+        }
+        let p = obs.pose.position;
+        self.positions.push([p.x, p.y, p.z]);
+        self.yaws.push(obs.pose.yaw_rad);
+        let t = self.positions.len() - 1;
+        self.memory
+            .push(p, FrameTokens::new(t, Vec::new()))
+            .map_err(|e| memory_error(&self.spec.id, e))
+    }
+
+    fn push_features(&mut self, frame: &[f32]) -> Result<()> {
+        match &mut self.features {
+            Some(f) => f.push(frame),
+            None => {
+                let d = frame.len() / (5 * forefly_model::TOKENS_PER_VIEW);
+                self.features = Some(EpisodeFeatures::from_values(1, d, frame.to_vec())?);
+            }
+        }
+        Ok(())
+    }
+
+    /// The sample of the current state: memories only (no label, no target).
+    fn sample(&self) -> Sample {
+        Sample {
+            t: self.positions.len() - 1,
+            recent: self.memory.recent().map(|(i, _)| i).collect(),
+            route: self.memory.route().map(|(i, _)| i).collect(),
+            proximal_target: None,
+            route_target: None,
+            kappa: None,
+            action: ActionLabel::STOP,
+        }
+    }
+
+    fn view(&self) -> Result<EpisodeView<'_>> {
+        Ok(EpisodeView {
+            tokens: &self.tokens,
+            positions: &self.positions,
+            yaws: &self.yaws,
+            features: self
+                .features
+                .as_ref()
+                .ok_or_else(|| missing_features(&self.spec.id))?,
+        })
+    }
+}
+
+/// DAgger (the paper's TravelUAV-DA baseline): the states `rollout` visited,
+/// each labelled with the expert's action from there (re-planned from that
+/// pose to the episode's goal). States the planner cannot route from (inside
+/// an obstacle's clearance, say) end the corrected episode there; the count
+/// kept is `demo.samples.len()`.
+pub fn corrected_demo(rollout: &Rollout, env: &mut SimEnv, sample: &SampleConfig) -> Result<Demo> {
+    let world = env.world(&rollout.spec)?;
+    let goal = rollout
+        .spec
+        .gt_path
+        .last()
+        .copied()
+        .unwrap_or(rollout.spec.target.position);
+    let expert = Expert::new(&world.city, &world.occupancy, &goal, &world.planner)?;
+    let mut labels = Vec::with_capacity(rollout.poses.len());
+    for p in &rollout.poses {
+        let pose = Pose {
+            position: p.point(),
+            yaw_rad: p.yaw_rad,
+        };
+        let Ok(a) = expert.action(&pose) else {
+            break;
+        };
+        let m = a.direction.norm();
+        labels.push(if a.magnitude_m > 0.0 && m > 0.0 {
+            let d = a.direction / m;
+            ActionLabel {
+                direction: [d.x, d.y, d.z],
+                magnitude_m: a.magnitude_m,
+            }
+        } else {
+            ActionLabel::STOP
+        });
+    }
+    let kept = labels.len();
+    if kept == 0 {
+        return Err(TrainError::Mismatch {
+            episode: rollout.spec.id.clone(),
+            what: "states the expert can label",
+            expected: rollout.poses.len(),
+            got: 0,
+        });
+    }
+    let features = rollout.features.truncated(kept);
+    Demo::corrected(
+        &format!("{}-dagger", rollout.spec.id),
+        rollout.tokens.clone(),
+        &rollout.poses[..kept],
+        features,
+        &labels,
+        sample,
+    )
+}

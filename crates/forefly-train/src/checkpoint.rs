@@ -1,0 +1,194 @@
+//! Training checkpoints that a run resumes from with the same losses as the
+//! uninterrupted run.
+//!
+//! A checkpoint is a folder: the user-facing `config.json` +
+//! `model.safetensors` (PyTorch-readable, see docs/weights.md), the same
+//! weights as burnpack `train.bpk` (which keeps burn's parameter ids), the
+//! AdamW state `optimizer.bpk` (keyed by those ids, which is why the
+//! safetensors copy alone cannot restore it), and `progress.json` (where the
+//! run stands). The folder is written under a scratch name and renamed into
+//! place, and `latest` (a one-line file naming the newest folder) is replaced
+//! atomically after it, so a crash at any instant leaves the previous
+//! checkpoint intact.
+
+use std::path::{Path, PathBuf};
+
+use burn::optim::ModuleOptimizer;
+use burn::store::{BurnpackStore, ModuleSnapshot};
+use burn::tensor::Device;
+use forefly_model::{ForeFly, ForeFlyConfig, save_checkpoint, write_atomic};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainError};
+
+/// The pointer file naming the newest checkpoint folder.
+pub const LATEST_FILE: &str = "latest";
+const MODEL_PACK: &str = "train.bpk";
+const OPTIM_PACK: &str = "optimizer.bpk";
+const PROGRESS_FILE: &str = "progress.json";
+
+/// Where a run stands: the phase (stage or DAgger round) and the next step.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Progress {
+    /// Phase name (`stage1`, `stage2`, `dagger1`, ...).
+    pub phase: String,
+    /// The next step to run within the phase.
+    pub step: usize,
+    /// Whether the phase is finished.
+    pub done: bool,
+}
+
+/// A checkpoint read back.
+pub struct Resumed {
+    /// The model's config (with the head of its phase).
+    pub config: ForeFlyConfig,
+    /// The model, on the device given.
+    pub model: ForeFly,
+    /// The optimizer with its state.
+    pub optim: ModuleOptimizer,
+    /// Where the run stood.
+    pub progress: Progress,
+}
+
+/// Writes a checkpoint of `model` and `optim` as `root/<name>/` and points
+/// `root/latest` at it; returns the folder. Older checkpoint folders in
+/// `root` but the previous one are removed.
+pub fn save_train_checkpoint(
+    root: &Path,
+    config: &ForeFlyConfig,
+    model: &ForeFly,
+    optim: &ModuleOptimizer,
+    progress: &Progress,
+) -> Result<PathBuf> {
+    let name = format!("{}-{:06}", progress.phase, progress.step);
+    let dir = root.join(&name);
+    let tmp = root.join(format!(".{name}.{}.tmp", std::process::id()));
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| TrainError::Io { path, source }
+    };
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    save_checkpoint(&tmp, config, model)?;
+    let pack = tmp.join(MODEL_PACK);
+    let mut store = BurnpackStore::from_file(&pack)
+        .auto_extension(false)
+        .overwrite(true);
+    model
+        .save_into(&mut store)
+        .map_err(|e| bad(&pack, format!("{e}")))?;
+    let opack = tmp.join(OPTIM_PACK);
+    optim
+        .save(&opack)
+        .map_err(|e| bad(&opack, format!("{e}")))?;
+    let json = serde_json::to_string_pretty(progress).map_err(|e| bad(&tmp, e.to_string()))?;
+    std::fs::write(tmp.join(PROGRESS_FILE), json).map_err(io(&tmp))?;
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+    }
+    std::fs::rename(&tmp, &dir).map_err(io(&dir))?;
+    let previous = latest_checkpoint(root)?;
+    write_atomic(&root.join(LATEST_FILE), name.as_bytes())?;
+    // Keep the new folder and the one before it.
+    let keep: Vec<PathBuf> = std::iter::once(dir.clone()).chain(previous).collect();
+    for entry in std::fs::read_dir(root).map_err(io(root))?.flatten() {
+        let p = entry.path();
+        let hidden = entry.file_name().to_string_lossy().starts_with('.');
+        if p.is_dir() && !hidden && !keep.contains(&p) && p.join(PROGRESS_FILE).is_file() {
+            let _ = std::fs::remove_dir_all(&p);
+        }
+    }
+    Ok(dir)
+}
+
+/// The folder `root/latest` names, if there is one.
+pub fn latest_checkpoint(root: &Path) -> Result<Option<PathBuf>> {
+    let pointer = root.join(LATEST_FILE);
+    if !pointer.is_file() {
+        return Ok(None);
+    }
+    let name = std::fs::read_to_string(&pointer).map_err(|source| TrainError::Io {
+        path: pointer.clone(),
+        source,
+    })?;
+    let name = name.trim();
+    if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+        return Err(bad(
+            &pointer,
+            format!("names {name:?}, not a checkpoint folder"),
+        ));
+    }
+    let dir = root.join(name);
+    if !dir.join(PROGRESS_FILE).is_file() {
+        return Err(bad(
+            &dir,
+            "named by `latest` but has no progress.json".into(),
+        ));
+    }
+    Ok(Some(dir))
+}
+
+/// Reads the checkpoint folder `dir`: the model is built from its
+/// `config.json` on `device` and given the saved weights and parameter ids;
+/// `optim` (a fresh optimizer of the phase) gets the saved state.
+pub fn load_train_checkpoint(
+    dir: &Path,
+    optim: ModuleOptimizer,
+    device: &Device,
+) -> Result<Resumed> {
+    let progress_path = dir.join(PROGRESS_FILE);
+    let text = std::fs::read_to_string(&progress_path).map_err(|source| TrainError::Io {
+        path: progress_path.clone(),
+        source,
+    })?;
+    let progress: Progress =
+        serde_json::from_str(&text).map_err(|e| bad(&progress_path, e.to_string()))?;
+    let config_path = dir.join(forefly_model::CONFIG_FILE);
+    let text = std::fs::read_to_string(&config_path).map_err(|source| TrainError::Io {
+        path: config_path.clone(),
+        source,
+    })?;
+    let config: ForeFlyConfig =
+        serde_json::from_str(&text).map_err(|e| bad(&config_path, e.to_string()))?;
+    let mut model = config.init(device)?;
+    let pack = dir.join(MODEL_PACK);
+    if !pack.is_file() {
+        return Err(bad(&pack, "missing".into()));
+    }
+    let mut store = BurnpackStore::from_file(&pack)
+        .auto_extension(false)
+        .allow_partial(false);
+    let result = model
+        .load_from(&mut store)
+        .map_err(|e| bad(&pack, format!("{e}")))?;
+    if let Some(e) = result.errors.first() {
+        return Err(bad(&pack, format!("{e:?}")));
+    }
+    if let Some((key, _)) = result.missing.first() {
+        return Err(bad(&pack, format!("tensor `{key}` missing")));
+    }
+    if let Some(key) = result.unused.first() {
+        return Err(bad(&pack, format!("unexpected tensor `{key}`")));
+    }
+    model.visual = model.visual.frozen();
+    let opack = dir.join(OPTIM_PACK);
+    if !opack.is_file() {
+        return Err(bad(&opack, "missing".into()));
+    }
+    let optim = optim
+        .load(&opack)
+        .map_err(|e| bad(&opack, format!("{e}")))?;
+    Ok(Resumed {
+        config,
+        model,
+        optim,
+        progress,
+    })
+}
+
+fn bad(path: &Path, reason: String) -> TrainError {
+    TrainError::Checkpoint {
+        path: path.to_path_buf(),
+        reason,
+    }
+}

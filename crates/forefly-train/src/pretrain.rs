@@ -1,0 +1,158 @@
+//! Pretraining `ψ` on what the built-in world labels for free, so that the
+//! latent targets of `L_W` mean something: every local token (a cell of the
+//! 4x4 grid, appendix A.2) predicts the class histogram and the mean depth
+//! of its cell, the global token the histogram of the whole view. The
+//! encoder is then frozen for ForeFly training, as EVA-ViT-G is in the paper.
+
+use burn::module::Module;
+use burn::nn::{Linear, LinearConfig};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Tensor, TensorData};
+use forefly_data::{Frames, VIEWS};
+use forefly_model::VisualEncoder;
+use forefly_sim::Rng;
+
+use crate::error::{Result, TrainError};
+
+/// The encoder and the probes the pretraining loss reads.
+#[derive(Module, Debug)]
+struct Pretrainer {
+    encoder: VisualEncoder,
+    semantic: Linear,
+    depth: Linear,
+}
+
+/// Pretraining parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PretrainConfig {
+    /// Optimizer steps.
+    pub steps: usize,
+    /// Images per step.
+    pub batch: usize,
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// Semantic classes (labels are `0..classes`).
+    pub classes: usize,
+    /// Weight of the depth term.
+    pub depth_weight: f64,
+    /// Seed of the image draws.
+    pub seed: u64,
+}
+
+/// What one pretraining step reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PretrainLog {
+    /// Step index.
+    pub step: usize,
+    /// Soft cross-entropy of the class histograms (nats).
+    pub semantic: f64,
+    /// Mean squared error of the cell depths (depth / max depth).
+    pub depth: f64,
+}
+
+const GRID: usize = 4;
+
+/// Trains `encoder` (trainable, on the autodiff `device`) on random views of `frames`,
+/// which must carry semantics and depth; calls `log` after every step and
+/// returns the trained encoder.
+pub fn pretrain_encoder(
+    encoder: VisualEncoder,
+    frames: &[&Frames],
+    cfg: &PretrainConfig,
+    device: &Device,
+    mut log: impl FnMut(&PretrainLog),
+) -> Result<VisualEncoder> {
+    let size = encoder.image_size();
+    let mut pool = Vec::new();
+    for (i, f) in frames.iter().enumerate() {
+        if f.semantic.is_none() || f.depth.is_none() {
+            return Err(TrainError::Mismatch {
+                episode: format!("#{i}"),
+                what: "semantic and depth channels",
+                expected: 2,
+                got: usize::from(f.semantic.is_some()) + usize::from(f.depth.is_some()),
+            });
+        }
+        if f.height != size || f.width != size {
+            return Err(TrainError::Mismatch {
+                episode: format!("#{i}"),
+                what: "pixels per side",
+                expected: size,
+                got: f.width,
+            });
+        }
+        pool.extend((0..f.steps * VIEWS.len()).map(|k| (i, k)));
+    }
+    if pool.is_empty() {
+        return Err(TrainError::EmptyTrainSet);
+    }
+    let width = encoder.d_model();
+    let mut net = Pretrainer {
+        encoder,
+        semantic: LinearConfig::new(width, cfg.classes).init(device),
+        depth: LinearConfig::new(width, 1).init(device),
+    };
+    let mut optim: ModuleOptimizer = AdamWConfig::new().with_weight_decay(0.0).init();
+    let b = cfg.batch.max(1);
+    let cell = size / GRID;
+    for step in 0..cfg.steps {
+        let mut rng = Rng::derive(cfg.seed, 0x00e7_c0de ^ step as u64);
+        let mut pixels = Vec::with_capacity(b * 3 * size * size);
+        let mut hist = vec![0f32; b * (1 + GRID * GRID) * cfg.classes];
+        let mut depth = vec![0f32; b * GRID * GRID];
+        for j in 0..b {
+            let (i, k) = pool[rng.below(pool.len())];
+            let f = frames[i];
+            let n = size * size;
+            let rgb = &f.rgb[k * 3 * n..(k + 1) * 3 * n];
+            for c in 0..3 {
+                pixels.extend((0..n).map(|p| f32::from(rgb[3 * p + c]) / 255.0));
+            }
+            let sem = &f.semantic.as_deref().unwrap_or_default()[k * n..(k + 1) * n];
+            let dep = &f.depth.as_deref().unwrap_or_default()[k * n..(k + 1) * n];
+            let norm = 1.0 / (cell * cell) as f32;
+            for p in 0..n {
+                let (y, x) = (p / size, p % size);
+                let c = (y / cell) * GRID + x / cell;
+                let class = usize::from(sem[p]).min(cfg.classes - 1);
+                hist[(j * (1 + GRID * GRID)) * cfg.classes + class] += 1.0 / n as f32;
+                hist[(j * (1 + GRID * GRID) + 1 + c) * cfg.classes + class] += norm;
+                depth[j * GRID * GRID + c] += f32::from(dep[p]) / 255.0 * norm;
+            }
+        }
+        let images = Tensor::<4>::from_data(TensorData::new(pixels, [b, 3, size, size]), device);
+        let tokens = net.encoder.encode(images);
+        let logits = net.semantic.forward(tokens.clone());
+        let target = Tensor::<3>::from_data(
+            TensorData::new(hist, [b, 1 + GRID * GRID, cfg.classes]),
+            device,
+        );
+        let semantic = (log_softmax(logits, 2) * target).sum_dim(2).mean().neg();
+        let pred_depth = net
+            .depth
+            .forward(tokens.narrow(1, 1, GRID * GRID))
+            .reshape([b, GRID * GRID]);
+        let target_depth = Tensor::<2>::from_data(TensorData::new(depth, [b, GRID * GRID]), device);
+        let depth_loss = (pred_depth - target_depth).square().mean();
+        let loss = semantic.clone() + depth_loss.clone() * cfg.depth_weight;
+        let values = (
+            f64::from(semantic.into_scalar::<f32>()),
+            f64::from(depth_loss.into_scalar::<f32>()),
+        );
+        if !values.0.is_finite() || !values.1.is_finite() {
+            return Err(TrainError::NonFiniteLoss {
+                step,
+                terms: vec![("semantic".into(), values.0), ("depth".into(), values.1)],
+            });
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(cfg.lr, net, grads);
+        log(&PretrainLog {
+            step,
+            semantic: values.0,
+            depth: values.1,
+        });
+    }
+    Ok(net.encoder)
+}

@@ -1,0 +1,124 @@
+//! Flying the model closed loop and DAgger's labels: a tiny random model
+//! flies real episodes of the built-in world (every state it acted in has
+//! its features, the record matches its states), and states on the expert's
+//! own route are labelled with the demonstration's labels.
+
+use forefly_data::{PoseRecord, SampleConfig, action_label};
+use forefly_metrics::Split;
+use forefly_model::{DeviceChoice, ForeFlyConfig, InstructionTokenizer};
+use forefly_sim::{EnvConfig, PlannerConfig, Purpose, SimEnv, World, find_episode};
+use forefly_train::{BatchShape, EpisodeFeatures, Rollout, corrected_demo, fly};
+
+const SHAPE: BatchShape = BatchShape {
+    recent: 5,
+    max_instruction: 64,
+    pad_id: 0,
+};
+
+fn spec(split: Split, k: usize) -> forefly_sim::EpisodeSpec {
+    let planner = PlannerConfig::default();
+    find_episode(split, Purpose::Eval, k, |s, m| {
+        World::for_split(s, m, &planner).map(std::sync::Arc::new)
+    })
+    .expect("episode")
+    .1
+}
+
+#[test]
+fn a_tiny_model_flies_episodes_in_lockstep() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    let model = ForeFlyConfig::tiny().init(&device).expect("valid");
+    let tokenizer = InstructionTokenizer::builtin().expect("tokenizer");
+    let specs = vec![spec(Split::Seen, 0), spec(Split::UnseenObject, 1)];
+    let env = EnvConfig {
+        max_steps: 12,
+        ..EnvConfig::default()
+    };
+    let mut seen = 0;
+    let out = fly(
+        &model,
+        &tokenizer,
+        &specs,
+        env,
+        SHAPE,
+        &SampleConfig::default(),
+        2,
+        &device,
+        |_| seen += 1,
+    )
+    .expect("fly");
+    assert_eq!((out.len(), seen), (2, 2));
+    for (r, s) in out.iter().zip(&specs) {
+        assert_eq!(r.spec.id, s.id);
+        assert_eq!(r.episode.id, s.id);
+        assert!(!r.poses.is_empty() && r.poses.len() <= 12);
+        assert_eq!(r.features.steps(), r.poses.len());
+        assert_eq!(r.features.d(), 32);
+        // The record's path starts at the start and visits the acted-in states.
+        assert_eq!(r.poses[0].point(), s.start.position);
+        for (p, q) in r.poses.iter().zip(&r.episode.path) {
+            assert_eq!(p.point(), *q);
+        }
+        assert_eq!(r.tokens, tokenizer.encode(&s.instruction).expect("encode"));
+    }
+}
+
+#[test]
+fn states_on_the_expert_route_get_the_demonstration_labels() {
+    let s = spec(Split::Seen, 3);
+    // The ground-truth route as visited states, the yaw following the motion.
+    let mut yaw = s.start.yaw_rad;
+    let poses: Vec<PoseRecord> = s
+        .gt_path
+        .iter()
+        .enumerate()
+        .map(|(t, p)| {
+            if t > 0 {
+                let d = p - s.gt_path[t - 1];
+                if d.xy().norm() > 1e-3 {
+                    yaw = d.y.atan2(d.x);
+                }
+            }
+            PoseRecord {
+                position: [p.x, p.y, p.z],
+                yaw_rad: yaw,
+            }
+        })
+        .collect();
+    let n = poses.len();
+    let rollout = Rollout {
+        episode: forefly_metrics::Episode {
+            id: s.id.clone(),
+            split: s.split,
+            gt_path: s.gt_path.clone(),
+            target: s.target.position,
+            path: s.gt_path.clone(),
+            stopped: true,
+            collided: false,
+        },
+        spec: s.clone(),
+        tokens: vec![1, 2],
+        poses: poses.clone(),
+        features: EpisodeFeatures::from_values(n, 2, vec![0.0; n * 5 * 17 * 2]).expect("valid"),
+    };
+    let mut env = SimEnv::new(EnvConfig::default()).expect("env");
+    let demo = corrected_demo(&rollout, &mut env, &SampleConfig::default()).expect("labels");
+    assert_eq!(demo.samples.len(), n);
+    assert!(demo.corrected);
+    for t in 0..n - 1 {
+        let want = action_label(&poses[t], &poses[t + 1].position);
+        let got = demo.samples[t].action;
+        assert!((got.magnitude_m - want.magnitude_m).abs() < 1e-6, "t = {t}");
+        for k in 0..3 {
+            assert!(
+                (got.direction[k] - want.direction[k]).abs() < 1e-6,
+                "t = {t}"
+            );
+        }
+    }
+    assert_eq!(
+        demo.samples[n - 1].action.magnitude_m,
+        0.0,
+        "stop at the goal"
+    );
+}

@@ -1,0 +1,179 @@
+//! `cargo xtask train` end to end on the tiny preset (CI's smoke test): a
+//! few demonstrations, a few steps of both stages and a DAgger round,
+//! checkpoints, evaluation; then the same run killed with SIGKILL in stage 2
+//! and resumed gives the same losses as the uninterrupted run; then `eval
+//! --checkpoint` and `plot` on what it left.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("forefly-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+const ARGS: &[&str] = &[
+    "train",
+    "--preset",
+    "tiny",
+    "--episodes",
+    "4",
+    "--eval-episodes",
+    "1",
+    "--pretrain-steps",
+    "4",
+    "--epochs",
+    "1.5",
+    "--batch",
+    "8",
+    "--dagger-rounds",
+    "1",
+    "--dagger-episodes",
+    "2",
+    "--dagger-epochs",
+    "0.2",
+    "--checkpoint-every",
+    "3",
+];
+
+fn train(out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_xtask"));
+    c.args(ARGS).arg("--out").arg(out).args(extra);
+    c
+}
+
+/// `(phase, step, loss)` of every training step in the log.
+fn losses(out: &Path) -> Vec<(String, u64, f64)> {
+    let text = std::fs::read_to_string(out.join("train.jsonl")).expect("log");
+    text.lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("json line"))
+        .filter(|v| v["phase"] != "pretrain")
+        .map(|v| {
+            (
+                v["phase"].as_str().expect("phase").to_string(),
+                v["step"].as_u64().expect("step"),
+                v["loss"].as_f64().expect("loss"),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn train_kill_resume_eval_and_plot() {
+    // Uninterrupted.
+    let full = temp("full");
+    let o = train(&full, &[]).output().expect("run");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let table = String::from_utf8_lossy(&o.stdout);
+    for row in [
+        "| forefly | seen |",
+        "| forefly-no-dagger |",
+        "| random |",
+        "| fixed |",
+    ] {
+        assert!(table.contains(row), "{table}");
+    }
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(full.join("results.json")).expect("results"))
+            .expect("json");
+    for key in ["forefly", "forefly_no_dagger", "random", "fixed"] {
+        assert_eq!(results[key]["all"]["full"]["n"], 3, "{key}");
+    }
+    for f in [
+        "loss.png",
+        "model/model.safetensors",
+        "model/config.json",
+        "episodes/forefly-seen.jsonl",
+    ] {
+        assert!(full.join(f).is_file(), "{f}");
+    }
+    let want = losses(&full);
+    let phases: Vec<&str> = want.iter().map(|(p, _, _)| p.as_str()).collect();
+    for p in ["stage1", "stage2", "dagger1"] {
+        assert!(phases.contains(&p), "{phases:?}");
+    }
+    // A second run into the same folder without --resume is refused.
+    let again = train(&full, &[]).output().expect("run");
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--resume"));
+
+    // Killed once stage 2 has a checkpoint, then resumed.
+    let cut = temp("cut");
+    let mut child = train(&cut, &["--no-eval"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let started = Instant::now();
+    let latest = cut.join("checkpoints").join("latest");
+    loop {
+        let name = std::fs::read_to_string(&latest).unwrap_or_default();
+        if name.starts_with("stage2") {
+            break;
+        }
+        assert!(
+            child.try_wait().expect("wait").is_none(),
+            "the run ended before stage 2 was checkpointed"
+        );
+        assert!(started.elapsed() < Duration::from_secs(600), "timeout");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().expect("SIGKILL");
+    let _ = child.wait();
+    let o = train(&cut, &["--resume"]).output().expect("resume");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("resuming from"));
+    assert_eq!(
+        losses(&cut),
+        want,
+        "the resumed run repeats the uninterrupted losses"
+    );
+
+    // eval --checkpoint and plot on what the run left.
+    let eps = full.join("eval.jsonl");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["eval", "--split", "all", "--episodes", "1", "--checkpoint"])
+        .arg(full.join("model"))
+        .arg("--out")
+        .arg(&eps)
+        .output()
+        .expect("eval");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("| seen |"));
+    let evaluated = std::fs::read_to_string(&eps).expect("episodes");
+    let from_train: String = ["seen", "unseen_map", "unseen_object"]
+        .iter()
+        .map(|s| {
+            std::fs::read_to_string(full.join(format!("episodes/forefly-{s}.jsonl"))).expect("ep")
+        })
+        .collect();
+    assert_eq!(
+        evaluated, from_train,
+        "eval --checkpoint flies as train's evaluation did"
+    );
+    let plots = full.join("plots");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["plot", "--size", "200", "--episodes"])
+        .arg(&eps)
+        .arg("--out")
+        .arg(&plots)
+        .output()
+        .expect("plot");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_dir(&plots).expect("plots").count(), 3);
+
+    // A broken checkpoint is a clear error.
+    std::fs::write(full.join("model/model.safetensors"), b"garbage").expect("write");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["eval", "--episodes", "1", "--checkpoint"])
+        .arg(full.join("model"))
+        .output()
+        .expect("eval");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("model.safetensors"));
+    let _ = std::fs::remove_dir_all(&full);
+    let _ = std::fs::remove_dir_all(&cut);
+}
