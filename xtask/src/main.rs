@@ -3,6 +3,7 @@
 //! One module per command. Results go to stdout (JSON or a Markdown table)
 //! and nothing else does; logs and errors go to stderr.
 
+mod ablate;
 mod anchors;
 mod bench_metrics;
 mod bench_model;
@@ -43,6 +44,8 @@ enum Command {
     GenData(gen_data::Args),
     /// Logits of a Hugging Face Llama checkpoint for a token sequence (JSON).
     LlmLogits(llm_logits::Args),
+    /// Trains and evaluates the ablation variants of Tables 3 and 5 on the same data and seed.
+    Ablate(ablate::Args),
     /// Bird's-eye PNGs of executed vs ground-truth trajectories.
     Plot(plot::Args),
     /// Trains ForeFly on the built-in world (both stages, DAgger) and evaluates it closed loop.
@@ -65,6 +68,7 @@ fn main() -> std::process::ExitCode {
         Command::TrainTokenizer(a) => train_tokenizer::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Plot(a) => plot::run(&a),
+        Command::Ablate(a) => ablate::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

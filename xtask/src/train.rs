@@ -40,8 +40,9 @@ use crate::eval::{baseline, progress};
 
 #[derive(clap::Args, Debug, Clone)]
 pub(crate) struct Args {
-    /// Model preset: tiny or small.
-    #[arg(long, default_value = "small")]
+    /// Model preset: tiny or small (small trains about 3x slower per sample:
+    /// it does not fit the default run's 15-minute budget on 2 cores).
+    #[arg(long, default_value = "tiny")]
     pub(crate) preset: String,
     /// Training demonstrations (seen split).
     #[arg(long, default_value_t = 200)]
@@ -50,7 +51,7 @@ pub(crate) struct Args {
     #[arg(long, default_value_t = 30)]
     pub(crate) eval_episodes: usize,
     /// Epochs of stage 2 over the demonstrations (stage 1 runs a third of them).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 3.0)]
     pub(crate) epochs: f64,
     /// Samples per step.
     #[arg(long, default_value_t = 16)]
@@ -62,13 +63,16 @@ pub(crate) struct Args {
     #[arg(long, default_value_t = 300)]
     pub(crate) pretrain_steps: usize,
     /// DAgger rounds after the two stages.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 2)]
     pub(crate) dagger_rounds: usize,
     /// Training episodes flown per DAgger round.
     #[arg(long, default_value_t = 60)]
     pub(crate) dagger_episodes: usize,
+    /// DAgger keeps a flight's states until it is this far from the route, metres.
+    #[arg(long, default_value_t = 25.0)]
+    pub(crate) dagger_max_deviation: f64,
     /// Epochs over the aggregated set per DAgger round.
-    #[arg(long, default_value_t = 0.3)]
+    #[arg(long, default_value_t = 0.5)]
     pub(crate) dagger_epochs: f64,
     /// Device: flex, ndarray or wgpu.
     #[arg(long, default_value = "flex")]
@@ -607,7 +611,12 @@ fn dagger_round(
     let mut demos = Vec::with_capacity(rollouts.len());
     let mut states = 0;
     for r in &rollouts {
-        match corrected_demo(r, &mut env, &SampleConfig::default()) {
+        match corrected_demo(
+            r,
+            &mut env,
+            &SampleConfig::default(),
+            args.dagger_max_deviation,
+        ) {
             Ok(demo) => {
                 states += demo.samples.len();
                 demo.save(&dir.join(&demo.id), &prep.encoder_id)?;
@@ -861,13 +870,16 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     } else {
         None
     };
+    // On resume, keep the log lines the checkpoint holds (and the
+    // pretraining's, when its encoder is reused).
+    let encoder_kept = out.join("encoder.safetensors").is_file();
     let mut log = Log::open(&log_path, |v| match &resume_point {
         None => false,
         Some(p) => {
             let phase = v["phase"].as_str().unwrap_or("");
             let step = v["step"].as_u64().unwrap_or(u64::MAX) as usize;
-            phase == "pretrain"
-                || phase_rank(phase) < phase_rank(&p.phase)
+            (phase == "pretrain" && encoder_kept)
+                || (phase != "pretrain" && phase_rank(phase) < phase_rank(&p.phase))
                 || (phase == p.phase && step < p.step)
         }
     })?;

@@ -245,10 +245,17 @@ impl Running {
 
 /// DAgger (the paper's TravelUAV-DA baseline): the states `rollout` visited,
 /// each labelled with the expert's action from there (re-planned from that
-/// pose to the episode's goal). States the planner cannot route from (inside
-/// an obstacle's clearance, say) end the corrected episode there; the count
+/// pose to the episode's goal). The corrected episode ends at the first state
+/// farther than `max_deviation_m` (horizontally) from the ground-truth route,
+/// where the way back cannot be read from what the agent sees, or that the
+/// planner cannot route from (inside an obstacle's clearance, say); the count
 /// kept is `demo.samples.len()`.
-pub fn corrected_demo(rollout: &Rollout, env: &mut SimEnv, sample: &SampleConfig) -> Result<Demo> {
+pub fn corrected_demo(
+    rollout: &Rollout,
+    env: &mut SimEnv,
+    sample: &SampleConfig,
+    max_deviation_m: f64,
+) -> Result<Demo> {
     let world = env.world(&rollout.spec)?;
     let goal = rollout
         .spec
@@ -259,6 +266,9 @@ pub fn corrected_demo(rollout: &Rollout, env: &mut SimEnv, sample: &SampleConfig
     let expert = Expert::new(&world.city, &world.occupancy, &goal, &world.planner)?;
     let mut labels = Vec::with_capacity(rollout.poses.len());
     for p in &rollout.poses {
+        if deviation_m(&rollout.spec.gt_path, p.position) > max_deviation_m {
+            break;
+        }
         let pose = Pose {
             position: p.point(),
             yaw_rad: p.yaw_rad,
@@ -295,4 +305,41 @@ pub fn corrected_demo(rollout: &Rollout, env: &mut SimEnv, sample: &SampleConfig
         &labels,
         sample,
     )
+}
+
+/// Horizontal distance (metres) from `p` to the polyline `path`.
+fn deviation_m(path: &[nalgebra::Point3<f64>], p: [f64; 3]) -> f64 {
+    let q = nalgebra::Vector2::new(p[0], p[1]);
+    let seg = |a: nalgebra::Vector2<f64>, b: nalgebra::Vector2<f64>| {
+        let ab = b - a;
+        let t = if ab.norm_squared() > 0.0 {
+            ((q - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (q - (a + ab * t)).norm()
+    };
+    match path {
+        [] => f64::INFINITY,
+        [a] => seg(a.xy().coords, a.xy().coords),
+        _ => path
+            .windows(2)
+            .map(|w| seg(w[0].xy().coords, w[1].xy().coords))
+            .fold(f64::INFINITY, f64::min),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+
+    #[test]
+    fn deviation_is_the_horizontal_distance_to_the_route() {
+        let path = [Point3::new(0.0, 0.0, 30.0), Point3::new(100.0, 0.0, 30.0)];
+        assert_eq!(deviation_m(&path, [50.0, 7.0, 0.0]), 7.0);
+        assert_eq!(deviation_m(&path, [-3.0, 4.0, 90.0]), 5.0);
+        assert_eq!(deviation_m(&path[..1], [3.0, 4.0, 0.0]), 5.0);
+        assert_eq!(deviation_m(&[], [3.0, 4.0, 0.0]), f64::INFINITY);
+    }
 }

@@ -67,7 +67,15 @@ pub fn save_train_checkpoint(
         let path = path.to_path_buf();
         move |source| TrainError::Io { path, source }
     };
-    let _ = std::fs::remove_dir_all(&tmp);
+    // Scratch folders left by a run killed while saving.
+    if let Ok(entries) = std::fs::read_dir(root) {
+        for e in entries.flatten() {
+            let n = e.file_name().to_string_lossy().into_owned();
+            if n.starts_with('.') && n.ends_with(".tmp") {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
     save_checkpoint(&tmp, config, model)?;
     let pack = tmp.join(MODEL_PACK);
