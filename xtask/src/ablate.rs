@@ -16,7 +16,7 @@ use forefly_metrics::{Group, Report, Split, Subset};
 use forefly_model::{ForeFlyConfig, HeadVariant};
 use serde_json::json;
 
-use crate::train::{Log, devices, eval_model, prepare, preset, train_model, write_episodes};
+use crate::train::{Log, devices, eval_model, model_config, prepare, train_model, write_episodes};
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -93,7 +93,7 @@ const HEADER: &str = "| Variant | Seen NE↓ | Seen SR↑ | Seen OSR↑ | Seen S
 pub(crate) fn run(args: &Args) -> Result<()> {
     let started = Instant::now();
     let t = &args.train;
-    let base = preset(&t.preset)?;
+    let base = model_config(t)?;
     let dev = devices(&t.device)?;
     let out = t
         .out

@@ -86,6 +86,13 @@ fn input(cfg: &ForeFlyConfig, b: usize, device: &Device) -> ForeFlyInput {
         recent_pad: mask(&|_| false, recent),
         route: normal([b, route, d]),
         route_pad: mask(&|_| false, route),
+        guidance: (cfg.guidance_dims > 0).then(|| {
+            Tensor::<2>::random(
+                [b, cfg.guidance_dims],
+                Distribution::Normal(0.0, 1.0),
+                device,
+            )
+        }),
     }
 }
 

@@ -30,9 +30,9 @@ use forefly_model::{
 };
 use forefly_sim::{EnvConfig, EpisodeSpec, Purpose, SemanticClass, SimEnv, World, find_episode};
 use forefly_train::{
-    BatchShape, Demo, EpisodeFeatures, PretrainConfig, Progress, Schedule, StageConfig, StepLog,
-    TrainSet, corrected_demo, fly, latest_checkpoint, load_train_checkpoint, pretrain_encoder,
-    run_stage, save_train_checkpoint,
+    BatchShape, Demo, EpisodeFeatures, GUIDANCE_DIMS, GuidanceConfig, PretrainConfig, Progress,
+    Schedule, StageConfig, StepLog, TrainSet, corrected_demo, fly, latest_checkpoint,
+    load_train_checkpoint, pretrain_encoder, run_stage, save_train_checkpoint,
 };
 use serde_json::{Value, json};
 
@@ -95,14 +95,34 @@ pub(crate) struct Args {
     /// Skip the closed-loop evaluation.
     #[arg(long)]
     pub(crate) no_eval: bool,
+    /// Give the model TravelUAV's navigation aids (start-to-target bearing,
+    /// position in the target frame, the assistant's landing notice) as a
+    /// guidance token; `--guidance false` trains the instruction-and-views
+    /// model alone.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub(crate) guidance: bool,
 }
 
-/// The built-in batch limits (the paper's `R = 5`).
-pub(crate) const SHAPE: BatchShape = BatchShape {
-    recent: 5,
-    max_instruction: 64,
-    pad_id: 0,
-};
+/// The built-in batch limits (the paper's `R = 5`) for `model`: guidance
+/// vectors when it has a guidance token.
+pub(crate) fn batch_shape(model: &ForeFly) -> Result<BatchShape> {
+    let guidance = match &model.guidance {
+        None => None,
+        Some(lin) if lin.weight.dims()[0] == GUIDANCE_DIMS => Some(GuidanceConfig {
+            down_fov_deg: EnvConfig::default().camera.fov_deg,
+        }),
+        Some(lin) => bail!(
+            "the model's guidance token reads {} values; this build gives {GUIDANCE_DIMS}",
+            lin.weight.dims()[0]
+        ),
+    };
+    Ok(BatchShape {
+        recent: 5,
+        max_instruction: 64,
+        pad_id: 0,
+        guidance,
+    })
+}
 
 pub(crate) fn preset(name: &str) -> Result<ForeFlyConfig> {
     Ok(match name {
@@ -110,6 +130,11 @@ pub(crate) fn preset(name: &str) -> Result<ForeFlyConfig> {
         "small" => ForeFlyConfig::small(),
         other => bail!("unknown preset {other:?}: expected tiny or small (paper needs a GPU)"),
     })
+}
+
+/// The network `args` trains: the preset, with the guidance token when asked.
+pub(crate) fn model_config(args: &Args) -> Result<ForeFlyConfig> {
+    Ok(preset(&args.preset)?.with_guidance_dims(if args.guidance { GUIDANCE_DIMS } else { 0 }))
 }
 
 /// Devices: the plain one (features, flights) and its autodiff twin.
@@ -304,7 +329,14 @@ pub(crate) fn prepare(
     for (ep, spec) in episodes.iter().zip(&specs) {
         let features = EpisodeFeatures::encode(&plain_encoder, &ep.frames, &dev.plain, 8)?;
         let tokens = tokenizer.encode(&ep.meta.instruction)?;
-        let demo = Demo::expert(&ep.meta.id, tokens, &ep.meta.poses, features, &sample_cfg)?;
+        let demo = Demo::expert(
+            &ep.meta.id,
+            tokens,
+            &ep.meta.poses,
+            ep.meta.target.position,
+            features,
+            &sample_cfg,
+        )?;
         if demo.id != spec.id {
             bail!(
                 "demonstration {} does not match episode {}",
@@ -459,10 +491,11 @@ pub(crate) fn train_model(
         let clock = Instant::now();
         let mut log_err: Option<anyhow::Error> = None;
         let every = args.checkpoint_every.max(1);
+        let shape = batch_shape(&m)?;
         m = run_stage(
             m,
             &set,
-            SHAPE,
+            shape,
             &objective,
             &cfg,
             &mut optim,
@@ -597,7 +630,7 @@ fn dagger_round(
         &prep.tokenizer,
         &specs,
         EnvConfig::default(),
-        SHAPE,
+        batch_shape(&valid)?,
         &SampleConfig::default(),
         32,
         &dev.plain,
@@ -680,7 +713,7 @@ pub(crate) fn eval_model(
         tokenizer,
         &specs,
         EnvConfig::default(),
-        SHAPE,
+        batch_shape(model)?,
         &SampleConfig::default(),
         32,
         device,
@@ -841,7 +874,7 @@ pub(crate) fn plot_losses(log: &Path, png: &Path) -> Result<()> {
 
 pub(crate) fn run(args: &Args) -> Result<()> {
     let started = Instant::now();
-    let config = preset(&args.preset)?;
+    let config = model_config(args)?;
     let dev = devices(&args.device)?;
     let out = args.out.clone().unwrap_or_else(|| default_out(args));
     let ckpt = out.join("checkpoints").join(forefly_train::LATEST_FILE);
@@ -942,7 +975,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             "preset": args.preset, "episodes": args.episodes, "eval_episodes": n,
             "epochs": args.epochs, "batch": args.batch, "lr": args.lr,
             "pretrain_steps": args.pretrain_steps, "dagger_rounds": args.dagger_rounds,
-            "device": args.device, "seed": args.seed,
+            "device": args.device, "seed": args.seed, "guidance": args.guidance,
             "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         }),
     );

@@ -5,11 +5,13 @@
 //! Ẑ^p = g(H^p),  Ẑ^c = g(H^c)                     shared projection g
 //! â_t = Φ_FGAR(H^a, Ẑ^p, Ẑ^c)
 //! ```
-//! The LLM reads `[instruction; trajectory; current 5 x 17 view tokens;
-//! Q̃^p; Q̃^c; Q^a]`. Visual tokens enter as `ψ` features (the encoder is
+//! The LLM reads `[instruction; trajectory; guidance?; current 5 x 17 view
+//! tokens; Q̃^p; Q̃^c; Q^a]`. Visual tokens enter as `ψ` features (the encoder is
 //! frozen, so a training loop caches them). The ablation switches of Tables 3
 //! and 5 remove the proximal or route-critical branch, the priming, or swap
-//! the head.
+//! the head. The optional guidance token carries the navigation aids of the
+//! TravelUAV closed loop the paper evaluates in (see
+//! [`ForeFlyConfig::guidance_dims`]).
 
 use burn::config::Config;
 use burn::module::{Module, Param};
@@ -51,6 +53,15 @@ pub struct ForeFlyConfig {
     /// The action head (Table 5).
     #[config(default = "HeadVariant::Fgar")]
     pub head: HeadVariant,
+    /// Width of the guidance vector embedded as one extra token after the
+    /// trajectory (0: no token). TravelUAV's closed loop, where the paper's
+    /// numbers come from, gives its model the start-to-target direction (its
+    /// history is expressed in a frame whose `x` axis points at the target),
+    /// the current position in that frame, and its assistant's "landing"
+    /// notice when a detector sees the target; the training crate builds
+    /// that vector.
+    #[config(default = 0)]
+    pub guidance_dims: usize,
 }
 
 impl ForeFlyConfig {
@@ -106,6 +117,8 @@ impl ForeFlyConfig {
                 .with_n_route(self.n_foresight)
                 .with_priming(self.priming)
                 .init(device),
+            guidance: (self.guidance_dims > 0)
+                .then(|| LinearConfig::new(self.guidance_dims, d).init(device)),
             action_queries: init.init([self.n_action_queries, d], device),
             g: LinearConfig::new(d, d).init(device),
             head: ActionHeadConfig::new(d, head).init(device),
@@ -136,6 +149,10 @@ pub struct ForeFlyInput {
     pub route: Tensor<3>,
     /// Route-memory padding.
     pub route_pad: Tensor<2, Bool>,
+    /// Guidance vectors `[B, G]` (`G` = [`ForeFlyConfig::guidance_dims`]);
+    /// ignored by a network without guidance. A network with guidance given
+    /// `None` embeds a zero vector.
+    pub guidance: Option<Tensor<2>>,
 }
 
 /// The network's predictions.
@@ -158,6 +175,8 @@ pub struct ForeFly {
     pub visual: VisualEncoder,
     /// `e^traj`.
     pub trajectory: TrajectoryEncoder,
+    /// Embeds the guidance vector (`None`: no guidance token).
+    pub guidance: Option<Linear>,
     /// `Q^p`, `Q^c` and their priming.
     pub queries: ForesightQueries,
     /// `Q^a`, `[N_a, d]`.
@@ -188,11 +207,19 @@ impl ForeFly {
                 .forward(x.trajectory, x.trajectory_pad.clone()),
             x.views.clone(),
         ];
-        let mut pads = vec![
-            x.instruction_pad,
-            x.trajectory_pad,
-            Tensor::<2, Bool>::full([b, x.views.dims()[1]], false, &device),
-        ];
+        let mut pads = vec![x.instruction_pad, x.trajectory_pad];
+        if let Some(lin) = &self.guidance {
+            let g = x
+                .guidance
+                .unwrap_or_else(|| Tensor::zeros([b, lin.weight.dims()[0]], &device));
+            parts.insert(2, lin.forward(g).unsqueeze_dim::<3>(1));
+            pads.push(Tensor::full([b, 1], false, &device));
+        }
+        pads.push(Tensor::<2, Bool>::full(
+            [b, x.views.dims()[1]],
+            false,
+            &device,
+        ));
         if self.proximal {
             parts.push(qp);
             pads.push(Tensor::full([b, np], false, &device));

@@ -47,6 +47,32 @@ fn padding_the_instruction_and_the_route_memory_changes_nothing() {
 }
 
 #[test]
+fn the_guidance_token_steers_the_action() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    let model = ForeFlyConfig::tiny()
+        .with_guidance_dims(6)
+        .init(&device)
+        .expect("valid");
+    let with = |g: Option<[f32; 6]>| {
+        let mut x = input(1, 6, 0, 3, 0, &device);
+        x.guidance = g
+            .map(|v| Tensor::from_data(burn::tensor::TensorData::new(v.to_vec(), [1, 6]), &device));
+        model.forward(x).action.direction
+    };
+    let diff = |x: Tensor<2>, y: Tensor<2>| (x - y).abs().max().into_scalar::<f32>();
+    let zeros = with(Some([0.0; 6]));
+    // `None` is the zero vector; another vector changes the action.
+    assert!(diff(with(None), zeros.clone()) < 1e-6);
+    assert!(diff(with(Some([1.0, 0.0, 0.5, -0.5, 0.3, 1.0])), zeros) > 1e-4);
+    // A network without guidance ignores the vector.
+    let plain = ForeFlyConfig::tiny().init(&device).expect("valid");
+    let mut x = input(1, 6, 0, 3, 0, &device);
+    let a = plain.forward(x.clone()).action.direction;
+    x.guidance = Some(Tensor::ones([1, 6], &device));
+    assert_eq!(diff(plain.forward(x).action.direction, a), 0.0);
+}
+
+#[test]
 fn presets_are_consistent() {
     for cfg in [
         ForeFlyConfig::tiny(),

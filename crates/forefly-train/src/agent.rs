@@ -235,6 +235,7 @@ impl Running {
             tokens: &self.tokens,
             positions: &self.positions,
             yaws: &self.yaws,
+            target: point(self.spec.target.position),
             features: self
                 .features
                 .as_ref()
@@ -301,10 +302,15 @@ pub fn corrected_demo(
         &format!("{}-dagger", rollout.spec.id),
         rollout.tokens.clone(),
         &rollout.poses[..kept],
+        point(rollout.spec.target.position),
         features,
         &labels,
         sample,
     )
+}
+
+fn point(p: nalgebra::Point3<f64>) -> [f64; 3] {
+    [p.x, p.y, p.z]
 }
 
 /// Horizontal distance (metres) from `p` to the polyline `path`.

@@ -2,7 +2,8 @@
 //! the instruction, the body-frame trajectory, the five current views, the
 //! recent memory (front-view tokens of `M_t^p`), the route memory (front-view
 //! global tokens of `A_t`), the latent targets `ψ(o_{t+1})` and
-//! `ψ(o_{a_t^+})` (front view, 17 tokens), and the action label. Inputs read
+//! `ψ(o_{a_t^+})` (front view, 17 tokens), the action label, and the
+//! guidance vector when the shape asks for it ([`crate::guidance`]). Inputs read
 //! only frames `<= t` ([`Sample::input_frames`]); targets are the only future.
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
@@ -10,6 +11,7 @@ use forefly_data::{Sample, VIEWS};
 use forefly_model::{ForeFlyInput, TOKENS_PER_VIEW, TrajectoryEncoder, body_frame_history};
 
 use crate::features::EpisodeFeatures;
+use crate::guidance::{GUIDANCE_DIMS, GuidanceConfig, guidance};
 
 /// What a batch needs of one demonstration.
 #[derive(Debug, Clone, Copy)]
@@ -20,6 +22,8 @@ pub struct EpisodeView<'a> {
     pub positions: &'a [[f64; 3]],
     /// Yaw of every state (radians).
     pub yaws: &'a [f64],
+    /// Centre of the target object (metres): read by the guidance only.
+    pub target: [f64; 3],
     /// `ψ` of every frame.
     pub features: &'a EpisodeFeatures,
 }
@@ -42,7 +46,7 @@ pub struct TrainBatch {
 }
 
 /// Limits of a batch's variable-length parts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BatchShape {
     /// Recent frames `R` (memory of `R * 17` tokens).
     pub recent: usize,
@@ -50,6 +54,9 @@ pub struct BatchShape {
     pub max_instruction: usize,
     /// The padding token id.
     pub pad_id: u32,
+    /// Build the guidance vectors (for a network with
+    /// `guidance_dims = GUIDANCE_DIMS`); `None`: no guidance.
+    pub guidance: Option<GuidanceConfig>,
 }
 
 /// Builds the batch of `items` (`(episode, sample)` pairs).
@@ -91,6 +98,7 @@ pub fn make_batch(
     );
     let (mut has, mut dir, mut mag) = (Vec::new(), Vec::new(), Vec::new());
     let mut histories = Vec::with_capacity(b);
+    let mut guide = Vec::with_capacity(b * GUIDANCE_DIMS);
 
     for ((e, s), text) in items.iter().zip(&instr) {
         for j in 0..l_i {
@@ -119,6 +127,15 @@ pub fn make_batch(
         has.push(if s.is_terminal() { 0.0f32 } else { 1.0 });
         dir.extend(s.action.direction.iter().map(|&v| v as f32));
         mag.push(s.action.magnitude_m as f32);
+        if let Some(cfg) = &shape.guidance {
+            guide.extend(guidance(
+                e.positions[0],
+                e.target,
+                e.positions[s.t],
+                e.yaws[s.t],
+                cfg,
+            ));
+        }
         histories.push(body_frame_history(
             &e.positions[..s.t],
             e.positions[s.t],
@@ -141,6 +158,9 @@ pub fn make_batch(
             recent_pad: m2(recent_pad, [b, r_len]),
             route: f3(route, [b, a_max, d]),
             route_pad: m2(route_pad, [b, a_max]),
+            guidance: shape.guidance.map(|_| {
+                Tensor::<2>::from_data(TensorData::new(guide, [b, GUIDANCE_DIMS]), device)
+            }),
         },
         target_proximal: f3(tp, [b, tok, d]),
         target_route: f3(tc, [b, tok, d]),

@@ -24,6 +24,8 @@ pub struct Demo {
     pub positions: Vec<[f64; 3]>,
     /// Yaws, radians.
     pub yaws: Vec<f64>,
+    /// Centre of the target object, metres (for the guidance vector).
+    pub target: [f64; 3],
     /// `ψ` of every frame.
     pub features: EpisodeFeatures,
     /// One sample per state.
@@ -38,12 +40,15 @@ impl Demo {
         id: &str,
         tokens: Vec<u32>,
         poses: &[PoseRecord],
+        target: [f64; 3],
         features: EpisodeFeatures,
         cfg: &SampleConfig,
     ) -> Result<Self> {
         check_len(id, poses.len(), &features)?;
         let samples = build_samples(id, poses, cfg)?;
-        Ok(Self::assemble(id, tokens, poses, features, samples, false))
+        Ok(Self::assemble(
+            id, tokens, poses, target, features, samples, false,
+        ))
     }
 
     /// States visited by a policy, labelled with the expert's action from
@@ -53,6 +58,7 @@ impl Demo {
         id: &str,
         tokens: Vec<u32>,
         poses: &[PoseRecord],
+        target: [f64; 3],
         features: EpisodeFeatures,
         labels: &[ActionLabel],
         cfg: &SampleConfig,
@@ -73,19 +79,23 @@ impl Demo {
             s.route_target = None;
             s.kappa = None;
         }
-        Ok(Self::assemble(id, tokens, poses, features, samples, true))
+        Ok(Self::assemble(
+            id, tokens, poses, target, features, samples, true,
+        ))
     }
 
     fn assemble(
         id: &str,
         tokens: Vec<u32>,
         poses: &[PoseRecord],
+        target: [f64; 3],
         features: EpisodeFeatures,
         samples: Vec<Sample>,
         corrected: bool,
     ) -> Self {
         Self {
             corrected,
+            target,
             id: id.to_owned(),
             tokens,
             positions: poses.iter().map(|p| p.position).collect(),
@@ -101,6 +111,7 @@ impl Demo {
             tokens: &self.tokens,
             positions: &self.positions,
             yaws: &self.yaws,
+            target: self.target,
             features: &self.features,
         }
     }
@@ -112,6 +123,8 @@ struct DemoRecord {
     id: String,
     tokens: Vec<u32>,
     poses: Vec<PoseRecord>,
+    /// Centre of the target object, metres.
+    target: [f64; 3],
     /// `Some` for corrected (DAgger) states.
     labels: Option<Vec<[f64; 4]>>,
 }
@@ -129,6 +142,7 @@ impl Demo {
                 .zip(&self.yaws)
                 .map(|(&position, &yaw_rad)| PoseRecord { position, yaw_rad })
                 .collect(),
+            target: self.target,
             labels: self.corrected.then(|| {
                 self.samples
                     .iter()
@@ -164,7 +178,7 @@ impl Demo {
         })?;
         let features = EpisodeFeatures::load(&stem.with_extension("safetensors"), encoder, d)?;
         match r.labels {
-            None => Self::expert(&r.id, r.tokens, &r.poses, features, cfg),
+            None => Self::expert(&r.id, r.tokens, &r.poses, r.target, features, cfg),
             Some(l) => {
                 let labels: Vec<ActionLabel> = l
                     .iter()
@@ -173,7 +187,7 @@ impl Demo {
                         magnitude_m: a[3],
                     })
                     .collect();
-                Self::corrected(&r.id, r.tokens, &r.poses, features, &labels, cfg)
+                Self::corrected(&r.id, r.tokens, &r.poses, r.target, features, &labels, cfg)
             }
         }
     }
@@ -194,6 +208,8 @@ fn check_len(id: &str, poses: usize, features: &EpisodeFeatures) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const TARGET: [f64; 3] = [60.0, 20.0, 1.0];
 
     fn poses(n: usize) -> Vec<PoseRecord> {
         (0..n)
@@ -218,6 +234,7 @@ mod tests {
             "r",
             vec![3],
             &poses(6),
+            TARGET,
             features(6),
             &[label; 6],
             &SampleConfig::default(),
@@ -233,6 +250,7 @@ mod tests {
             "e",
             vec![3],
             &poses(6),
+            TARGET,
             features(6),
             &SampleConfig::default(),
         )
@@ -251,16 +269,24 @@ mod tests {
             magnitude_m: 2.5,
         };
         let cfg = SampleConfig::default();
-        let c = Demo::corrected("r", vec![3, 4], &poses(7), features(7), &[label; 7], &cfg)
-            .expect("valid");
-        let e = Demo::expert("e", vec![5], &poses(7), features(7), &cfg).expect("valid");
+        let c = Demo::corrected(
+            "r",
+            vec![3, 4],
+            &poses(7),
+            TARGET,
+            features(7),
+            &[label; 7],
+            &cfg,
+        )
+        .expect("valid");
+        let e = Demo::expert("e", vec![5], &poses(7), TARGET, features(7), &cfg).expect("valid");
         for d in [&c, &e] {
             let stem = dir.join(&d.id);
             d.save(&stem, "enc").expect("save");
             let back = Demo::load(&stem, "enc", 2, &cfg).expect("load");
             assert_eq!(back.samples, d.samples);
             assert_eq!((back.corrected, &back.tokens), (d.corrected, &d.tokens));
-            assert_eq!(back.positions, d.positions);
+            assert_eq!((&back.positions, back.target), (&d.positions, d.target));
             assert_eq!(back.features, d.features);
         }
         let _ = std::fs::remove_dir_all(&dir);
@@ -272,6 +298,7 @@ mod tests {
             "e",
             vec![],
             &poses(6),
+            TARGET,
             features(5),
             &SampleConfig::default(),
         )
@@ -281,6 +308,7 @@ mod tests {
             "r",
             vec![],
             &poses(6),
+            TARGET,
             features(6),
             &[ActionLabel::STOP; 2],
             &SampleConfig::default(),

@@ -4,7 +4,8 @@
 //! demonstrations with no input after `t`; the stage loop (AdamW, warm-up +
 //! cosine schedule, gradient clipping, a NaN stop); checkpoints a run resumes
 //! from with the same losses; the encoder's pretraining on the world's free
-//! labels; closed-loop flights of the model and DAgger's corrected states.
+//! labels; closed-loop flights of the model and DAgger's corrected states;
+//! the TravelUAV navigation aids of the guidance token.
 
 mod agent;
 mod batch;
@@ -12,6 +13,7 @@ mod checkpoint;
 mod demo;
 mod error;
 mod features;
+mod guidance;
 mod pretrain;
 mod schedule;
 mod stage;
@@ -24,6 +26,7 @@ pub use checkpoint::{
 pub use demo::Demo;
 pub use error::{Result, TrainError};
 pub use features::{EpisodeFeatures, FEATURES_KEY};
+pub use guidance::{GUIDANCE_DIMS, GUIDANCE_SCALE_M, GuidanceConfig, guidance};
 pub use pretrain::{PretrainConfig, PretrainLog, pretrain_encoder};
 pub use schedule::Schedule;
 pub use stage::{StageConfig, StepLog, TrainSet, run_stage};

@@ -7,12 +7,15 @@ use forefly_data::{PoseRecord, SampleConfig, action_label};
 use forefly_metrics::Split;
 use forefly_model::{DeviceChoice, ForeFlyConfig, InstructionTokenizer};
 use forefly_sim::{EnvConfig, PlannerConfig, Purpose, SimEnv, World, find_episode};
-use forefly_train::{BatchShape, EpisodeFeatures, Rollout, corrected_demo, fly};
+use forefly_train::{
+    BatchShape, EpisodeFeatures, GUIDANCE_DIMS, GuidanceConfig, Rollout, corrected_demo, fly,
+};
 
 const SHAPE: BatchShape = BatchShape {
     recent: 5,
     max_instruction: 64,
     pad_id: 0,
+    guidance: Some(GuidanceConfig { down_fov_deg: 90.0 }),
 };
 
 fn spec(split: Split, k: usize) -> forefly_sim::EpisodeSpec {
@@ -27,7 +30,11 @@ fn spec(split: Split, k: usize) -> forefly_sim::EpisodeSpec {
 #[test]
 fn a_tiny_model_flies_episodes_in_lockstep() {
     let device = DeviceChoice::Flex.device().expect("flex");
-    let model = ForeFlyConfig::tiny().init(&device).expect("valid");
+    // With the guidance token: the flight builds the TravelUAV aids itself.
+    let model = ForeFlyConfig::tiny()
+        .with_guidance_dims(GUIDANCE_DIMS)
+        .init(&device)
+        .expect("valid");
     let tokenizer = InstructionTokenizer::builtin().expect("tokenizer");
     let specs = vec![spec(Split::Seen, 0), spec(Split::UnseenObject, 1)];
     let env = EnvConfig {

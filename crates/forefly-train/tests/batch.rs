@@ -6,7 +6,9 @@ mod common;
 use common::{D, features, flight, frame_of, host, mask};
 use forefly_data::{SampleConfig, build_samples};
 use forefly_model::{DeviceChoice, TrajectoryEncoderConfig};
-use forefly_train::{BatchShape, EpisodeView, make_batch};
+use forefly_train::{BatchShape, EpisodeView, GUIDANCE_DIMS, GuidanceConfig, guidance, make_batch};
+
+const TARGET: [f64; 3] = [40.0, 90.0, 1.0];
 
 #[test]
 fn batches_read_only_the_past_and_target_the_right_frames() {
@@ -21,6 +23,7 @@ fn batches_read_only_the_past_and_target_the_right_frames() {
         tokens: &tokens,
         positions: &positions,
         yaws: &yaws,
+        target: TARGET,
         features: &feats,
     };
     let traj = TrajectoryEncoderConfig::new(D)
@@ -30,6 +33,7 @@ fn batches_read_only_the_past_and_target_the_right_frames() {
         recent: 5,
         max_instruction: 2,
         pad_id: 0,
+        guidance: Some(GuidanceConfig::default()),
     };
     let last = samples.len() - 1;
     let picks = [0, 7, 20, last];
@@ -50,6 +54,22 @@ fn batches_read_only_the_past_and_target_the_right_frames() {
     assert_eq!(batch.input.recent.dims(), [b, 5 * 17, D]);
     assert_eq!(batch.input.route.dims(), [b, a_max, D]);
     assert_eq!(batch.target_proximal.dims(), [b, 17, D]);
+
+    // Guidance: the vector of each sample's own state, from the start.
+    let g = batch.input.guidance.clone().expect("guidance asked for");
+    assert_eq!(g.dims(), [b, GUIDANCE_DIMS]);
+    let g = host(g);
+    for (row, &i) in picks.iter().enumerate() {
+        let t = samples[i].t;
+        let want = guidance(
+            positions[0],
+            TARGET,
+            positions[t],
+            yaws[t],
+            &GuidanceConfig::default(),
+        );
+        assert_eq!(&g[row * GUIDANCE_DIMS..(row + 1) * GUIDANCE_DIMS], &want);
+    }
 
     let views = host(batch.input.views);
     let recent = host(batch.input.recent);

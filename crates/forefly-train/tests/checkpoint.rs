@@ -19,6 +19,7 @@ const SHAPE: BatchShape = BatchShape {
     recent: 5,
     max_instruction: 16,
     pad_id: 0,
+    guidance: None,
 };
 const STEPS: usize = 12;
 
@@ -59,6 +60,7 @@ fn a_run_resumed_from_disk_repeats_the_uninterrupted_losses() {
         tokens: &tokens,
         positions: &positions,
         yaws: &yaws,
+        target: [100.0, 0.0, 1.0],
         features: &features,
     };
     let set = TrainSet::new(vec![ep], vec![samples]);

@@ -17,6 +17,7 @@ const SHAPE: BatchShape = BatchShape {
     recent: 5,
     max_instruction: 16,
     pad_id: 0,
+    guidance: None,
 };
 
 fn stage(total: usize) -> StageConfig {
@@ -62,6 +63,7 @@ fn losses(
         tokens: &tokens,
         positions: &positions,
         yaws: &yaws,
+        target: [100.0, 0.0, 1.0],
         features,
     };
     let set = TrainSet::new(vec![ep], vec![samples]);

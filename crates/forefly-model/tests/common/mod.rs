@@ -54,6 +54,7 @@ pub fn input(
         recent_pad: mask(34, 34),
         route: route_all,
         route_pad: mask(route, route + pad_route),
+        guidance: None,
     }
 }
 
@@ -81,6 +82,7 @@ pub fn to_device(x: ForeFlyInput, device: &Device) -> ForeFlyInput {
         recent_pad: forefly_model::mask_to_device(x.recent_pad, device),
         route: x.route.to_device(device),
         route_pad: forefly_model::mask_to_device(x.route_pad, device),
+        guidance: x.guidance.map(|g| g.to_device(device)),
     }
 }
 

@@ -1,0 +1,111 @@
+//! The navigation aids of TravelUAV's closed loop, as one vector per state
+//! for the model's guidance token ([`forefly_model::ForeFlyConfig::guidance_dims`]).
+//!
+//! TravelUAV, where the paper's numbers are measured, gives its model more
+//! than the instruction and the views (its `prepare_data_to_inputs` and
+//! `Assist`): the history is expressed in a frame at the start whose `x` axis
+//! points horizontally at the target, the prompt carries the current position
+//! in that frame, and an assistant adds a "landing" notice once a detector
+//! finds the target in the front or down camera. Here:
+//!
+//! | index | value |
+//! |---|---|
+//! | 0, 1 | `cos δ`, `sin δ`: the start-to-target bearing in the current body frame (radians, counter-clockwise) |
+//! | 2, 3, 4 | the position relative to the start in the target frame (`x` towards the target, `y` left, `z` up), metres / [`GUIDANCE_SCALE_M`] |
+//! | 5 | 1 when the target is inside the down camera's field of view (an ideal detector: the world has no occluder above a target), else 0 |
+//!
+//! The distance to the target is not given (TravelUAV gives none).
+
+/// Width of the guidance vector.
+pub const GUIDANCE_DIMS: usize = 6;
+
+/// Metres per unit of the position entries.
+pub const GUIDANCE_SCALE_M: f64 = 100.0;
+
+/// What the guidance needs of the world's cameras.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuidanceConfig {
+    /// Full field of view of the down camera, degrees.
+    pub down_fov_deg: f64,
+}
+
+impl Default for GuidanceConfig {
+    /// The built-in cameras (90 degrees).
+    fn default() -> Self {
+        Self { down_fov_deg: 90.0 }
+    }
+}
+
+/// The guidance vector of the state at `position` with `yaw_rad` (metres,
+/// radians), for an episode that started at `start` towards `target`
+/// (the target object's centre). A start directly above the target has
+/// bearing 0 (`x` of the start's yaw).
+pub fn guidance(
+    start: [f64; 3],
+    target: [f64; 3],
+    position: [f64; 3],
+    yaw_rad: f64,
+    cfg: &GuidanceConfig,
+) -> [f32; GUIDANCE_DIMS] {
+    let (dx, dy) = (target[0] - start[0], target[1] - start[1]);
+    let bearing = if dx.hypot(dy) > 1e-9 {
+        dy.atan2(dx)
+    } else {
+        0.0
+    };
+    let delta = bearing - yaw_rad;
+    let (s, c) = bearing.sin_cos();
+    let (px, py, pz) = (
+        position[0] - start[0],
+        position[1] - start[1],
+        position[2] - start[2],
+    );
+    let along = c * px + s * py;
+    let left = -s * px + c * py;
+    let above = position[2] - target[2];
+    let off = (position[0] - target[0]).hypot(position[1] - target[1]);
+    let half = (cfg.down_fov_deg.to_radians() / 2.0).tan();
+    let seen = above > 0.0 && off <= above * half;
+    [
+        delta.cos() as f32,
+        delta.sin() as f32,
+        (along / GUIDANCE_SCALE_M) as f32,
+        (left / GUIDANCE_SCALE_M) as f32,
+        (pz / GUIDANCE_SCALE_M) as f32,
+        if seen { 1.0 } else { 0.0 },
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bearing_position_and_notice_are_exact() {
+        let cfg = GuidanceConfig::default();
+        // Start at the origin facing +x; target 100 m along +y (90 deg left).
+        let g = guidance([0.0; 3], [0.0, 100.0, 0.0], [0.0, 0.0, 0.0], 0.0, &cfg);
+        assert!(g[0].abs() < 1e-7 && (g[1] - 1.0).abs() < 1e-7);
+        assert_eq!(&g[2..], &[0.0, 0.0, 0.0, 0.0]);
+        // Having turned to face +y, the target is straight ahead.
+        let g = guidance(
+            [0.0; 3],
+            [0.0, 100.0, 0.0],
+            [0.0, 0.0, 0.0],
+            std::f64::consts::FRAC_PI_2,
+            &cfg,
+        );
+        assert!((g[0] - 1.0).abs() < 1e-7 && g[1].abs() < 1e-7);
+        // 40 m towards the target, 10 m to the right of the line, 30 m up:
+        // 70 m short of it horizontally, outside the 30 m down footprint.
+        let g = guidance([0.0; 3], [0.0, 100.0, 0.0], [10.0, 40.0, 30.0], 0.0, &cfg);
+        assert!((g[2] - 0.4).abs() < 1e-7 && (g[3] + 0.1).abs() < 1e-7);
+        assert!((g[4] - 0.3).abs() < 1e-7 && g[5] == 0.0);
+        // 20 m away at 30 m above it: inside (tan 45 deg * 30 m = 30 m).
+        let g = guidance([0.0; 3], [0.0, 100.0, 0.0], [0.0, 80.0, 30.0], 0.0, &cfg);
+        assert_eq!(g[5], 1.0);
+        // Below the target's centre: never seen from above.
+        let g = guidance([0.0; 3], [0.0, 100.0, 5.0], [0.0, 100.0, 4.0], 0.0, &cfg);
+        assert_eq!(g[5], 0.0);
+    }
+}
