@@ -47,8 +47,8 @@ pub(crate) struct Args {
     /// Training demonstrations (seen split).
     #[arg(long, default_value_t = 200)]
     pub(crate) episodes: usize,
-    /// Evaluation episodes per split.
-    #[arg(long, default_value_t = 30)]
+    /// Evaluation episodes per split (100: one success moves SR by 1 point).
+    #[arg(long, default_value_t = 100)]
     pub(crate) eval_episodes: usize,
     /// Epochs of stage 2 over the demonstrations (stage 1 runs a third of them).
     #[arg(long, default_value_t = 3.0)]
@@ -71,6 +71,9 @@ pub(crate) struct Args {
     /// DAgger keeps a flight's states until it is this far from the route, metres.
     #[arg(long, default_value_t = 25.0)]
     pub(crate) dagger_max_deviation: f64,
+    /// Peak learning rate of the DAgger rounds (default: --lr).
+    #[arg(long)]
+    pub(crate) dagger_lr: Option<f64>,
     /// Epochs over the aggregated set per DAgger round.
     #[arg(long, default_value_t = 0.5)]
     pub(crate) dagger_epochs: f64,
@@ -374,13 +377,17 @@ fn phases(config: &ForeFlyConfig, dagger_rounds: usize) -> Vec<(String, ForeFlyC
     out
 }
 
-fn stage_config(args: &Args, samples: usize, epochs: f64, seed: u64) -> StageConfig {
+fn stage_config(args: &Args, rank: usize, samples: usize, epochs: f64, seed: u64) -> StageConfig {
     let total = ((epochs * samples as f64) / args.batch.max(1) as f64)
         .ceil()
         .max(1.0) as usize;
     StageConfig {
         schedule: Schedule {
-            peak: args.lr,
+            peak: if rank >= 3 {
+                args.dagger_lr.unwrap_or(args.lr)
+            } else {
+                args.lr
+            },
             warmup: (total / 20).clamp(1, 100),
             total,
             min_ratio: 0.05,
@@ -469,7 +476,13 @@ pub(crate) fn train_model(
             2 => args.epochs,
             _ => args.dagger_epochs,
         };
-        let cfg = stage_config(args, set.len(), epochs, args.seed ^ ((rank as u64) << 8));
+        let cfg = stage_config(
+            args,
+            rank,
+            set.len(),
+            epochs,
+            args.seed ^ ((rank as u64) << 8),
+        );
         let (mut m, mut optim, first) = match resume.take() {
             Some((dir, _)) => {
                 let r = load_train_checkpoint(&dir, cfg.optimizer(), &dev.train)?;
@@ -975,6 +988,9 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             "preset": args.preset, "episodes": args.episodes, "eval_episodes": n,
             "epochs": args.epochs, "batch": args.batch, "lr": args.lr,
             "pretrain_steps": args.pretrain_steps, "dagger_rounds": args.dagger_rounds,
+            "dagger_episodes": args.dagger_episodes, "dagger_epochs": args.dagger_epochs,
+            "dagger_lr": args.dagger_lr.unwrap_or(args.lr),
+            "dagger_max_deviation_m": args.dagger_max_deviation,
             "device": args.device, "seed": args.seed, "guidance": args.guidance,
             "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         }),
