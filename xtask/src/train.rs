@@ -377,17 +377,13 @@ fn phases(config: &ForeFlyConfig, dagger_rounds: usize) -> Vec<(String, ForeFlyC
     out
 }
 
-fn stage_config(args: &Args, rank: usize, samples: usize, epochs: f64, seed: u64) -> StageConfig {
+fn stage_config(args: &Args, peak: f64, samples: usize, epochs: f64, seed: u64) -> StageConfig {
     let total = ((epochs * samples as f64) / args.batch.max(1) as f64)
         .ceil()
         .max(1.0) as usize;
     StageConfig {
         schedule: Schedule {
-            peak: if rank >= 3 {
-                args.dagger_lr.unwrap_or(args.lr)
-            } else {
-                args.lr
-            },
+            peak,
             warmup: (total / 20).clamp(1, 100),
             total,
             min_ratio: 0.05,
@@ -471,14 +467,14 @@ pub(crate) fn train_model(
             &prep.demos
         };
         let set = TrainSet::from_demos(demos);
-        let epochs = match rank {
-            1 => args.epochs / 3.0,
-            2 => args.epochs,
-            _ => args.dagger_epochs,
+        let (epochs, peak) = match rank {
+            1 => (args.epochs / 3.0, args.lr),
+            2 => (args.epochs, args.lr),
+            _ => (args.dagger_epochs, args.dagger_lr.unwrap_or(args.lr)),
         };
         let cfg = stage_config(
             args,
-            rank,
+            peak,
             set.len(),
             epochs,
             args.seed ^ ((rank as u64) << 8),

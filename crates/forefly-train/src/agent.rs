@@ -198,7 +198,7 @@ impl Running {
             self.views.extend_from_slice(&v.rgb);
         }
         let p = obs.pose.position;
-        self.positions.push([p.x, p.y, p.z]);
+        self.positions.push(point(p));
         self.yaws.push(obs.pose.yaw_rad);
         let t = self.positions.len() - 1;
         self.memory
