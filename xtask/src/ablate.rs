@@ -12,17 +12,18 @@ use std::time::Instant;
 
 use anyhow::Result;
 use burn::module::Module;
-use forefly_metrics::{Group, Report, Split, Subset};
+use forefly_metrics::{Report, variant_table};
 use forefly_model::{ForeFlyConfig, HeadVariant};
+use forefly_train::{EvalSet, Run, RunConfig, RunLog, evaluate_model, write_policy_episodes};
 use serde_json::json;
 
-use crate::train::{Log, devices, eval_model, model_config, prepare, train_model, write_episodes};
+use crate::cli::{Bars, devices};
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
     /// Training and evaluation options, shared by every variant.
     #[command(flatten)]
-    train: crate::train::Args,
+    train: crate::cli::RunArgs,
     /// Also run the DAgger rounds (`--dagger-rounds`) for every variant; off
     /// by default, so the tables compare the architectures on the same data.
     #[arg(long)]
@@ -70,30 +71,14 @@ fn variants(base: &ForeFlyConfig) -> Vec<(&'static str, &'static str, ForeFlyCon
     ]
 }
 
-fn row(label: &str, r: &Report) -> String {
-    let v = |g: Group, k: &str| {
-        r.value(g, Subset::Full, k)
-            .map_or("–".to_string(), |x| format!("{x:.2}"))
-    };
-    format!(
-        "| {label} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-        v(Group::Seen, "ne"),
-        v(Group::Seen, "sr"),
-        v(Group::Seen, "osr"),
-        v(Group::Seen, "spl"),
-        v(Group::Unseen, "ne"),
-        v(Group::Unseen, "sr"),
-        v(Group::Unseen, "osr"),
-        v(Group::Unseen, "spl"),
-    )
-}
-
-const HEADER: &str = "| Variant | Seen NE↓ | Seen SR↑ | Seen OSR↑ | Seen SPL↑ | Unseen NE↓ | Unseen SR↑ | Unseen OSR↑ | Unseen SPL↑ |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
-
 pub(crate) fn run(args: &Args) -> Result<()> {
     let started = Instant::now();
     let t = &args.train;
-    let base = model_config(t)?;
+    let config = RunConfig {
+        dagger_rounds: if args.dagger { t.dagger_rounds } else { 0 },
+        ..t.config()
+    };
+    let base = config.model_config();
     let dev = devices(&t.device)?;
     let out = t
         .out
@@ -101,8 +86,16 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("ablate-{}-s{}", t.preset, t.seed)));
     std::fs::create_dir_all(&out)?;
     eprintln!("ablation folder {}", out.display());
-    let mut log = Log::open(&out.join("prepare.jsonl"), |_| false)?;
-    let prep = prepare(t, &base, &dev, &out, &mut log)?;
+    let bars = Bars::default();
+    let run = Run {
+        config: &config,
+        devices: &dev,
+        out: &out,
+        resume: false,
+        observer: &bars,
+    };
+    let mut log = RunLog::open(&out.join("prepare.jsonl"), |_| false)?;
+    let prep = run.prepare(&base, &mut log)?;
     let only: Option<Vec<&str>> = args.only.as_deref().map(|s| s.split(',').collect());
     let mut done: Vec<(&str, &str, Report)> = Vec::new();
     let mut results = serde_json::Map::new();
@@ -113,21 +106,17 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         let clock = Instant::now();
         let dir = out.join(key);
         std::fs::create_dir_all(&dir)?;
-        let mut log = Log::open(&dir.join("train.jsonl"), |_| false)?;
-        let variant_args = crate::train::Args {
-            dagger_rounds: if args.dagger { t.dagger_rounds } else { 0 },
-            ..t.clone()
-        };
-        let model = train_model(&variant_args, &cfg, &prep, &dev, &dir, &mut log)?;
-        let eps = eval_model(
+        let mut log = RunLog::open(&dir.join("train.jsonl"), |_| false)?;
+        let model = Run { out: &dir, ..run }.train_model(&cfg, &prep, &mut log)?;
+        let eps = evaluate_model(
             &model.valid(),
             &prep.tokenizer,
-            &Split::ALL,
-            t.eval_episodes,
+            &EvalSet::all(t.eval_episodes),
             &dev.plain,
+            &bars,
             key,
         )?;
-        let report = write_episodes(&dir, "forefly", &eps)?;
+        let report = write_policy_episodes(&dir, "forefly", &eps)?;
         eprintln!("{key}: {:.0} s", clock.elapsed().as_secs_f64());
         results.insert(
             key.into(),
@@ -136,33 +125,34 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         done.push((key, label, report));
     }
     let pick = |keys: &[&str]| -> String {
-        let mut s = String::from(HEADER);
-        for k in keys {
-            if let Some((_, label, r)) = done.iter().find(|(key, _, _)| key == k) {
-                s.push_str(&row(label, r));
-            }
-        }
-        s
+        let rows: Vec<(&str, &Report)> = keys
+            .iter()
+            .filter_map(|k| done.iter().find(|(key, _, _)| key == k))
+            .map(|(_, label, r)| (*label, r))
+            .collect();
+        variant_table(&rows)
     };
     let table3 = pick(&["baseline", "proximal", "route", "dual", "priming", "full"]);
     let table5 = pick(&["priming", "ddf", "fgar_nobias", "full"]);
     results.insert(
         "run".into(),
-        json!({"preset": t.preset, "episodes": t.episodes, "eval_episodes": t.eval_episodes,
-               "epochs": t.epochs, "dagger_rounds": if args.dagger { t.dagger_rounds } else { 0 },
+        json!({"preset": t.preset.as_str(), "episodes": t.episodes, "eval_episodes": t.eval_episodes,
+               "epochs": t.epochs, "dagger_rounds": config.dagger_rounds,
                "seed": t.seed,
                "seconds": started.elapsed().as_secs_f64()}),
     );
-    forefly_model::write_atomic(
-        &out.join("ablation.json"),
+    let path = out.join("ablation.json");
+    forefly_metrics::write_atomic(
+        &path,
         serde_json::to_string_pretty(&serde_json::Value::Object(results))?.as_bytes(),
-    )?;
+    )
+    .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
     print!("Table 3 (components)\n\n{table3}\nTable 5 (FGAR design)\n\n{table5}");
     eprintln!(
         "{} variants in {:.0} s; {}",
         done.len(),
         started.elapsed().as_secs_f64(),
-        out.join("ablation.json").display()
+        path.display()
     );
     Ok(())
 }

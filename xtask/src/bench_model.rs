@@ -13,7 +13,7 @@ use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Device, Distribution, Int, Tensor, TensorData};
 use forefly_losses::{LossBatch, Objective};
-use forefly_model::{DeviceChoice, ForeFlyConfig, ForeFlyInput};
+use forefly_model::{DeviceChoice, ForeFlyConfig, ForeFlyInput, Preset};
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -53,12 +53,13 @@ fn rate(seconds: f64, mut f: impl FnMut()) -> f64 {
     }
 }
 
+/// A CPU-sized preset by name (`paper` is refused: it does not fit).
 fn preset(name: &str) -> Result<ForeFlyConfig> {
-    Ok(match name {
-        "tiny" => ForeFlyConfig::tiny(),
-        "small" => ForeFlyConfig::small(),
-        other => bail!("unknown preset `{other}` (tiny, small)"),
-    })
+    let p: Preset = name.parse()?;
+    if !p.fits_a_cpu() {
+        bail!("preset {p} does not fit a CPU benchmark (tiny, small)");
+    }
+    Ok(p.config())
 }
 
 /// The batch of `scripts/bench_model_torch.py`: 24 instruction tokens (the

@@ -1,12 +1,16 @@
 //! `cargo xtask <command>`: the commands forefly-rs users run.
 //!
-//! One module per command. Results go to stdout (JSON or a Markdown table)
-//! and nothing else does; logs and errors go to stderr.
+//! A thin CLI over the library crates: one module per command, using only
+//! `cli` (what commands share) and `chart` (pictures) besides the libraries,
+//! never another command's module. Results go to stdout (JSON or a Markdown
+//! table) and nothing else does; logs and errors go to stderr.
 
 mod ablate;
 mod anchors;
 mod bench_metrics;
 mod bench_model;
+mod chart;
+mod cli;
 mod eval;
 mod gen_data;
 mod llm_logits;
@@ -15,7 +19,6 @@ mod plot;
 mod render;
 mod train;
 mod train_tokenizer;
-mod trajectory_file;
 
 use clap::{Parser, Subcommand};
 
@@ -36,7 +39,8 @@ enum Command {
     BenchMetrics(bench_metrics::Args),
     /// Forward and train-step throughput of the model presets vs PyTorch CPU.
     BenchModel(bench_model::Args),
-    /// Closed-loop evaluation of a baseline policy in the built-in world.
+    /// Closed-loop evaluation of a trained ForeFly checkpoint, or of a
+    /// baseline policy, in the built-in world.
     Eval(eval::Args),
     /// Five views of one step as PNG and a bird's-eye map with the route's anchors.
     Render(render::Args),
@@ -49,7 +53,7 @@ enum Command {
     /// Bird's-eye PNGs of executed vs ground-truth trajectories.
     Plot(plot::Args),
     /// Trains ForeFly on the built-in world (both stages, DAgger) and evaluates it closed loop.
-    Train(train::Args),
+    Train(cli::RunArgs),
     /// Trains the built-in instruction tokenizer (byte-level BPE) on the world's instructions.
     TrainTokenizer(train_tokenizer::Args),
 }

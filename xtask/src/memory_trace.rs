@@ -7,7 +7,7 @@ use anyhow::Result;
 use forefly_memory::{DualMemory, FrameTokens, MemoryConfig};
 use serde_json::json;
 
-use crate::trajectory_file::{AnchorArgs, read_positions};
+use crate::cli::{AnchorArgs, read_positions};
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {

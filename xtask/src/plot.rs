@@ -8,12 +8,12 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use forefly_metrics::{Episode, Protocol, Split, read_episodes};
-use forefly_sim::{PlannerConfig, World, write_rgb_png};
+use forefly_metrics::{Episode, Protocol, read_episodes};
+use forefly_sim::{PlannerConfig, World, parse_episode_id, write_rgb_png};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::render::draw_city;
+use crate::chart::draw_city;
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -33,10 +33,7 @@ pub(crate) struct Args {
 
 /// The built-in world an episode id names, if it names one.
 fn world_of(e: &Episode) -> Option<World> {
-    let mut parts = e.id.rsplitn(3, '-');
-    let _index = parts.next()?;
-    let seed: u64 = parts.next()?.parse().ok()?;
-    let split = Split::from_name(parts.next()?)?;
+    let (split, seed, _) = parse_episode_id(&e.id)?;
     World::for_split(split, seed, &PlannerConfig::default()).ok()
 }
 

@@ -9,16 +9,14 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use forefly_anchors::{AnchorConfig, route_anchors};
 use forefly_sim::{
-    CameraConfig, City, EpisodeSpec, Pose, Purpose, Renderer, SemanticClass, Solid, View, World,
-    find_episode, write_rgb_png,
+    CameraConfig, City, EpisodeSpec, Pose, Purpose, Renderer, View, WorldCache, write_rgb_png,
 };
 use nalgebra::Point3;
-use plotters::coord::Shift;
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use serde_json::json;
 
-use crate::eval::parse_splits;
+use crate::chart::{Area, draw_city};
+use crate::cli::parse_splits;
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -31,8 +29,8 @@ pub(crate) struct Args {
     /// Step of the expert route to render the views at.
     #[arg(long, default_value_t = 0)]
     step: usize,
-    /// View resolution, pixels (the agent's default is 32).
-    #[arg(long, default_value_t = 128)]
+    /// View resolution, pixels (the agent's and gen-data's is 48).
+    #[arg(long, default_value_t = 48)]
     size: usize,
     /// Map resolution, pixels.
     #[arg(long, default_value_t = 800)]
@@ -44,10 +42,7 @@ pub(crate) struct Args {
 
 pub(crate) fn run(args: &Args) -> Result<()> {
     let split = *parse_splits(&args.split)?.first().context("one split")?;
-    let planner = forefly_sim::PlannerConfig::default();
-    let (world, spec) = find_episode(split, Purpose::Eval, args.episode, |s, m| {
-        World::for_split(s, m, &planner).map(std::sync::Arc::new)
-    })?;
+    let (world, spec) = WorldCache::default().episode(split, Purpose::Eval, args.episode)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
 
@@ -84,23 +79,8 @@ pub(crate) fn run(args: &Args) -> Result<()> {
 
 /// The pose at `step` of the ground-truth route, yaw along the motion.
 fn pose_at(spec: &EpisodeSpec, step: usize) -> Pose {
-    let path = &spec.gt_path;
-    let t = step.min(path.len() - 1);
-    let mut yaw = spec.start.yaw_rad;
-    for w in path[..=t].windows(2) {
-        let d = w[1] - w[0];
-        if d.xy().norm() > 1e-3 {
-            yaw = d.y.atan2(d.x);
-        }
-    }
-    Pose {
-        position: path[t],
-        yaw_rad: yaw,
-    }
-}
-
-fn rgb(c: [u8; 3]) -> RGBColor {
-    RGBColor(c[0], c[1], c[2])
+    let poses = spec.route_poses();
+    poses[step.min(poses.len() - 1)]
 }
 
 fn star(x: f64, y: f64, r: f64) -> Vec<(f64, f64)> {
@@ -124,67 +104,6 @@ fn draw_map(city: &City, spec: &EpisodeSpec, pose: &Pose, size: u32, path: &Path
     write_rgb_png(path, size as usize, size as usize, &buf)?;
     Ok(())
 }
-
-pub(crate) type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
-
-/// The city seen from above, north up: ground classes on a 4 m raster and
-/// every object (darker when taller); returns the metric area and its bounds.
-pub(crate) fn draw_city<'a>(
-    root: &Area<'a>,
-    city: &City,
-    size: u32,
-) -> Result<(MapArea<'a>, f64, f64), Box<dyn std::error::Error>> {
-    let pad = city.config.street_m;
-    let lo = -pad;
-    let hi = city.config.size_m + pad;
-    // North (+y) up: the pixel range of y runs bottom to top.
-    let area = root.apply_coord_spec(Cartesian2d::<RangedCoordf64, RangedCoordf64>::new(
-        lo..hi,
-        lo..hi,
-        (0..size as i32, size as i32..0),
-    ));
-    // Ground classes on a 4 m raster.
-    let cell = 4.0;
-    let n = ((hi - lo) / cell).ceil() as usize;
-    for i in 0..n {
-        for j in 0..n {
-            let (x, y) = (lo + i as f64 * cell, lo + j as f64 * cell);
-            let c = city
-                .ground_class(x + cell / 2.0, y + cell / 2.0)
-                .base_colour();
-            area.draw(&Rectangle::new(
-                [(x, y), (x + cell, y + cell)],
-                rgb(c).filled(),
-            ))?;
-        }
-    }
-    // Objects, darker when taller; landmarks in their own colour.
-    for o in &city.objects {
-        let (x, y) = (o.centre.x, o.centre.y);
-        let colour = match o.class {
-            SemanticClass::Building => {
-                let k = 1.0 - (o.top_m() / 140.0).min(0.7);
-                rgb(o.rgb.map(|c| (f64::from(c) * k) as u8))
-            }
-            _ => rgb(o.rgb),
-        };
-        match o.solid {
-            Solid::Box { half } => area.draw(&Rectangle::new(
-                [(x - half.x, y - half.y), (x + half.x, y + half.y)],
-                colour.filled(),
-            ))?,
-            Solid::Cylinder { radius, .. } | Solid::Ball { radius } => {
-                let px = (radius / (hi - lo) * f64::from(size)).max(1.0) as i32;
-                area.draw(&Circle::new((x, y), px, colour.filled()))?
-            }
-        }
-    }
-    Ok((area, lo, hi))
-}
-
-/// A drawing area in metres.
-pub(crate) type MapArea<'a> =
-    DrawingArea<BitMapBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 fn draw(
     root: &Area<'_>,

@@ -5,19 +5,17 @@
 //! by byte). The committed `crates/forefly-model/assets/tokenizer.json` is
 //! this command's output with its defaults.
 
-use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use anyhow::{Context, Result, anyhow};
 use forefly_metrics::Split;
 use forefly_model::PAD_TOKEN;
-use forefly_sim::{PlannerConfig, Purpose, World, find_episode};
+use forefly_sim::{Purpose, WorldCache};
 use tokenizers::models::bpe::{BPE, BpeTrainerBuilder};
 use tokenizers::pre_tokenizers::byte_level::ByteLevel;
 use tokenizers::{AddedToken, TokenizerBuilder};
 
-use crate::eval::progress;
+use crate::cli::progress;
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -34,20 +32,13 @@ pub(crate) struct Args {
 
 /// The instructions of the first `n` training episodes.
 pub(crate) fn training_instructions(n: usize) -> Result<Vec<String>> {
-    let planner = PlannerConfig::default();
-    let mut worlds: HashMap<u64, Arc<World>> = HashMap::new();
+    let mut worlds = WorldCache::default();
     let bar = progress(n, "instructions");
     let mut out = Vec::with_capacity(n);
     for k in 0..n {
-        let (_, spec) = find_episode(Split::Seen, Purpose::Train, k, |s, map| {
-            if let Some(w) = worlds.get(&map) {
-                return Ok(w.clone());
-            }
-            let w = Arc::new(World::for_split(s, map, &planner)?);
-            worlds.insert(map, w.clone());
-            Ok(w)
-        })
-        .with_context(|| format!("training episode {k}"))?;
+        let (_, spec) = worlds
+            .episode(Split::Seen, Purpose::Train, k)
+            .with_context(|| format!("training episode {k}"))?;
         out.push(spec.instruction);
         bar.inc(1);
     }

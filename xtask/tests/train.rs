@@ -177,3 +177,53 @@ fn train_kill_resume_eval_and_plot() {
     let _ = std::fs::remove_dir_all(&full);
     let _ = std::fs::remove_dir_all(&cut);
 }
+
+/// `cargo xtask train` is `forefly_train::train_and_evaluate` with progress
+/// bars: the example's configuration gives the same ForeFly report both ways.
+#[test]
+fn the_cli_and_the_library_give_the_same_results() {
+    let cli = temp("cli");
+    let o = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args([
+            "train",
+            "--episodes",
+            "8",
+            "--epochs",
+            "1",
+            "--dagger-rounds",
+            "0",
+            "--eval-episodes",
+            "4",
+            "--pretrain-steps",
+            "20",
+            "--out",
+        ])
+        .arg(&cli)
+        .output()
+        .expect("run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lib = temp("lib");
+    let config = forefly_train::RunConfig {
+        episodes: 8,
+        epochs: 1.0,
+        dagger_rounds: 0,
+        eval_episodes: 4,
+        pretrain_steps: 20,
+        ..forefly_train::RunConfig::default()
+    };
+    let devices = forefly_train::Devices::new(forefly_model::DeviceChoice::Flex).expect("flex");
+    forefly_train::train_and_evaluate(&config, &devices, &lib, false, &forefly_train::Silent)
+        .expect("library run");
+    let read = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("results.json")).expect("results"))
+            .expect("json")
+    };
+    let (a, b) = (read(&cli), read(&lib));
+    for key in ["forefly", "random", "fixed"] {
+        assert_eq!(a[key], b[key], "{key}");
+    }
+    assert_eq!(a["forefly"]["all"]["full"]["n"], 12);
+    for d in [cli, lib] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}

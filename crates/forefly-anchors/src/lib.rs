@@ -20,7 +20,7 @@
 //! degrees, converted to radians once when a config is validated; indices are
 //! 0-based (the paper counts from 1).
 //!
-//! ```
+//! ```rust
 //! use forefly_anchors::{AnchorConfig, AnchorTracker, Point3, route_anchors};
 //!
 //! // 40 m east, then 40 m north: a 90-degree turn at state 1.
@@ -58,3 +58,8 @@ pub use tracker::{AnchorTracker, MemoryAnchors};
 pub use turning::turning_angle;
 
 pub use nalgebra::Point3;
+
+/// The examples of `README.md`, run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -7,7 +7,7 @@
 //! which is what a training loop that caches features wants, and safetensors is
 //! readable from Python (`safetensors.numpy.load_file`) as well.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use forefly_metrics::Split;
 use nalgebra::Point3;
@@ -277,13 +277,8 @@ fn diagnose(path: &Path, v: &Value) -> Option<DataError> {
     check("target.position".into(), target, 3)
 }
 
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp: PathBuf = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io(path))
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    forefly_metrics::write_atomic(path, bytes).map_err(io(path))
 }
 
 /// `manifest.json` of a dataset folder: the episode ids, in order.

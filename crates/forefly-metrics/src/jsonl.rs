@@ -181,6 +181,18 @@ pub fn episode_to_json(ep: &Episode) -> Value {
     })
 }
 
+/// Writes `episodes` to `writer`, one [`episode_to_json`] line each (the
+/// format [`read_episodes`] reads), and flushes it.
+pub fn write_episodes<'a>(
+    mut writer: impl std::io::Write,
+    episodes: impl IntoIterator<Item = &'a Episode>,
+) -> std::io::Result<()> {
+    for e in episodes {
+        writeln!(writer, "{}", episode_to_json(e))?;
+    }
+    writer.flush()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -194,6 +206,19 @@ mod tests {
         assert_eq!(ep.path[1], Point3::new(9.0, 0.0, 0.0));
         let again = parse_episode(&episode_to_json(&ep).to_string(), 1).expect("valid");
         assert_eq!(ep, again);
+    }
+
+    #[test]
+    fn written_episodes_read_back_in_order() {
+        let a = parse_episode(GOOD, 1).expect("valid");
+        let b = Episode {
+            id: "b".into(),
+            ..a.clone()
+        };
+        let mut buf = Vec::new();
+        write_episodes(&mut buf, [&a, &b]).expect("write");
+        let back = read_episodes(std::io::Cursor::new(buf)).expect("read");
+        assert_eq!(back, vec![(1, a), (2, b)]);
     }
 
     #[test]

@@ -174,21 +174,17 @@ pub fn load_checkpoint(dir: &Path, device: &Device) -> Result<(ForeFlyConfig, Fo
         path: path.clone(),
         message: e.to_string(),
     })?;
-    let model = load_weights(config.init(device)?, &dir.join(WEIGHTS_FILE))?;
+    let model = config.init(device).map_err(|e| e.in_file(&path))?;
+    let model = load_weights(model, &dir.join(WEIGHTS_FILE))?;
     Ok((config, model))
 }
 
-/// Writes `bytes` to a sibling scratch file, then renames it onto `path`.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".{}.tmp", std::process::id()));
-    let tmp = std::path::PathBuf::from(tmp);
-    let io = |source| ModelError::Io {
+/// [`forefly_metrics::write_atomic`], its error naming `path`.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    forefly_metrics::write_atomic(path, bytes).map_err(|source| ModelError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    })
 }
 
 fn store_error(e: SafetensorsStoreError, path: &Path) -> ModelError {

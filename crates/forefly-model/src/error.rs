@@ -1,10 +1,16 @@
 //! The crate's one error type.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Everything that can go wrong building, loading or running a model.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
+    /// A preset name is not one of [`crate::Preset::ALL`].
+    #[error("unknown preset {name:?}: expected tiny, small or paper")]
+    UnknownPreset {
+        /// The name given.
+        name: String,
+    },
     /// A file could not be read.
     #[error("{path}: {source}")]
     Io {
@@ -24,8 +30,17 @@ pub enum ModelError {
     /// A field of a config file is missing or out of its domain.
     #[error("{path}: field `{field}`: {reason}")]
     ConfigField {
-        /// The file (or `<config>` for one built in code).
+        /// The file.
         path: PathBuf,
+        /// Field name.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A configuration validated in memory (built in code, or not yet tied
+    /// to a file) has a field out of its domain; see [`ModelError::in_file`].
+    #[error("invalid config: {field}: {reason}")]
+    InvalidConfig {
         /// Field name.
         field: String,
         /// What is wrong.
@@ -113,6 +128,23 @@ pub enum ModelError {
         /// Why not.
         reason: String,
     },
+}
+
+impl ModelError {
+    /// The error of a configuration read from `path`: an
+    /// [`InvalidConfig`](ModelError::InvalidConfig) becomes a
+    /// [`ConfigField`](ModelError::ConfigField) naming that file; any other
+    /// error is returned unchanged.
+    pub fn in_file(self, path: &Path) -> Self {
+        match self {
+            Self::InvalidConfig { field, reason } => Self::ConfigField {
+                path: path.into(),
+                field,
+                reason,
+            },
+            other => other,
+        }
+    }
 }
 
 /// Result alias of this crate.

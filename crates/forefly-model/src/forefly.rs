@@ -87,12 +87,22 @@ impl ForeFlyConfig {
         )
     }
 
+    /// The head the network gets: the configured one when a foresight
+    /// branch is on, else the MLP head (Table 3's rows without foresight have
+    /// no latents for FGAR to read).
+    pub fn effective_head(&self) -> HeadVariant {
+        if self.proximal || self.route_critical {
+            self.head
+        } else {
+            HeadVariant::Mlp
+        }
+    }
+
     /// Builds the network.
     pub fn init(&self, device: &Device) -> crate::Result<ForeFly> {
         let d = self.llm.d_model;
         if self.visual.d_model != d {
-            return Err(crate::ModelError::ConfigField {
-                path: "<config>".into(),
+            return Err(crate::ModelError::InvalidConfig {
                 field: "visual.d_model".into(),
                 reason: format!("{} must equal llm.d_model {d}", self.visual.d_model),
             });
@@ -101,11 +111,7 @@ impl ForeFlyConfig {
             mean: 0.0,
             std: 0.02,
         };
-        let head = if self.proximal || self.route_critical {
-            self.head
-        } else {
-            HeadVariant::Mlp
-        };
+        let head = self.effective_head();
         Ok(ForeFly {
             llm: self.llm.init(device)?,
             visual: self.visual.init(device)?.frozen(),
@@ -190,6 +196,18 @@ pub struct ForeFly {
 }
 
 impl ForeFly {
+    /// Stage 2 of Sec. 3.4 begins from the stage-1 network (trained with the
+    /// MLP head): a fresh head of `config`'s [`ForeFlyConfig::effective_head`],
+    /// drawn from `device`'s generator, replaces the MLP head; when that head
+    /// is the MLP head, the stage-1 head is kept.
+    pub fn with_stage2_head(mut self, config: &ForeFlyConfig, device: &Device) -> Self {
+        let head = config.effective_head();
+        if head != HeadVariant::Mlp {
+            self.head = ActionHeadConfig::new(config.llm.d_model, head).init(device);
+        }
+        self
+    }
+
     /// # Shapes
     /// See [`ForeFlyInput`] and [`ForeFlyOutput`].
     pub fn forward(&self, x: ForeFlyInput) -> ForeFlyOutput {

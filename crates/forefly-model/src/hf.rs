@@ -178,9 +178,10 @@ fn set_linear(l: &mut Linear, w: Tensor<2>) {
 
 /// Loads a Hugging Face Llama folder (`config.json` and its safetensors).
 pub fn load_llama(dir: &Path, device: &Device) -> Result<(LlamaConfig, Llama)> {
-    let cfg = LlamaConfig::from_hf_json(&dir.join("config.json"))?;
+    let config_path = dir.join("config.json");
+    let cfg = LlamaConfig::from_hf_json(&config_path)?;
     let ckpt = Checkpoint::open(dir)?;
-    let mut model = cfg.init(device)?;
+    let mut model = cfg.init(device).map_err(|e| e.in_file(&config_path))?;
     let (d, ff, v) = (cfg.d_model, cfg.d_ff, cfg.vocab_size);
     let (q, kv) = (cfg.n_heads * cfg.head_dim, cfg.n_kv_heads * cfg.head_dim);
     model.embed_tokens.weight = Param::from_tensor(ckpt.tensor2(
@@ -191,91 +192,32 @@ pub fn load_llama(dir: &Path, device: &Device) -> Result<(LlamaConfig, Llama)> {
         device,
     )?);
     for (i, layer) in model.layers.iter_mut().enumerate() {
-        let p = format!("model.layers.{i}");
-        let a = &mut layer.self_attn;
-        set_linear(
-            &mut a.q_proj,
-            ckpt.tensor2(
-                &format!("{p}.self_attn.q_proj.weight"),
-                [d, q],
-                true,
-                dir,
-                device,
-            )?,
-        );
-        set_linear(
-            &mut a.k_proj,
-            ckpt.tensor2(
-                &format!("{p}.self_attn.k_proj.weight"),
-                [d, kv],
-                true,
-                dir,
-                device,
-            )?,
-        );
-        set_linear(
-            &mut a.v_proj,
-            ckpt.tensor2(
-                &format!("{p}.self_attn.v_proj.weight"),
-                [d, kv],
-                true,
-                dir,
-                device,
-            )?,
-        );
-        set_linear(
-            &mut a.o_proj,
-            ckpt.tensor2(
-                &format!("{p}.self_attn.o_proj.weight"),
-                [q, d],
-                true,
-                dir,
-                device,
-            )?,
-        );
-        let m = &mut layer.mlp;
-        set_linear(
-            &mut m.gate_proj,
-            ckpt.tensor2(
-                &format!("{p}.mlp.gate_proj.weight"),
-                [d, ff],
-                true,
-                dir,
-                device,
-            )?,
-        );
-        set_linear(
-            &mut m.up_proj,
-            ckpt.tensor2(
-                &format!("{p}.mlp.up_proj.weight"),
-                [d, ff],
-                true,
-                dir,
-                device,
-            )?,
-        );
-        set_linear(
-            &mut m.down_proj,
-            ckpt.tensor2(
-                &format!("{p}.mlp.down_proj.weight"),
-                [ff, d],
-                true,
-                dir,
-                device,
-            )?,
-        );
-        layer.input_layernorm.gamma = Param::from_tensor(ckpt.tensor1(
-            &format!("{p}.input_layernorm.weight"),
-            d,
-            dir,
-            device,
-        )?);
-        layer.post_attention_layernorm.gamma = Param::from_tensor(ckpt.tensor1(
-            &format!("{p}.post_attention_layernorm.weight"),
-            d,
-            dir,
-            device,
-        )?);
+        let (a, m) = (&mut layer.self_attn, &mut layer.mlp);
+        // HF key under `model.layers.{i}.`, the module, burn's `[in, out]`.
+        let linears: [(&str, &mut Linear, [usize; 2]); 7] = [
+            ("self_attn.q_proj", &mut a.q_proj, [d, q]),
+            ("self_attn.k_proj", &mut a.k_proj, [d, kv]),
+            ("self_attn.v_proj", &mut a.v_proj, [d, kv]),
+            ("self_attn.o_proj", &mut a.o_proj, [q, d]),
+            ("mlp.gate_proj", &mut m.gate_proj, [d, ff]),
+            ("mlp.up_proj", &mut m.up_proj, [d, ff]),
+            ("mlp.down_proj", &mut m.down_proj, [ff, d]),
+        ];
+        for (name, linear, shape) in linears {
+            let key = format!("model.layers.{i}.{name}.weight");
+            set_linear(linear, ckpt.tensor2(&key, shape, true, dir, device)?);
+        }
+        let norms = [
+            ("input_layernorm", &mut layer.input_layernorm.gamma),
+            (
+                "post_attention_layernorm",
+                &mut layer.post_attention_layernorm.gamma,
+            ),
+        ];
+        for (name, gamma) in norms {
+            let key = format!("model.layers.{i}.{name}.weight");
+            *gamma = Param::from_tensor(ckpt.tensor1(&key, d, dir, device)?);
+        }
     }
     model.norm.gamma = Param::from_tensor(ckpt.tensor1("model.norm.weight", d, dir, device)?);
     if let Some(head) = model.lm_head.as_mut() {

@@ -20,6 +20,7 @@ mod llama;
 mod llama_config;
 mod lora;
 mod mask;
+mod preset;
 mod priming;
 mod rope;
 mod tokenizer;
@@ -28,7 +29,6 @@ mod visual;
 
 pub use checkpoint::{
     CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, load_weights, save_checkpoint, save_weights,
-    write_atomic,
 };
 pub use device::DeviceChoice;
 pub use error::{ModelError, Result};
@@ -39,6 +39,7 @@ pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};
 pub use llama_config::LlamaConfig;
 pub use lora::{LoraConfig, ParamCounts, param_counts};
 pub use mask::{mask, mask_to_device};
+pub use preset::Preset;
 pub use priming::{ForesightQueries, ForesightQueriesConfig};
 pub use rope::Rope;
 pub use tokenizer::{InstructionTokenizer, PAD_TOKEN};

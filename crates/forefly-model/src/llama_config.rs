@@ -49,8 +49,7 @@ impl LlamaConfig {
 
     /// Checks the relations between fields.
     pub fn check(&self) -> Res<()> {
-        let bad = |field: &str, reason: String| ModelError::ConfigField {
-            path: "<config>".into(),
+        let bad = |field: &str, reason: String| ModelError::InvalidConfig {
             field: field.into(),
             reason,
         };
@@ -162,14 +161,7 @@ impl LlamaConfig {
                 .and_then(Value::as_bool)
                 .unwrap_or(false),
         };
-        cfg.check().map_err(|e| match e {
-            ModelError::ConfigField { field, reason, .. } => ModelError::ConfigField {
-                path: path.into(),
-                field,
-                reason,
-            },
-            other => other,
-        })?;
+        cfg.check().map_err(|e| e.in_file(path))?;
         Ok(cfg)
     }
 }

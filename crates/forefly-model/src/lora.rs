@@ -61,9 +61,8 @@ impl Llama {
     /// ones when `config.mlp`); everything else frozen.
     pub fn with_lora(self, config: &LoraConfig) -> crate::Result<Self> {
         if config.rank == 0 {
-            return Err(ModelError::ConfigField {
-                path: "<lora>".into(),
-                field: "rank".into(),
+            return Err(ModelError::InvalidConfig {
+                field: "lora.rank".into(),
                 reason: "must be > 0".into(),
             });
         }
@@ -72,9 +71,8 @@ impl Llama {
         } else {
             r"self_attn\.(q|k|v|o)_proj\.weight$"
         };
-        let group = ParamGroup::from_regex(pattern).map_err(|e| ModelError::ConfigField {
-            path: "<lora>".into(),
-            field: "pattern".into(),
+        let group = ParamGroup::from_regex(pattern).map_err(|e| ModelError::InvalidConfig {
+            field: "lora.pattern".into(),
             reason: format!("{e:?}"),
         })?;
         Ok(self.apply_lora(Lora::new(config.rank, config.alpha).set_param_group(group)))

@@ -62,8 +62,7 @@ impl VisualEncoderConfig {
     pub fn init(&self, device: &Device) -> crate::Result<VisualEncoder> {
         let grid = self.image_size / self.patch_size.max(1);
         if self.patch_size == 0 || !self.image_size.is_multiple_of(self.patch_size) || grid < 4 {
-            return Err(crate::ModelError::ConfigField {
-                path: "<config>".into(),
+            return Err(crate::ModelError::InvalidConfig {
                 field: "patch_size".into(),
                 reason: format!(
                     "{} must divide image_size {} into a grid of at least 4x4",

@@ -114,6 +114,15 @@ fn checkpoint_folders_keep_the_config_and_the_ablation() {
         load_checkpoint(&dir, &device),
         Err(ModelError::Json { path, .. }) if path == dir.join(CONFIG_FILE)
     ));
+    // So does a config that parses but is invalid.
+    let mut bad = serde_json::to_value(&cfg).expect("json");
+    bad["visual"]["d_model"] = serde_json::json!(cfg.llm.d_model + 1);
+    std::fs::write(dir.join(CONFIG_FILE), bad.to_string()).expect("write");
+    assert!(matches!(
+        load_checkpoint(&dir, &device),
+        Err(ModelError::ConfigField { path, field, .. })
+            if path == dir.join(CONFIG_FILE) && field == "visual.d_model"
+    ));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -5,7 +5,7 @@ mod common;
 
 use burn::tensor::{Device, Tensor};
 use common::{input, max_diff, to_device};
-use forefly_model::{DeviceChoice, ForeFlyConfig, HeadVariant};
+use forefly_model::{DeviceChoice, ForeFlyConfig, HeadVariant, ModelError};
 
 #[test]
 fn tiny_forward_shapes_for_every_ablation() {
@@ -84,6 +84,35 @@ fn presets_are_consistent() {
     }
     assert_eq!(ForeFlyConfig::paper().llm.d_model, 4096);
     assert_eq!(ForeFlyConfig::paper().llm.n_layers, 32);
+}
+
+#[test]
+fn an_invalid_config_in_memory_is_named_by_field_not_by_a_file() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    let mut cfg = ForeFlyConfig::tiny();
+    cfg.visual.d_model += 1;
+    let e = cfg.init(&device).expect_err("mismatched widths");
+    assert!(
+        matches!(&e, ModelError::InvalidConfig { field, .. } if field == "visual.d_model"),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string()
+            .starts_with("invalid config: visual.d_model: "),
+        "{e}"
+    );
+    let mut cfg = ForeFlyConfig::tiny();
+    cfg.visual.patch_size = 5;
+    assert!(matches!(
+        cfg.visual.init(&device),
+        Err(ModelError::InvalidConfig { field, .. }) if field == "patch_size"
+    ));
+    let mut cfg = ForeFlyConfig::tiny();
+    cfg.llm.n_kv_heads = 3;
+    assert!(matches!(
+        cfg.llm.check(),
+        Err(ModelError::InvalidConfig { field, .. }) if field == "n_kv_heads"
+    ));
 }
 
 /// The tiny forward on flex and on `other` agree to 1e-4.

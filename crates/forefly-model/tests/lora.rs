@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use forefly_model::{DeviceChoice, LoraConfig, load_llama, param_counts};
+use forefly_model::{DeviceChoice, LoraConfig, ModelError, load_llama, param_counts};
 
 #[test]
 fn lora_starts_at_the_base_model_and_only_adapters_train() {
@@ -44,4 +44,15 @@ fn lora_starts_at_the_base_model_and_only_adapters_train() {
             .with_lora(&LoraConfig::new().with_rank(0))
             .is_err()
     );
+}
+
+#[test]
+fn rank_zero_is_an_invalid_config() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/llama-tiny");
+    let (_, base) = load_llama(&dir, &device).expect("loads");
+    assert!(matches!(
+        base.with_lora(&LoraConfig::new().with_rank(0)),
+        Err(ModelError::InvalidConfig { field, .. }) if field == "lora.rank"
+    ));
 }

@@ -5,7 +5,6 @@
 //! free position, as TravelUAV ends the episode there), or after
 //! `max_steps` actions (200, as TravelUAV's evaluation).
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use forefly_metrics::Episode;
@@ -17,6 +16,7 @@ use crate::error::{Result, SimError};
 use crate::image::ViewImage;
 use crate::kinematics::{Action, Pose, UavConfig};
 use crate::planner::PlannerConfig;
+use crate::world_cache::WorldCache;
 
 /// What the agent observes after a reset or a step.
 #[derive(Debug, Clone)]
@@ -102,7 +102,7 @@ struct Running {
 pub struct SimEnv {
     config: EnvConfig,
     renderer: Renderer,
-    worlds: HashMap<(u64, bool), Arc<World>>,
+    worlds: WorldCache,
     running: Option<Running>,
 }
 
@@ -120,7 +120,7 @@ impl SimEnv {
         Ok(Self {
             renderer: Renderer::new(config.camera)?,
             config,
-            worlds: HashMap::new(),
+            worlds: WorldCache::new(config.planner),
             running: None,
         })
     }
@@ -141,13 +141,7 @@ impl SimEnv {
         split: forefly_metrics::Split,
         map_seed: u64,
     ) -> Result<Arc<World>> {
-        let key = (map_seed, split == forefly_metrics::Split::UnseenMap);
-        if let Some(w) = self.worlds.get(&key) {
-            return Ok(Arc::clone(w));
-        }
-        let w = Arc::new(World::for_split(split, map_seed, &self.config.planner)?);
-        self.worlds.insert(key, Arc::clone(&w));
-        Ok(w)
+        self.worlds.world(split, map_seed)
     }
 
     fn observe(&self, r: &Running) -> Observation {

@@ -22,7 +22,7 @@ use forefly_metrics::Split;
 use crate::city::{City, CityConfig};
 use crate::error::{Result, SimError};
 use crate::instruction::instruction;
-use crate::kinematics::Pose;
+use crate::kinematics::{Pose, heading_after};
 use crate::planner::{Expert, Occupancy, PlannerConfig, resample};
 use crate::rng::Rng;
 use crate::scene::Scene;
@@ -147,6 +147,22 @@ pub fn find_episode(
     }))
 }
 
+/// The id of the episode `index` of a split's map: `<split>-<map seed,
+/// at least 4 digits>-<index>`, e.g. `seen-0003-1000002`.
+pub fn episode_id(split: Split, map_seed: u64, index: usize) -> String {
+    format!("{}-{map_seed:04}-{index}", split.as_str())
+}
+
+/// `(split, map seed, index)` of an id [`episode_id`] wrote; `None` for ids
+/// of other worlds.
+pub fn parse_episode_id(id: &str) -> Option<(Split, u64, usize)> {
+    let mut parts = id.rsplitn(3, '-');
+    let index = parts.next()?.parse().ok()?;
+    let seed = parts.next()?.parse().ok()?;
+    let split = Split::from_name(parts.next()?)?;
+    Some((split, seed, index))
+}
+
 /// The target of an episode.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TargetSpec {
@@ -179,6 +195,25 @@ pub struct EpisodeSpec {
     pub instruction: String,
     /// The expert's route from the start, resampled (metres).
     pub gt_path: Vec<Point3<f64>>,
+}
+
+impl EpisodeSpec {
+    /// Poses along the ground-truth route, the yaw following the horizontal
+    /// motion as the simulator's kinematics turn it ([`heading_after`]).
+    pub fn route_poses(&self) -> Vec<Pose> {
+        let mut yaw = self.start.yaw_rad;
+        let mut out = Vec::with_capacity(self.gt_path.len());
+        for (t, p) in self.gt_path.iter().enumerate() {
+            if t > 0 {
+                yaw = heading_after(yaw, &(p - self.gt_path[t - 1]));
+            }
+            out.push(Pose {
+                position: *p,
+                yaw_rad: yaw,
+            });
+        }
+        out
+    }
 }
 
 /// Samples episode `index` of `split` in `world` (deterministic).
@@ -243,7 +278,7 @@ pub fn sample_episode(world: &World, split: Split, index: usize) -> Result<Episo
         let yaw_rad = f64::from(rng.below(4) as u32) * std::f64::consts::FRAC_PI_2;
         let instruction = instruction(city, &corners, lm, city.seed ^ ((index as u64) << 8));
         return Ok(EpisodeSpec {
-            id: format!("{}-{:04}-{index}", split.as_str(), city.seed),
+            id: episode_id(split, city.seed, index),
             split,
             map_seed: city.seed,
             index,
@@ -266,4 +301,49 @@ pub fn sample_episode(world: &World, split: Split, index: usize) -> Result<Episo
         split: split.to_string(),
         tries,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn episode_ids_read_back() {
+        assert_eq!(episode_id(Split::UnseenMap, 1003, 7), "unseen_map-1003-7");
+        assert_eq!(episode_id(Split::Seen, 3, 1_000_002), "seen-0003-1000002");
+        assert_eq!(
+            parse_episode_id("unseen_object-0012-45"),
+            Some((Split::UnseenObject, 12, 45))
+        );
+        for bad in [
+            "",
+            "seen",
+            "seen-12",
+            "mars-0001-2",
+            "seen-x-2",
+            "seen-0001-y",
+        ] {
+            assert_eq!(parse_episode_id(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn route_poses_turn_with_horizontal_motion_only() {
+        let mut cache = crate::WorldCache::default();
+        let (_, spec) = cache
+            .episode(Split::Seen, Purpose::Eval, 0)
+            .expect("episode");
+        let poses = spec.route_poses();
+        assert_eq!(poses.len(), spec.gt_path.len());
+        assert_eq!(poses[0].yaw_rad, spec.start.yaw_rad);
+        for (t, w) in spec.gt_path.windows(2).enumerate() {
+            let d = w[1] - w[0];
+            let want = if d.xy().norm() > 1e-3 {
+                d.y.atan2(d.x)
+            } else {
+                poses[t].yaw_rad
+            };
+            assert_eq!(poses[t + 1].yaw_rad, want, "step {}", t + 1);
+        }
+    }
 }

@@ -158,16 +158,26 @@ impl UavConfig {
             pose.body_to_world(&(action.direction / n)) * action.magnitude_m.min(self.max_step_m);
         let mut p = pose.position + world;
         p.z = p.z.clamp(self.min_altitude_m, self.max_altitude_m);
-        let h = Vector3::new(p.x - pose.position.x, p.y - pose.position.y, 0.0);
-        let yaw_rad = if h.norm() > 1e-3 {
-            h.y.atan2(h.x)
-        } else {
-            pose.yaw_rad
-        };
         Ok(Pose {
             position: p,
-            yaw_rad,
+            yaw_rad: heading_after(pose.yaw_rad, &(p - pose.position)),
         })
+    }
+}
+
+/// Horizontal motion below this does not turn the UAV, metres.
+pub const HEADING_MIN_MOTION_M: f64 = 1e-3;
+
+/// The yaw after a move of `delta` (metres) from heading `yaw_rad`: the yaw
+/// follows the horizontal motion, and stays where it was when that motion is
+/// below [`HEADING_MIN_MOTION_M`] (a vertical move). Radians, counter-clockwise
+/// from +x.
+pub fn heading_after(yaw_rad: f64, delta: &Vector3<f64>) -> f64 {
+    let h = Vector3::new(delta.x, delta.y, 0.0);
+    if h.norm() > HEADING_MIN_MOTION_M {
+        h.y.atan2(h.x)
+    } else {
+        yaw_rad
     }
 }
 

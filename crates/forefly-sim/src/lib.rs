@@ -21,21 +21,23 @@ mod policy;
 mod rng;
 mod scene;
 mod semantic;
+mod world_cache;
 
 pub use camera::{CameraConfig, Renderer, View};
 pub use city::{City, CityConfig, Landmark, Layout, Object, Solid};
 pub use env::{Env, EnvConfig, Observation, SimEnv, StepInfo, Transition};
 pub use episode::{
     EpisodeSpec, HELD_OUT_TARGETS, Purpose, SEEN_EVAL_OFFSET, SEEN_MAP_SEEDS, TRAIN_TARGETS,
-    TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_slot, find_episode, sample_episode,
-    target_classes,
+    TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_id, episode_slot, find_episode,
+    parse_episode_id, sample_episode, target_classes,
 };
 pub use error::{Result, SimError};
 pub use image::{ViewImage, write_rgb_png};
 pub use instruction::instruction;
-pub use kinematics::{Action, Pose, UavConfig};
+pub use kinematics::{Action, HEADING_MIN_MOTION_M, Pose, UavConfig, heading_after};
 pub use planner::{Expert, Occupancy, PlannerConfig, resample};
-pub use policy::{ExpertPolicy, FixedPolicy, Policy, RandomPolicy, rollout};
+pub use policy::{Baseline, ExpertPolicy, FixedPolicy, Policy, RandomPolicy, rollout};
 pub use rng::Rng;
 pub use scene::{Hit, Scene};
 pub use semantic::{NamedColour, PALETTE, SemanticClass};
+pub use world_cache::WorldCache;

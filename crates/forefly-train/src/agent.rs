@@ -14,7 +14,7 @@ use forefly_sim::{Action, Env, EnvConfig, EpisodeSpec, Expert, Pose, SimEnv};
 use nalgebra::Vector3;
 
 use crate::batch::{BatchShape, EpisodeView, make_batch};
-use crate::demo::Demo;
+use crate::demo::{Demo, pose_records};
 use crate::error::{Result, TrainError};
 use crate::features::{EpisodeFeatures, encode_rgb};
 
@@ -53,31 +53,59 @@ fn memory_error(episode: &str, e: forefly_memory::MemoryError) -> TrainError {
     })
 }
 
-fn host<const N: usize>(t: burn::tensor::Tensor<N>) -> Result<Vec<f32>> {
+fn host<const N: usize>(t: burn::tensor::Tensor<N>, what: &'static str) -> Result<Vec<f32>> {
     t.into_data()
         .convert::<f32>()
         .try_to_vec()
-        .map_err(|e| TrainError::Cache {
-            path: "<forward>".into(),
+        .map_err(|e| TrainError::Readback {
+            what,
             reason: format!("{e:?}"),
         })
 }
 
+/// How closed-loop flights run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightConfig {
+    /// The world's settings (views are always rendered: the model reads them).
+    pub env: EnvConfig,
+    /// The batch contract of the network flown ([`BatchShape::for_model`]).
+    pub shape: BatchShape,
+    /// Memory and anchor settings of the samples the model reads.
+    pub sample: SampleConfig,
+    /// Episodes flown at once, one batched forward per step.
+    pub lockstep: usize,
+}
+
+impl FlightConfig {
+    /// The built-in world and samples, `model`'s batch shape, 32 episodes in
+    /// lockstep.
+    pub fn for_model(model: &ForeFly) -> Result<Self> {
+        Ok(Self {
+            env: EnvConfig::default(),
+            shape: BatchShape::for_model(model)?,
+            sample: SampleConfig::default(),
+            lockstep: 32,
+        })
+    }
+}
+
 /// Flies `model` (on the plain `device`) on every episode of `specs`, at
-/// most `lockstep` at a time; `on_done` is called after each finished
+/// most `config.lockstep` at a time; `on_done` is called after each finished
 /// episode. Results are in the order of `specs`.
-#[allow(clippy::too_many_arguments)]
 pub fn fly(
     model: &ForeFly,
     tokenizer: &InstructionTokenizer,
     specs: &[EpisodeSpec],
-    env: EnvConfig,
-    shape: BatchShape,
-    sample: &SampleConfig,
-    lockstep: usize,
+    config: &FlightConfig,
     device: &Device,
     mut on_done: impl FnMut(&Rollout),
 ) -> Result<Vec<Rollout>> {
+    let FlightConfig {
+        env,
+        shape,
+        sample,
+        lockstep,
+    } = *config;
     let env = EnvConfig {
         render: true,
         ..env
@@ -133,8 +161,8 @@ pub fn fly(
             .collect::<Result<Vec<(EpisodeView<'_>, &Sample)>>>()?;
         let batch = make_batch(&items, &model.trajectory, shape, device);
         let action = model.forward(batch.input).action;
-        let dir = host(action.direction)?;
-        let mag = host(action.magnitude)?;
+        let dir = host(action.direction, "action directions")?;
+        let mag = host(action.magnitude, "action magnitudes")?;
         let mut still = Vec::with_capacity(n);
         for (j, mut r) in running.drain(..).enumerate() {
             let a = Action {
@@ -158,12 +186,7 @@ pub fn fly(
             let features = r.features.ok_or_else(|| missing_features(&r.spec.id))?;
             let done = Rollout {
                 episode,
-                poses: r
-                    .positions
-                    .iter()
-                    .zip(&r.yaws)
-                    .map(|(&position, &yaw_rad)| PoseRecord { position, yaw_rad })
-                    .collect(),
+                poses: pose_records(&r.positions, &r.yaws),
                 spec: r.spec,
                 tokens: r.tokens,
                 features,

@@ -8,8 +8,11 @@
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use forefly_data::{Sample, VIEWS};
-use forefly_model::{ForeFlyInput, TOKENS_PER_VIEW, TrajectoryEncoder, body_frame_history};
+use forefly_model::{
+    ForeFly, ForeFlyConfig, ForeFlyInput, TOKENS_PER_VIEW, TrajectoryEncoder, body_frame_history,
+};
 
+use crate::error::{Result, TrainError};
 use crate::features::EpisodeFeatures;
 use crate::guidance::{GUIDANCE_DIMS, GuidanceConfig, guidance};
 
@@ -57,6 +60,46 @@ pub struct BatchShape {
     /// Build the guidance vectors (for a network with
     /// `guidance_dims = GUIDANCE_DIMS`); `None`: no guidance.
     pub guidance: Option<GuidanceConfig>,
+}
+
+impl BatchShape {
+    /// The contract between training and flying a network whose guidance
+    /// token reads `guidance_dims` values: the paper's `R = 5` recent frames,
+    /// instructions cut at 64 tokens, `<pad>` = 0, and the guidance vectors of
+    /// the built-in cameras when the network has the token. Training batches
+    /// and closed-loop flights both take their shape from here, so they
+    /// cannot drift apart.
+    pub fn for_guidance_dims(guidance_dims: usize) -> Result<Self> {
+        let guidance = match guidance_dims {
+            0 => None,
+            GUIDANCE_DIMS => Some(GuidanceConfig {
+                down_fov_deg: forefly_sim::EnvConfig::default().camera.fov_deg,
+            }),
+            got => {
+                return Err(TrainError::GuidanceDims {
+                    got,
+                    expected: GUIDANCE_DIMS,
+                });
+            }
+        };
+        Ok(Self {
+            recent: 5,
+            max_instruction: 64,
+            pad_id: 0,
+            guidance,
+        })
+    }
+
+    /// [`BatchShape::for_guidance_dims`] of a network's configuration.
+    pub fn for_config(config: &ForeFlyConfig) -> Result<Self> {
+        Self::for_guidance_dims(config.guidance_dims)
+    }
+
+    /// [`BatchShape::for_guidance_dims`] of a built network (the width its
+    /// guidance token's projection reads).
+    pub fn for_model(model: &ForeFly) -> Result<Self> {
+        Self::for_guidance_dims(model.guidance.as_ref().map_or(0, |l| l.weight.dims()[0]))
+    }
 }
 
 /// Builds the batch of `items` (`(episode, sample)` pairs).

@@ -16,10 +16,11 @@ use std::path::{Path, PathBuf};
 use burn::optim::ModuleOptimizer;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::Device;
-use forefly_model::{ForeFly, ForeFlyConfig, save_checkpoint, write_atomic};
+use forefly_model::{ForeFly, ForeFlyConfig, save_checkpoint};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError};
+use crate::phase::Phase;
 
 /// The pointer file naming the newest checkpoint folder.
 pub const LATEST_FILE: &str = "latest";
@@ -30,8 +31,8 @@ const PROGRESS_FILE: &str = "progress.json";
 /// Where a run stands: the phase (stage or DAgger round) and the next step.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Progress {
-    /// Phase name (`stage1`, `stage2`, `dagger1`, ...).
-    pub phase: String,
+    /// The phase (written `stage1`, `stage2`, `dagger1`, ...).
+    pub phase: Phase,
     /// The next step to run within the phase.
     pub step: usize,
     /// Whether the phase is finished.
@@ -96,7 +97,8 @@ pub fn save_train_checkpoint(
     }
     std::fs::rename(&tmp, &dir).map_err(io(&dir))?;
     let previous = latest_checkpoint(root)?;
-    write_atomic(&root.join(LATEST_FILE), name.as_bytes())?;
+    let pointer = root.join(LATEST_FILE);
+    forefly_metrics::write_atomic(&pointer, name.as_bytes()).map_err(io(&pointer))?;
     // Keep the new folder and the one before it.
     let keep: Vec<PathBuf> = std::iter::once(dir.clone()).chain(previous).collect();
     for entry in std::fs::read_dir(root).map_err(io(root))?.flatten() {
@@ -136,6 +138,16 @@ pub fn latest_checkpoint(root: &Path) -> Result<Option<PathBuf>> {
     Ok(Some(dir))
 }
 
+/// Where the checkpoint folder `dir` stands (its `progress.json`).
+pub fn read_progress(dir: &Path) -> Result<Progress> {
+    let path = dir.join(PROGRESS_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|source| TrainError::Io {
+        path: path.clone(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|e| bad(&path, e.to_string()))
+}
+
 /// Reads the checkpoint folder `dir`: the model is built from its
 /// `config.json` on `device` and given the saved weights and parameter ids;
 /// `optim` (a fresh optimizer of the phase) gets the saved state.
@@ -144,13 +156,7 @@ pub fn load_train_checkpoint(
     optim: ModuleOptimizer,
     device: &Device,
 ) -> Result<Resumed> {
-    let progress_path = dir.join(PROGRESS_FILE);
-    let text = std::fs::read_to_string(&progress_path).map_err(|source| TrainError::Io {
-        path: progress_path.clone(),
-        source,
-    })?;
-    let progress: Progress =
-        serde_json::from_str(&text).map_err(|e| bad(&progress_path, e.to_string()))?;
+    let progress = read_progress(dir)?;
     let config_path = dir.join(forefly_model::CONFIG_FILE);
     let text = std::fs::read_to_string(&config_path).map_err(|source| TrainError::Io {
         path: config_path.clone(),
@@ -158,7 +164,7 @@ pub fn load_train_checkpoint(
     })?;
     let config: ForeFlyConfig =
         serde_json::from_str(&text).map_err(|e| bad(&config_path, e.to_string()))?;
-    let mut model = config.init(device)?;
+    let mut model = config.init(device).map_err(|e| e.in_file(&config_path))?;
     let pack = dir.join(MODEL_PACK);
     if !pack.is_file() {
         return Err(bad(&pack, "missing".into()));

@@ -136,12 +136,7 @@ impl Demo {
         let record = DemoRecord {
             id: self.id.clone(),
             tokens: self.tokens.clone(),
-            poses: self
-                .positions
-                .iter()
-                .zip(&self.yaws)
-                .map(|(&position, &yaw_rad)| PoseRecord { position, yaw_rad })
-                .collect(),
+            poses: pose_records(&self.positions, &self.yaws),
             target: self.target,
             labels: self.corrected.then(|| {
                 self.samples
@@ -159,10 +154,8 @@ impl Demo {
             path: stem.with_extension("json"),
             reason: e.to_string(),
         })?;
-        Ok(forefly_model::write_atomic(
-            &stem.with_extension("json"),
-            &json,
-        )?)
+        let path = stem.with_extension("json");
+        forefly_metrics::write_atomic(&path, &json).map_err(crate::error::io(&path))
     }
 
     /// Reads what [`save`](Self::save) wrote, rebuilding the samples with `cfg`.
@@ -203,6 +196,15 @@ fn check_len(id: &str, poses: usize, features: &EpisodeFeatures) -> Result<()> {
         });
     }
     Ok(())
+}
+
+/// The poses of parallel position (metres) and yaw (radians) lists.
+pub(crate) fn pose_records(positions: &[[f64; 3]], yaws: &[f64]) -> Vec<PoseRecord> {
+    positions
+        .iter()
+        .zip(yaws)
+        .map(|(&position, &yaw_rad)| PoseRecord { position, yaw_rad })
+        .collect()
 }
 
 #[cfg(test)]

@@ -21,6 +21,28 @@ pub enum TrainError {
         /// What is wrong.
         reason: String,
     },
+    /// Frames of another size than the encoder reads.
+    #[error("frames are {width}x{height} pixels, the encoder reads {expected}x{expected}")]
+    FrameSize {
+        /// Frame width, pixels.
+        width: usize,
+        /// Frame height, pixels.
+        height: usize,
+        /// The encoder's image side, pixels.
+        expected: usize,
+    },
+    /// Feature values of the wrong count for their shape.
+    #[error("{values} feature values for T = {steps}, d = {d}: expected {expected} (T, d >= 1)")]
+    FeatureShape {
+        /// Values given.
+        values: usize,
+        /// Frames `T`.
+        steps: usize,
+        /// Width `d`.
+        d: usize,
+        /// `T * 5 * 17 * d`.
+        expected: usize,
+    },
     /// A stage was given no sample.
     #[error("the training set has no sample")]
     EmptyTrainSet,
@@ -52,6 +74,89 @@ pub enum TrainError {
         /// What is wrong.
         reason: String,
     },
+    /// A network's guidance token reads another width than this build gives.
+    #[error("the model's guidance token reads {got} values; this build gives {expected}")]
+    GuidanceDims {
+        /// The width the network reads.
+        got: usize,
+        /// [`crate::GUIDANCE_DIMS`].
+        expected: usize,
+    },
+    /// A tensor could not be read back to the host.
+    #[error("reading back {what}: {reason}")]
+    Readback {
+        /// Which tensor.
+        what: &'static str,
+        /// What burn said.
+        reason: String,
+    },
+    /// A run folder already holds a run and resuming was not asked for.
+    #[error("{}: holds a run already: resume it, or use another folder", dir.display())]
+    RunExists {
+        /// The run folder.
+        dir: PathBuf,
+    },
+    /// The observer stopped the run after a checkpoint; it resumes from there.
+    #[error("stopped by the observer after {phase} step {step}; resume from {}", dir.display())]
+    Interrupted {
+        /// The phase of the last checkpoint.
+        phase: crate::Phase,
+        /// Its next step.
+        step: usize,
+        /// The checkpoints' folder.
+        dir: PathBuf,
+    },
+    /// The loss became non-finite; the run stopped with its checkpoints.
+    #[error("{source}; the last good checkpoint is in {}", dir.display())]
+    Diverged {
+        /// The non-finite loss.
+        source: Box<TrainError>,
+        /// The checkpoints' folder.
+        dir: PathBuf,
+    },
+    /// A run's configuration is outside its domain.
+    #[error("invalid run config: {field} = {value}: {reason}")]
+    InvalidRun {
+        /// Field of [`crate::RunConfig`].
+        field: &'static str,
+        /// The value given.
+        value: String,
+        /// What it must satisfy.
+        reason: &'static str,
+    },
+    /// One episode failed in the simulator.
+    #[error("episode {episode}: {source}")]
+    Episode {
+        /// Its id.
+        episode: String,
+        /// The simulator's error.
+        source: forefly_sim::SimError,
+    },
+    /// A rendered demonstration is not the episode expected in its place.
+    #[error("demonstration {demo} does not match episode {episode}")]
+    DemoOrder {
+        /// The demonstration's id.
+        demo: String,
+        /// The episode's id.
+        episode: String,
+    },
+    /// A JSON file could not be written or read.
+    #[error("{}: JSON: {reason}", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// What serde said.
+        reason: String,
+    },
+    /// A worker thread panicked.
+    #[error("a {what} thread panicked")]
+    WorkerPanicked {
+        /// What the thread did.
+        what: &'static str,
+    },
+    /// The metrics crate refused an episode.
+    #[error(transparent)]
+    Metrics(#[from] forefly_metrics::MetricsError),
     /// The data crate refused something.
     #[error(transparent)]
     Data(#[from] forefly_data::DataError),
@@ -65,3 +170,9 @@ pub enum TrainError {
 
 /// Result alias of this crate.
 pub type Result<T> = std::result::Result<T, TrainError>;
+
+/// Maps an I/O error on `path` into [`TrainError::Io`].
+pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> TrainError {
+    let path = path.into();
+    move |source| TrainError::Io { path, source }
+}

@@ -40,15 +40,11 @@ impl EpisodeFeatures {
     ) -> Result<Self> {
         let size = encoder.image_size();
         if frames.height != size || frames.width != size {
-            return Err(forefly_model::ModelError::ConfigField {
-                path: "<frames>".into(),
-                field: "image size".into(),
-                reason: format!(
-                    "frames are {}x{}, the encoder reads {size}x{size}",
-                    frames.width, frames.height
-                ),
-            }
-            .into());
+            return Err(TrainError::FrameSize {
+                width: frames.width,
+                height: frames.height,
+                expected: size,
+            });
         }
         let (h, w) = (frames.height, frames.width);
         let per_frame = VIEWS.len() * h * w * 3;
@@ -71,12 +67,11 @@ impl EpisodeFeatures {
     pub fn from_values(steps: usize, d: usize, values: Vec<f32>) -> Result<Self> {
         let want = steps * VIEWS.len() * TOKENS_PER_VIEW * d;
         if steps == 0 || d == 0 || values.len() != want {
-            return Err(TrainError::Cache {
-                path: "<values>".into(),
-                reason: format!(
-                    "{} values for T = {steps}, d = {d}: expected {want} (T, d >= 1)",
-                    values.len()
-                ),
+            return Err(TrainError::FeatureShape {
+                values: values.len(),
+                steps,
+                d,
+                expected: want,
             });
         }
         Ok(Self { steps, d, values })
@@ -143,7 +138,7 @@ impl EpisodeFeatures {
         let meta = HashMap::from([(ENCODER_KEY.to_string(), encoder.to_string())]);
         let data = safetensors::serialize([(FEATURES_KEY, view)], Some(meta))
             .map_err(|e| bad(e.to_string()))?;
-        Ok(forefly_model::write_atomic(path, &data)?)
+        forefly_metrics::write_atomic(path, &data).map_err(crate::error::io(path))
     }
 
     /// Reads features written by [`save`](Self::save) for the encoder
@@ -217,8 +212,8 @@ pub(crate) fn encode_rgb(
         .into_data()
         .convert::<f32>()
         .try_to_vec()
-        .map_err(|e| TrainError::Cache {
-            path: "<encode>".into(),
+        .map_err(|e| TrainError::Readback {
+            what: "ψ features",
             reason: format!("{e:?}"),
         })
 }

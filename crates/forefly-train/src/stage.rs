@@ -126,22 +126,38 @@ impl StageConfig {
     }
 }
 
-/// Runs `steps` of a stage (all of it is `0..cfg.schedule.total`; a resumed
+/// What a stage trains on and how: the set, the objective, the optimizer's
+/// settings and the batch contract of the network.
+#[derive(Clone, Copy)]
+pub struct Stage<'a> {
+    /// The samples.
+    pub set: &'a TrainSet<'a>,
+    /// `L = L_W + L_A` or another weighting.
+    pub objective: &'a Objective,
+    /// Schedule, batch size, clipping, weight decay, seed.
+    pub config: StageConfig,
+    /// [`BatchShape::for_model`] of the network trained.
+    pub shape: BatchShape,
+}
+
+/// Runs `steps` of a stage (all of it is `0..stage.config.schedule.total`; a resumed
 /// run starts later) on `model`, which lives on the autodiff `device`, calling
 /// `after` with the model, the optimizer and the log of every step (logging,
 /// checkpoints; an error from it stops the stage).
-#[allow(clippy::too_many_arguments)]
 pub fn run_stage(
     mut model: ForeFly,
-    set: &TrainSet<'_>,
-    shape: BatchShape,
-    objective: &Objective,
-    cfg: &StageConfig,
+    stage: &Stage<'_>,
     optim: &mut ModuleOptimizer,
     steps: std::ops::Range<usize>,
     device: &Device,
     mut after: impl FnMut(&ForeFly, &ModuleOptimizer, &StepLog) -> Result<()>,
 ) -> Result<ForeFly> {
+    let Stage {
+        set,
+        objective,
+        config: ref cfg,
+        shape,
+    } = *stage;
     if set.is_empty() {
         return Err(TrainError::EmptyTrainSet);
     }

@@ -8,7 +8,8 @@ use forefly_metrics::Split;
 use forefly_model::{DeviceChoice, ForeFlyConfig, InstructionTokenizer};
 use forefly_sim::{EnvConfig, PlannerConfig, Purpose, SimEnv, World, find_episode};
 use forefly_train::{
-    BatchShape, EpisodeFeatures, GUIDANCE_DIMS, GuidanceConfig, Rollout, corrected_demo, fly,
+    BatchShape, EpisodeFeatures, FlightConfig, GUIDANCE_DIMS, GuidanceConfig, Rollout,
+    corrected_demo, fly,
 };
 
 const SHAPE: BatchShape = BatchShape {
@@ -46,10 +47,12 @@ fn a_tiny_model_flies_episodes_in_lockstep() {
         &model,
         &tokenizer,
         &specs,
-        env,
-        SHAPE,
-        &SampleConfig::default(),
-        2,
+        &FlightConfig {
+            env,
+            shape: SHAPE,
+            sample: SampleConfig::default(),
+            lockstep: 2,
+        },
         &device,
         |_| seen += 1,
     )

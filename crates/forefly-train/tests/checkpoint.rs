@@ -11,8 +11,8 @@ use forefly_data::{SampleConfig, build_samples};
 use forefly_losses::Objective;
 use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, HeadVariant};
 use forefly_train::{
-    BatchShape, EpisodeView, Progress, Schedule, StageConfig, StepLog, TrainError, TrainSet,
-    latest_checkpoint, load_train_checkpoint, run_stage, save_train_checkpoint,
+    BatchShape, EpisodeView, Phase, Progress, Schedule, Stage, StageConfig, StepLog, TrainError,
+    TrainSet, latest_checkpoint, load_train_checkpoint, run_stage, save_train_checkpoint,
 };
 
 const SHAPE: BatchShape = BatchShape {
@@ -73,10 +73,12 @@ fn a_run_resumed_from_disk_repeats_the_uninterrupted_losses() {
     let mut optim = sc.optimizer();
     run_stage(
         model,
-        &set,
-        SHAPE,
-        &objective,
-        &sc,
+        &Stage {
+            set: &set,
+            objective: &objective,
+            config: sc,
+            shape: SHAPE,
+        },
         &mut optim,
         0..STEPS,
         &device,
@@ -84,7 +86,7 @@ fn a_run_resumed_from_disk_repeats_the_uninterrupted_losses() {
             all.push(l.loss);
             if (l.step + 1).is_multiple_of(5) {
                 let p = Progress {
-                    phase: "stage2".into(),
+                    phase: Phase::Stage2,
                     step: l.step + 1,
                     done: false,
                 };
@@ -108,10 +110,12 @@ fn a_run_resumed_from_disk_repeats_the_uninterrupted_losses() {
     let mut optim = r.optim;
     run_stage(
         r.model,
-        &set,
-        SHAPE,
-        &objective,
-        &sc,
+        &Stage {
+            set: &set,
+            objective: &objective,
+            config: sc,
+            shape: SHAPE,
+        },
         &mut optim,
         5..STEPS,
         &device,

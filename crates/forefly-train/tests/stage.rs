@@ -9,8 +9,8 @@ use forefly_data::{SampleConfig, build_samples};
 use forefly_losses::Objective;
 use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, HeadVariant};
 use forefly_train::{
-    BatchShape, EpisodeFeatures, EpisodeView, Schedule, StageConfig, StepLog, TrainError, TrainSet,
-    run_stage,
+    BatchShape, EpisodeFeatures, EpisodeView, Schedule, Stage, StageConfig, StepLog, TrainError,
+    TrainSet, run_stage,
 };
 
 const SHAPE: BatchShape = BatchShape {
@@ -78,10 +78,12 @@ fn losses(
     let cut = split_at.unwrap_or(40);
     let model = run_stage(
         model,
-        &set,
-        SHAPE,
-        &objective,
-        &sc,
+        &Stage {
+            set: &set,
+            objective: &objective,
+            config: sc,
+            shape: SHAPE,
+        },
         &mut optim,
         0..cut,
         &device,
@@ -89,10 +91,12 @@ fn losses(
     )?;
     run_stage(
         model,
-        &set,
-        SHAPE,
-        &objective,
-        &sc,
+        &Stage {
+            set: &set,
+            objective: &objective,
+            config: sc,
+            shape: SHAPE,
+        },
         &mut optim,
         cut..40,
         &device,

@@ -1,0 +1,137 @@
+//! Closed-loop evaluation in the built-in world (TravelUAV's protocol, Sec.
+//! 4.1): which episodes, the model's and the baselines' flights on them, and
+//! the episode files a report is computed from.
+
+use std::path::Path;
+
+use forefly_metrics::{Episode, Evaluation, Protocol, Report, Split, write_episodes};
+use forefly_model::{ForeFly, InstructionTokenizer};
+use forefly_sim::{Baseline, EnvConfig, EpisodeSpec, PlannerConfig, Purpose, SimEnv, WorldCache};
+
+use burn::tensor::Device;
+
+use crate::agent::{FlightConfig, fly};
+use crate::error::{Result, TrainError, io};
+use crate::observer::Observer;
+
+/// The evaluation episodes: the first `per_split` of each split's held-out
+/// stream (never a training demonstration: see `forefly_sim::episode_slot`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EvalSet {
+    /// The splits, in order.
+    pub splits: Vec<Split>,
+    /// Episodes per split.
+    pub per_split: usize,
+}
+
+impl EvalSet {
+    /// `per_split` episodes of seen, unseen_map and unseen_object.
+    pub fn all(per_split: usize) -> Self {
+        Self {
+            splits: Split::ALL.to_vec(),
+            per_split,
+        }
+    }
+
+    /// Every episode, split by split.
+    pub fn specs(&self) -> Result<Vec<EpisodeSpec>> {
+        let mut worlds = WorldCache::new(PlannerConfig::default());
+        let mut out = Vec::with_capacity(self.splits.len() * self.per_split);
+        for &s in &self.splits {
+            out.extend(worlds.episodes(s, Purpose::Eval, self.per_split)?);
+        }
+        Ok(out)
+    }
+
+    /// How many episodes it holds.
+    pub fn len(&self) -> usize {
+        self.splits.len() * self.per_split
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Flies `model` (on the plain `device`) on every episode of `set`; the
+/// observer's task is `task`, one unit per episode.
+pub fn evaluate_model(
+    model: &ForeFly,
+    tokenizer: &InstructionTokenizer,
+    set: &EvalSet,
+    device: &Device,
+    observer: &dyn Observer,
+    task: &str,
+) -> Result<Vec<Episode>> {
+    let specs = set.specs()?;
+    observer.task(task, specs.len(), 0);
+    let rollouts = fly(
+        model,
+        tokenizer,
+        &specs,
+        &FlightConfig::for_model(model)?,
+        device,
+        |_| observer.advance(None),
+    )?;
+    observer.task_done();
+    Ok(rollouts.into_iter().map(|r| r.episode).collect())
+}
+
+/// The episodes of a baseline on `set` (`seed` drives the random one); the
+/// observer's task is the baseline's name.
+pub fn evaluate_baseline(
+    baseline: Baseline,
+    set: &EvalSet,
+    seed: u64,
+    observer: &dyn Observer,
+) -> Result<Vec<Episode>> {
+    let mut config = EnvConfig::default();
+    let mut policy = baseline.policy(seed, &config);
+    config.render = policy.needs_views();
+    let mut env = SimEnv::new(config)?;
+    let specs = set.specs()?;
+    observer.task(baseline.as_str(), specs.len(), 0);
+    let mut out = Vec::with_capacity(specs.len());
+    for spec in &specs {
+        out.push(
+            forefly_sim::rollout(&mut env, policy.as_mut(), spec).map_err(|source| {
+                TrainError::Episode {
+                    episode: spec.id.clone(),
+                    source,
+                }
+            })?,
+        );
+        observer.advance(None);
+    }
+    observer.task_done();
+    Ok(out)
+}
+
+/// The report of `episodes` under `protocol`.
+pub fn report(episodes: &[Episode], protocol: Protocol) -> Result<Report> {
+    let mut eval = Evaluation::new(protocol)?;
+    for e in episodes {
+        eval.add(e)?;
+    }
+    Ok(eval.report())
+}
+
+/// Writes `out/episodes/<policy>-<split>.jsonl` (one file per split, the
+/// `bench-metrics` format) and returns the report of the default protocol.
+pub fn write_policy_episodes(out: &Path, policy: &str, episodes: &[Episode]) -> Result<Report> {
+    let dir = out.join("episodes");
+    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+    let mut eval = Evaluation::new(Protocol::default())?;
+    for split in Split::ALL {
+        let path = dir.join(format!("{policy}-{}.jsonl", split.as_str()));
+        let file = std::fs::File::create(&path).map_err(io(&path))?;
+        let of_split: Vec<&Episode> = episodes.iter().filter(|e| e.split == split).collect();
+        write_episodes(std::io::BufWriter::new(file), of_split.iter().copied())
+            .map_err(io(&path))?;
+        for e in of_split {
+            eval.add(e)?;
+        }
+    }
+    Ok(eval.report())
+}

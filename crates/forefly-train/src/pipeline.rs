@@ -1,0 +1,302 @@
+//! The two training stages of Sec. 3.4 and the DAgger rounds after them:
+//! stage 1 trains the network with the MLP head on `L = L_W + L_A`; stage 2
+//! swaps in the configured head (FGAR) and trains on; each DAgger round flies
+//! the model, labels the visited states with the expert and trains on the
+//! union. Every phase checkpoints as it goes, and a resumed run repeats the
+//! uninterrupted run's losses.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use forefly_data::SampleConfig;
+use forefly_losses::Objective;
+use forefly_model::{ForeFly, ForeFlyConfig, HeadVariant, save_checkpoint};
+use serde_json::json;
+
+use crate::batch::BatchShape;
+use crate::checkpoint::{
+    Progress, latest_checkpoint, load_train_checkpoint, read_progress, save_train_checkpoint,
+};
+use crate::dagger::{dagger_round, read_round};
+use crate::demo::Demo;
+use crate::devices::Devices;
+use crate::error::{Result, TrainError, io};
+use crate::observer::{Flow, Observer};
+use crate::phase::Phase;
+use crate::prepare::Prepared;
+use crate::run_config::RunConfig;
+use crate::run_log::RunLog;
+use crate::schedule::Schedule;
+use crate::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
+
+/// The trained model's folder in a run folder.
+pub const MODEL_DIR: &str = "model";
+/// Where the model is saved before the DAgger rounds (for the comparison).
+pub const NO_DAGGER_DIR: &str = "model-no-dagger";
+/// The training checkpoints' folder in a run folder.
+pub const CHECKPOINTS_DIR: &str = "checkpoints";
+
+/// One run: its configuration, devices, folder and observer. The phases are
+/// its methods ([`Run::prepare`], [`Run::train_model`]); the whole run is
+/// [`crate::train_and_evaluate`].
+#[derive(Clone, Copy)]
+pub struct Run<'a> {
+    /// What to run.
+    pub config: &'a RunConfig,
+    /// Where.
+    pub devices: &'a Devices,
+    /// The run folder.
+    pub out: &'a Path,
+    /// Continue from the folder's latest checkpoint.
+    pub resume: bool,
+    /// Who is told.
+    pub observer: &'a dyn Observer,
+}
+
+/// The stage settings of a phase: `epochs` over `samples`, warm-up +
+/// cosine to `peak`.
+fn stage_config(batch: usize, peak: f64, samples: usize, epochs: f64, seed: u64) -> StageConfig {
+    let total = ((epochs * samples as f64) / batch.max(1) as f64)
+        .ceil()
+        .max(1.0) as usize;
+    StageConfig {
+        schedule: Schedule {
+            peak,
+            warmup: (total / 20).clamp(1, 100),
+            total,
+            min_ratio: 0.05,
+        },
+        batch,
+        grad_clip: 1.0,
+        weight_decay: 0.01,
+        seed,
+    }
+}
+
+impl Run<'_> {
+    /// The checkpoint a resumed run continues from, if any.
+    pub fn resume_point(&self) -> Result<Option<(PathBuf, Progress)>> {
+        if !self.resume {
+            return Ok(None);
+        }
+        match latest_checkpoint(&self.out.join(CHECKPOINTS_DIR))? {
+            Some(dir) => {
+                let p = read_progress(&dir)?;
+                Ok(Some((dir, p)))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// Trains `model` through both stages and the DAgger rounds on `prep`,
+    /// resuming from the run's latest checkpoint when [`Run::resume`]; saves
+    /// the result in `out/model` (and the model before DAgger in
+    /// `out/model-no-dagger`). Every step goes to `log`.
+    pub fn train_model(
+        &self,
+        model: &ForeFlyConfig,
+        prep: &Prepared,
+        log: &mut RunLog,
+    ) -> Result<ForeFly> {
+        let (config, dev, obs) = (self.config, self.devices, self.observer);
+        let ckpt_root = self.out.join(CHECKPOINTS_DIR);
+        std::fs::create_dir_all(&ckpt_root).map_err(io(&ckpt_root))?;
+        let mut resume = self.resume_point()?;
+        if let Some((dir, p)) = &resume {
+            obs.note(&format!(
+                "resuming from {} ({} step {})",
+                dir.display(),
+                p.phase,
+                p.step
+            ));
+        }
+        let objective = Objective::paper();
+        let sample_cfg = SampleConfig::default();
+        let d = model.llm.d_model;
+        let mut extra: Vec<Demo> = Vec::new();
+        let mut current: Option<ForeFly> = None;
+        for phase in Phase::training(config.dagger_rounds) {
+            let phase_cfg = match phase {
+                Phase::Stage1 => model.clone().with_head(HeadVariant::Mlp),
+                _ => model.clone(),
+            };
+            // Started before the interruption: its inputs are on disk.
+            let replay = resume.as_ref().is_some_and(|(_, p)| phase <= p.phase);
+            if let Some(round) = phase.dagger_round() {
+                let dir = self.out.join("dagger").join(format!("round-{round}"));
+                if replay {
+                    if !dir.join("done").is_file() {
+                        return Err(TrainError::Checkpoint {
+                            path: dir,
+                            reason: format!("incomplete; cannot resume DAgger round {round}"),
+                        });
+                    }
+                    extra.extend(read_round(&dir, &prep.encoder_id, d, &sample_cfg)?);
+                } else {
+                    let Some(m) = current.as_ref() else {
+                        return Err(TrainError::Checkpoint {
+                            path: ckpt_root,
+                            reason: format!("{phase} has no model to fly"),
+                        });
+                    };
+                    if round == 1 {
+                        save_checkpoint(&self.out.join(NO_DAGGER_DIR), model, m)?;
+                    }
+                    extra.extend(dagger_round(self, prep, m, &dir, round)?);
+                }
+            }
+            if resume.as_ref().is_some_and(|(_, p)| phase < p.phase) {
+                continue;
+            }
+            let union: Vec<Demo>;
+            let demos: &[Demo] = if phase.dagger_round().is_some() {
+                union = prep.demos.iter().chain(&extra).cloned().collect();
+                &union
+            } else {
+                &prep.demos
+            };
+            let set = TrainSet::from_demos(demos);
+            let (epochs, peak) = match phase {
+                Phase::Stage1 => (config.epochs / 3.0, config.lr),
+                Phase::Stage2 => (config.epochs, config.lr),
+                _ => (config.dagger_epochs, config.dagger_peak_lr()),
+            };
+            let cfg = stage_config(
+                config.batch,
+                peak,
+                set.len(),
+                epochs,
+                config.seed ^ ((phase.index() as u64) << 8),
+            );
+            let (mut m, mut optim, first) = match resume.take() {
+                Some((dir, _)) => {
+                    let r = load_train_checkpoint(&dir, cfg.optimizer(), &dev.train)?;
+                    if r.progress.done {
+                        current = Some(r.model);
+                        continue;
+                    }
+                    (r.model, r.optim, r.progress.step)
+                }
+                None => (
+                    self.begin_phase(phase, &phase_cfg, current.take(), prep)?,
+                    cfg.optimizer(),
+                    0,
+                ),
+            };
+            let total = cfg.schedule.total;
+            let name = phase.to_string();
+            obs.task(&name, total, first);
+            let clock = Instant::now();
+            let mut log_err: Option<TrainError> = None;
+            let every = config.checkpoint_every.max(1);
+            let stage = Stage {
+                set: &set,
+                objective: &objective,
+                config: cfg,
+                shape: BatchShape::for_model(&m)?,
+            };
+            m = run_stage(
+                m,
+                &stage,
+                &mut optim,
+                first..total,
+                &dev.train,
+                |m, o, l: &StepLog| {
+                    let rate =
+                        (l.step + 1 - first) as f64 / clock.elapsed().as_secs_f64().max(1e-9);
+                    let terms: String = l
+                        .terms
+                        .iter()
+                        .map(|(n, v)| format!(" {n} {v:.3}"))
+                        .collect();
+                    obs.advance(Some(&format!("{name} loss {:.3}{terms}", l.loss)));
+                    let mut entry = json!({"phase": name, "step": l.step, "lr": l.lr,
+                        "loss": l.loss, "steps_per_s": rate});
+                    for (n, v) in &l.terms {
+                        entry[n.as_str()] = json!(v);
+                    }
+                    if let Err(e) = log.write(&entry) {
+                        log_err.get_or_insert(e);
+                    }
+                    let done = l.step + 1 == total;
+                    if done || (l.step + 1).is_multiple_of(every) {
+                        let progress = Progress {
+                            phase,
+                            step: l.step + 1,
+                            done,
+                        };
+                        save_train_checkpoint(&ckpt_root, &phase_cfg, m, o, &progress)?;
+                        if obs.checkpointed(&progress) == Flow::Stop {
+                            return Err(TrainError::Interrupted {
+                                phase,
+                                step: l.step + 1,
+                                dir: ckpt_root.clone(),
+                            });
+                        }
+                    }
+                    Ok(())
+                },
+            )
+            .map_err(|e| match e {
+                TrainError::NonFiniteLoss { .. } => TrainError::Diverged {
+                    source: Box::new(e),
+                    dir: ckpt_root.clone(),
+                },
+                other => other,
+            })?;
+            obs.task_done();
+            if let Some(e) = log_err {
+                return Err(e);
+            }
+            obs.note(&format!(
+                "{phase}: {} steps of {} samples in {:.1} s ({} samples in the set)",
+                total - first,
+                config.batch,
+                clock.elapsed().as_secs_f64(),
+                set.len()
+            ));
+            current = Some(m);
+        }
+        let Some(trained) = current else {
+            return Err(TrainError::Checkpoint {
+                path: ckpt_root,
+                reason: "no phase ran".into(),
+            });
+        };
+        save_checkpoint(&self.out.join(MODEL_DIR), model, &trained)?;
+        Ok(trained)
+    }
+
+    /// The model a phase starts from: stage 1 a fresh network with the
+    /// frozen pretrained encoder; stage 2 the stage-1 network with the
+    /// configured head ([`ForeFly::with_stage2_head`]); a DAgger round the
+    /// model so far.
+    fn begin_phase(
+        &self,
+        phase: Phase,
+        cfg: &ForeFlyConfig,
+        previous: Option<ForeFly>,
+        prep: &Prepared,
+    ) -> Result<ForeFly> {
+        let train = &self.devices.train;
+        // Stage 1 draws from seed + 0, stage 2 from seed + 1.
+        let seed = self.config.seed.wrapping_add(phase.index() as u64 - 1);
+        match (phase, previous) {
+            (Phase::Stage1, _) => {
+                train.seed(seed);
+                let mut m = cfg.init(train)?;
+                m.visual = prep.encoder.clone().frozen();
+                Ok(m)
+            }
+            (Phase::Stage2, Some(m)) => {
+                train.seed(seed);
+                Ok(m.with_stage2_head(cfg, train))
+            }
+            (_, Some(m)) => Ok(m),
+            (p, None) => Err(TrainError::Checkpoint {
+                path: self.out.join(CHECKPOINTS_DIR),
+                reason: format!("{p} has no model to continue"),
+            }),
+        }
+    }
+}

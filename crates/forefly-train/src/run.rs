@@ -1,0 +1,205 @@
+//! The whole run behind `cargo xtask train`, as one library call:
+//! demonstrations -> `ψ` pretraining -> feature cache -> stage 1 -> stage 2
+//! -> DAgger -> closed-loop evaluation beside the Random and Fixed
+//! baselines, everything written to the run folder:
+//!
+//! | path | what |
+//! |---|---|
+//! | `train.jsonl` | one line per pretraining and training step |
+//! | `encoder.safetensors`, `features/` | the frozen `ψ` and its feature cache |
+//! | `checkpoints/` | resumable training checkpoints |
+//! | `dagger/round-<r>/` | each round's corrected demonstrations |
+//! | `model/`, `model-no-dagger/` | the trained network before and after DAgger |
+//! | `episodes/<policy>-<split>.jsonl` | every evaluated flight |
+//! | `results.json` | the reports of every policy and the run's settings and timings |
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use forefly_metrics::Report;
+use forefly_model::{DeviceChoice, Preset};
+use forefly_sim::Baseline;
+use serde_json::{Value, json};
+
+use crate::checkpoint::LATEST_FILE;
+use crate::devices::Devices;
+use crate::error::{Result, TrainError, io};
+use crate::evaluate::{EvalSet, evaluate_baseline, evaluate_model, write_policy_episodes};
+use crate::observer::Observer;
+use crate::phase::Phase;
+use crate::pipeline::{CHECKPOINTS_DIR, NO_DAGGER_DIR, Run};
+use crate::prepare::ENCODER_FILE;
+use crate::run_config::RunConfig;
+use crate::run_log::RunLog;
+
+/// The run's log file in a run folder.
+pub const LOG_FILE: &str = "train.jsonl";
+/// The run's results in a run folder.
+pub const RESULTS_FILE: &str = "results.json";
+
+/// What a finished run leaves besides its folder.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// `train.jsonl`.
+    pub log: PathBuf,
+    /// `results.json` (`None` when evaluation was off).
+    pub results: Option<PathBuf>,
+    /// The report of every evaluated policy, in table order (`forefly`,
+    /// `forefly-no-dagger` with DAgger rounds, `random`, `fixed`).
+    pub reports: Vec<(String, Report)>,
+    /// Seconds per part of the run, then `total`.
+    pub timings: Vec<(String, f64)>,
+}
+
+/// Trains and evaluates `config` on `devices` into the folder `out`,
+/// continuing its latest checkpoint when `resume` (a folder holding a run
+/// is refused otherwise). See the module docs for what lands where.
+pub fn train_and_evaluate(
+    config: &RunConfig,
+    devices: &Devices,
+    out: &Path,
+    resume: bool,
+    observer: &dyn Observer,
+) -> Result<RunOutcome> {
+    let started = Instant::now();
+    config.validate()?;
+    if config.preset == Preset::Paper && devices.choice != DeviceChoice::Wgpu {
+        return Err(TrainError::InvalidRun {
+            field: "preset",
+            value: config.preset.to_string(),
+            reason: "the paper's dimensions need a GPU (device wgpu)",
+        });
+    }
+    let model_cfg = config.model_config();
+    let ckpt = out.join(CHECKPOINTS_DIR).join(LATEST_FILE);
+    if !resume && ckpt.is_file() {
+        return Err(TrainError::RunExists {
+            dir: out.to_path_buf(),
+        });
+    }
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let run = Run {
+        config,
+        devices,
+        out,
+        resume,
+        observer,
+    };
+    let log_path = out.join(LOG_FILE);
+    let resume_point = run.resume_point()?.map(|(_, p)| p);
+    // On resume, keep the log lines the checkpoint holds (and the
+    // pretraining's, when its encoder is reused).
+    let encoder_kept = out.join(ENCODER_FILE).is_file();
+    let mut log = RunLog::open(&log_path, |v| match &resume_point {
+        None => false,
+        Some(p) => {
+            let phase = v["phase"].as_str().and_then(|s| s.parse::<Phase>().ok());
+            let step = v["step"].as_u64().unwrap_or(u64::MAX) as usize;
+            match phase {
+                Some(Phase::Pretrain) => encoder_kept,
+                Some(phase) => phase < p.phase || (phase == p.phase && step < p.step),
+                None => false,
+            }
+        }
+    })?;
+    let prep = run.prepare(&model_cfg, &mut log)?;
+    let mut timings = prep.timings.clone();
+    let clock = Instant::now();
+    let model = run.train_model(&model_cfg, &prep, &mut log)?;
+    timings.push(("train".into(), clock.elapsed().as_secs_f64()));
+    if !config.evaluate {
+        timings.push(("total".into(), started.elapsed().as_secs_f64()));
+        return Ok(RunOutcome {
+            log: log_path,
+            results: None,
+            reports: Vec::new(),
+            timings,
+        });
+    }
+    let clock = Instant::now();
+    let set = EvalSet::all(config.eval_episodes);
+    let episodes = evaluate_model(
+        &model.valid(),
+        &prep.tokenizer,
+        &set,
+        &devices.plain,
+        observer,
+        "eval forefly",
+    )?;
+    let mut reports: Vec<(String, Report)> = Vec::new();
+    reports.push((
+        "forefly".into(),
+        write_policy_episodes(out, "forefly", &episodes)?,
+    ));
+    if config.dagger_rounds > 0 {
+        let (_, before) = forefly_model::load_checkpoint(&out.join(NO_DAGGER_DIR), &devices.plain)?;
+        let episodes = evaluate_model(
+            &before,
+            &prep.tokenizer,
+            &set,
+            &devices.plain,
+            observer,
+            "eval forefly-no-dagger",
+        )?;
+        reports.push((
+            "forefly-no-dagger".into(),
+            write_policy_episodes(out, "forefly-no-dagger", &episodes)?,
+        ));
+    }
+    for baseline in [Baseline::Random, Baseline::Fixed] {
+        let episodes = evaluate_baseline(baseline, &set, config.seed, observer)?;
+        reports.push((
+            baseline.to_string(),
+            write_policy_episodes(out, baseline.as_str(), &episodes)?,
+        ));
+    }
+    timings.push(("eval".into(), clock.elapsed().as_secs_f64()));
+    timings.push(("total".into(), started.elapsed().as_secs_f64()));
+    let results = out.join(RESULTS_FILE);
+    let text = serde_json::to_string_pretty(&results_json(config, devices, &reports, &timings))
+        .map_err(|e| TrainError::Json {
+            path: results.clone(),
+            reason: e.to_string(),
+        })?;
+    forefly_metrics::write_atomic(&results, text.as_bytes()).map_err(io(&results))?;
+    observer.note(&format!(
+        "wrote {} ({:.0} s in all)",
+        results.display(),
+        started.elapsed().as_secs_f64()
+    ));
+    Ok(RunOutcome {
+        log: log_path,
+        results: Some(results),
+        reports,
+        timings,
+    })
+}
+
+/// `results.json`: each policy's report (key with `_` for `-`), then `run`.
+fn results_json(
+    config: &RunConfig,
+    devices: &Devices,
+    reports: &[(String, Report)],
+    timings: &[(String, f64)],
+) -> Value {
+    let mut results = serde_json::Map::new();
+    for (name, r) in reports {
+        results.insert(name.replace('-', "_"), r.to_json());
+    }
+    results.insert(
+        "run".into(),
+        json!({
+            "preset": config.preset.as_str(), "episodes": config.episodes,
+            "eval_episodes": config.eval_episodes,
+            "epochs": config.epochs, "batch": config.batch, "lr": config.lr,
+            "pretrain_steps": config.pretrain_steps, "dagger_rounds": config.dagger_rounds,
+            "dagger_episodes": config.dagger_episodes, "dagger_epochs": config.dagger_epochs,
+            "dagger_lr": config.dagger_peak_lr(),
+            "dagger_max_deviation_m": config.dagger_max_deviation_m,
+            "device": devices.choice.to_string(), "seed": config.seed, "guidance": config.guidance,
+            "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
+        }),
+    );
+    Value::Object(results)
+}

@@ -1,0 +1,182 @@
+//! The configuration of a whole run: what `cargo xtask train` takes as
+//! flags, as a plain serde value a library user fills in.
+
+use forefly_model::{ForeFlyConfig, Preset};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainError};
+use crate::guidance::GUIDANCE_DIMS;
+
+/// Everything a run of [`crate::train_and_evaluate`] depends on but the
+/// device and the folder. [`Default`] is the README's `cargo xtask train`:
+/// the tiny preset on 200 demonstrations, about 11 minutes on 2 CPU cores.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Model preset (`tiny` or `small` on a CPU; `paper` needs a GPU).
+    pub preset: Preset,
+    /// Training demonstrations (seen split).
+    pub episodes: usize,
+    /// Evaluation episodes per split (100: one success moves SR by 1 point).
+    pub eval_episodes: usize,
+    /// Epochs of stage 2 over the demonstrations (stage 1 runs a third).
+    pub epochs: f64,
+    /// Samples per step.
+    pub batch: usize,
+    /// Peak learning rate of both stages.
+    pub lr: f64,
+    /// Encoder pretraining steps (64 views each).
+    pub pretrain_steps: usize,
+    /// DAgger rounds after the two stages.
+    pub dagger_rounds: usize,
+    /// Training episodes flown per DAgger round.
+    pub dagger_episodes: usize,
+    /// A DAgger flight's states are kept until it is this far from the
+    /// route, metres.
+    pub dagger_max_deviation_m: f64,
+    /// Peak learning rate of the DAgger rounds (`None`: [`RunConfig::lr`]).
+    pub dagger_lr: Option<f64>,
+    /// Epochs over the aggregated set per DAgger round.
+    pub dagger_epochs: f64,
+    /// Seed of everything (data stream, initialisation, batch order).
+    pub seed: u64,
+    /// Training steps between checkpoints.
+    pub checkpoint_every: usize,
+    /// Threads rendering demonstrations.
+    pub threads: usize,
+    /// Evaluate closed loop after training.
+    pub evaluate: bool,
+    /// Give the model TravelUAV's navigation aids as a guidance token
+    /// ([`crate::guidance`]); `false`: instruction and views alone.
+    pub guidance: bool,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            preset: Preset::Tiny,
+            episodes: 200,
+            eval_episodes: 100,
+            epochs: 3.0,
+            batch: 16,
+            lr: 1e-3,
+            pretrain_steps: 300,
+            dagger_rounds: 2,
+            dagger_episodes: 60,
+            dagger_max_deviation_m: 25.0,
+            dagger_lr: None,
+            dagger_epochs: 0.5,
+            seed: 0,
+            checkpoint_every: 100,
+            threads: 2,
+            evaluate: true,
+            guidance: true,
+        }
+    }
+}
+
+impl RunConfig {
+    /// The network this run trains: the preset, with the guidance token
+    /// when [`RunConfig::guidance`] is on.
+    pub fn model_config(&self) -> ForeFlyConfig {
+        self.preset
+            .config()
+            .with_guidance_dims(if self.guidance { GUIDANCE_DIMS } else { 0 })
+    }
+
+    /// The DAgger rounds' peak learning rate.
+    pub fn dagger_peak_lr(&self) -> f64 {
+        self.dagger_lr.unwrap_or(self.lr)
+    }
+
+    /// The default folder of this run: `runs/train-<preset>-s<seed>`.
+    pub fn default_out(&self) -> std::path::PathBuf {
+        std::path::PathBuf::from("runs").join(format!("train-{}-s{}", self.preset, self.seed))
+    }
+
+    /// Checks every field against its domain.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &'static str, value: String, reason: &'static str| {
+            Err(TrainError::InvalidRun {
+                field,
+                value,
+                reason,
+            })
+        };
+        if self.episodes == 0 {
+            return bad("episodes", "0".into(), "at least one demonstration");
+        }
+        if self.batch == 0 {
+            return bad("batch", "0".into(), "at least one sample per step");
+        }
+        for (field, v) in [
+            ("epochs", self.epochs),
+            ("dagger_epochs", self.dagger_epochs),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v.to_string(), "a finite number > 0");
+            }
+        }
+        for (field, v) in [("lr", Some(self.lr)), ("dagger_lr", self.dagger_lr)] {
+            if let Some(v) = v
+                && !(v.is_finite() && v > 0.0)
+            {
+                return bad(field, v.to_string(), "a finite learning rate > 0");
+            }
+        }
+        if !(self.dagger_max_deviation_m.is_finite() && self.dagger_max_deviation_m > 0.0) {
+            return bad(
+                "dagger_max_deviation_m",
+                self.dagger_max_deviation_m.to_string(),
+                "a finite distance > 0",
+            );
+        }
+        if self.checkpoint_every == 0 {
+            return bad("checkpoint_every", "0".into(), "at least 1 step");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_is_the_readme_run_and_reads_back_from_json() {
+        let c = RunConfig::default();
+        assert!(c.validate().is_ok());
+        assert_eq!(c.default_out(), std::path::Path::new("runs/train-tiny-s0"));
+        assert_eq!(c.model_config().guidance_dims, GUIDANCE_DIMS);
+        let json = serde_json::to_string(&c).expect("json");
+        assert_eq!(serde_json::from_str::<RunConfig>(&json).expect("back"), c);
+        // Fields left out take their defaults; misspelt ones are refused.
+        let some: RunConfig =
+            serde_json::from_str(r#"{"episodes": 8, "preset": "small"}"#).expect("partial");
+        assert_eq!(
+            (some.episodes, some.preset, some.batch),
+            (8, Preset::Small, 16)
+        );
+        assert!(serde_json::from_str::<RunConfig>(r#"{"epoch": 1}"#).is_err());
+    }
+
+    #[test]
+    fn out_of_domain_fields_are_named() {
+        let c = RunConfig {
+            epochs: f64::NAN,
+            ..RunConfig::default()
+        };
+        let e = c.validate().expect_err("NaN epochs");
+        assert!(e.to_string().contains("epochs = NaN"), "{e}");
+        let c = RunConfig {
+            batch: 0,
+            ..RunConfig::default()
+        };
+        assert!(
+            c.validate()
+                .expect_err("batch 0")
+                .to_string()
+                .contains("batch")
+        );
+    }
+}

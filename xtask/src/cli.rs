@@ -1,0 +1,191 @@
+//! What the commands share: the progress bars (the library's [`Observer`]),
+//! the flags of a training run and of the anchors, trajectory files, and the
+//! parsing of `--split` and `--device`.
+
+mod trajectory_file;
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+use anyhow::{Result, bail};
+use forefly_metrics::Split;
+use forefly_model::{DeviceChoice, Preset};
+use forefly_train::{Devices, Observer, RunConfig};
+use indicatif::{ProgressBar, ProgressStyle};
+
+pub(crate) use trajectory_file::{AnchorArgs, read_positions};
+
+/// A progress bar of `len` steps titled `what`.
+pub(crate) fn progress(len: usize, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(len as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} {per_sec} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_owned());
+    bar
+}
+
+/// The library's progress on stderr: one indicatif bar per task, notes as
+/// lines.
+#[derive(Default)]
+pub(crate) struct Bars {
+    bar: Mutex<Option<ProgressBar>>,
+}
+
+impl Bars {
+    fn with(&self, f: impl FnOnce(&mut Option<ProgressBar>)) {
+        // A poisoned lock only means another thread panicked mid-update; the
+        // bar itself is still usable.
+        let mut guard = self.bar.lock().unwrap_or_else(|p| p.into_inner());
+        f(&mut guard);
+    }
+}
+
+impl Observer for Bars {
+    fn task(&self, name: &str, len: usize, done: usize) {
+        self.with(|b| {
+            if let Some(old) = b.take() {
+                old.finish_and_clear();
+            }
+            let bar = progress(len, name);
+            bar.set_position(done as u64);
+            *b = Some(bar);
+        });
+    }
+    fn advance(&self, status: Option<&str>) {
+        self.with(|b| {
+            if let Some(bar) = b {
+                bar.inc(1);
+                if let Some(s) = status {
+                    bar.set_message(s.to_owned());
+                }
+            }
+        });
+    }
+    fn task_done(&self) {
+        self.with(|b| {
+            if let Some(bar) = b.take() {
+                bar.finish_and_clear();
+            }
+        });
+    }
+    fn note(&self, line: &str) {
+        self.with(|b| match b {
+            Some(bar) => bar.suspend(|| eprintln!("{line}")),
+            None => eprintln!("{line}"),
+        });
+    }
+}
+
+/// The splits named by `--split`: one split, or `all`.
+pub(crate) fn parse_splits(name: &str) -> Result<Vec<Split>> {
+    if name == "all" {
+        return Ok(Split::ALL.to_vec());
+    }
+    match Split::from_name(name) {
+        Some(s) => Ok(vec![s]),
+        None => bail!("unknown split {name:?}: expected seen, unseen_map, unseen_object or all"),
+    }
+}
+
+/// The devices `--device` names (flex, ndarray or wgpu).
+pub(crate) fn devices(name: &str) -> Result<Devices> {
+    let choice: DeviceChoice = name.parse()?;
+    Ok(Devices::new(choice)?)
+}
+
+/// The flags of a run ([`RunConfig`]'s fields; defaults are its defaults).
+#[derive(clap::Args, Debug, Clone)]
+pub(crate) struct RunArgs {
+    /// Model preset: tiny or small (small trains about 3x slower per sample:
+    /// it does not fit the default run's 15-minute budget on 2 cores).
+    #[arg(long, default_value = "tiny")]
+    pub(crate) preset: Preset,
+    /// Training demonstrations (seen split).
+    #[arg(long, default_value_t = 200)]
+    pub(crate) episodes: usize,
+    /// Evaluation episodes per split (100: one success moves SR by 1 point).
+    #[arg(long, default_value_t = 100)]
+    pub(crate) eval_episodes: usize,
+    /// Epochs of stage 2 over the demonstrations (stage 1 runs a third of them).
+    #[arg(long, default_value_t = 3.0)]
+    pub(crate) epochs: f64,
+    /// Samples per step.
+    #[arg(long, default_value_t = 16)]
+    pub(crate) batch: usize,
+    /// Peak learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub(crate) lr: f64,
+    /// Encoder pretraining steps (64 views each).
+    #[arg(long, default_value_t = 300)]
+    pub(crate) pretrain_steps: usize,
+    /// DAgger rounds after the two stages.
+    #[arg(long, default_value_t = 2)]
+    pub(crate) dagger_rounds: usize,
+    /// Training episodes flown per DAgger round.
+    #[arg(long, default_value_t = 60)]
+    pub(crate) dagger_episodes: usize,
+    /// DAgger keeps a flight's states until it is this far from the route, metres.
+    #[arg(long, default_value_t = 25.0)]
+    pub(crate) dagger_max_deviation: f64,
+    /// Peak learning rate of the DAgger rounds (default: --lr).
+    #[arg(long)]
+    pub(crate) dagger_lr: Option<f64>,
+    /// Epochs over the aggregated set per DAgger round.
+    #[arg(long, default_value_t = 0.5)]
+    pub(crate) dagger_epochs: f64,
+    /// Device: flex, ndarray or wgpu.
+    #[arg(long, default_value = "flex")]
+    pub(crate) device: String,
+    /// Seed of everything (data stream, initialisation, batch order).
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Run folder (default: runs/train-<preset>-s<seed>).
+    #[arg(long)]
+    pub(crate) out: Option<PathBuf>,
+    /// Continue the run in --out from its latest checkpoint.
+    #[arg(long)]
+    pub(crate) resume: bool,
+    /// Steps between checkpoints.
+    #[arg(long, default_value_t = 100)]
+    pub(crate) checkpoint_every: usize,
+    /// Threads rendering demonstrations.
+    #[arg(long, default_value_t = 2)]
+    pub(crate) threads: usize,
+    /// Skip the closed-loop evaluation.
+    #[arg(long)]
+    pub(crate) no_eval: bool,
+    /// Give the model TravelUAV's navigation aids (start-to-target bearing,
+    /// position in the target frame, the assistant's landing notice) as a
+    /// guidance token; `--guidance false` trains the instruction-and-views
+    /// model alone.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub(crate) guidance: bool,
+}
+
+impl RunArgs {
+    /// The library's configuration of these flags.
+    pub(crate) fn config(&self) -> RunConfig {
+        RunConfig {
+            preset: self.preset,
+            episodes: self.episodes,
+            eval_episodes: self.eval_episodes,
+            epochs: self.epochs,
+            batch: self.batch,
+            lr: self.lr,
+            pretrain_steps: self.pretrain_steps,
+            dagger_rounds: self.dagger_rounds,
+            dagger_episodes: self.dagger_episodes,
+            dagger_max_deviation_m: self.dagger_max_deviation,
+            dagger_lr: self.dagger_lr,
+            dagger_epochs: self.dagger_epochs,
+            seed: self.seed,
+            checkpoint_every: self.checkpoint_every,
+            threads: self.threads,
+            evaluate: !self.no_eval,
+            guidance: self.guidance,
+        }
+    }
+}
