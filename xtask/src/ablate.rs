@@ -20,6 +20,7 @@ use serde_json::json;
 use crate::cli::{Bars, devices};
 
 #[derive(clap::Args, Debug)]
+#[command(allow_negative_numbers = true)]
 pub(crate) struct Args {
     /// Training and evaluation options, shared by every variant.
     #[command(flatten)]

@@ -10,6 +10,7 @@ use serde_json::json;
 use crate::cli::{AnchorArgs, read_positions};
 
 #[derive(clap::Args, Debug)]
+#[command(allow_negative_numbers = true)]
 pub(crate) struct Args {
     /// JSON file `{"positions": [[x, y, z], ...]}`, metres.
     #[arg(long)]

@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use forefly_metrics::{Evaluation, Protocol, read_episodes};
 
 #[derive(clap::Args, Debug)]
+#[command(allow_negative_numbers = true)]
 pub(crate) struct Args {
     /// Episodes, one JSON object per line.
     #[arg(long)]

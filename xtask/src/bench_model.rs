@@ -16,6 +16,7 @@ use forefly_losses::{LossBatch, Objective};
 use forefly_model::{DeviceChoice, ForeFlyConfig, ForeFlyInput, Preset};
 
 #[derive(clap::Args, Debug)]
+#[command(allow_negative_numbers = true)]
 pub(crate) struct Args {
     /// Presets, comma-separated (tiny, small).
     #[arg(long, default_value = "tiny,small")]

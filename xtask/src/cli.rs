@@ -98,6 +98,7 @@ pub(crate) fn devices(name: &str) -> Result<Devices> {
 
 /// The flags of a run ([`RunConfig`]'s fields; defaults are its defaults).
 #[derive(clap::Args, Debug, Clone)]
+#[command(allow_negative_numbers = true)]
 pub(crate) struct RunArgs {
     /// Model preset: tiny or small (small trains about 3x slower per sample:
     /// it does not fit the default run's 15-minute budget on 2 cores).

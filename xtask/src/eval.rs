@@ -37,7 +37,7 @@ pub(crate) struct Args {
     /// Write the episodes (JSONL, bench-metrics format) here.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Success radius, metres (> 0).
+    /// Success radius, metres (finite, >= 0).
     #[arg(long, default_value_t = 20.0)]
     radius: f64,
 }

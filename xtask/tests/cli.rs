@@ -181,6 +181,16 @@ fn eval_writes_bench_metrics_episodes_that_recompute_the_table() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("unknown policy"));
     let o = xtask(&["eval", "--split", "train"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("unknown split"));
+    // A negative number is a value, refused by its own check.
+    let o = xtask(&["eval", "--radius", "-1", "--episodes", "1"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("success_radius_m"),
+        "{err}"
+    );
+    assert!(!err.contains("unexpected argument"), "{err}");
+    let o = xtask(&["eval", "--help"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("checkpoint"));
 }
 
 #[test]
