@@ -117,7 +117,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             &bars,
             key,
         )?;
-        let report = write_policy_episodes(&dir, "forefly", &eps)?;
+        let report = write_policy_episodes(&dir, "forefly", &eps)?.metrics;
         eprintln!("{key}: {:.0} s", clock.elapsed().as_secs_f64());
         results.insert(
             key.into(),

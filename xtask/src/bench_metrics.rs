@@ -1,12 +1,13 @@
 //! `cargo xtask bench-metrics --episodes F.jsonl`: the paper-style table of
-//! NE/SR/OSR/SPL per split group and Full/Easy/Hard, optionally as JSON.
+//! NE/SR/OSR/SPL per split group and Full/Easy/Hard, optionally as JSON, and
+//! how the episodes ended (success, stopped far, collided, timed out).
 
 use std::fs::File;
 use std::io::BufReader;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use forefly_metrics::{Evaluation, Protocol, read_episodes};
+use forefly_metrics::{Evaluation, Protocol, outcome_metrics, read_episodes};
 
 #[derive(clap::Args, Debug)]
 #[command(allow_negative_numbers = true)]
@@ -30,17 +31,24 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let episodes =
         read_episodes(BufReader::new(file)).with_context(|| format!("in {}", path.display()))?;
-    let mut eval = Evaluation::new(Protocol {
+    let protocol = Protocol {
         success_radius_m: args.radius,
         hard_from_m: args.hard_from,
-    })?;
+    };
+    let mut eval = Evaluation::new(protocol)?;
+    let mut ends = Evaluation::with_metrics(protocol, outcome_metrics())?;
     for (line, ep) in &episodes {
         eval.add(ep)
             .with_context(|| format!("in {}, line {line}", path.display()))?;
+        ends.add(ep)?;
     }
     let report = eval.report();
     eprintln!("{} episodes from {}", episodes.len(), path.display());
     print!("{}", report.to_markdown());
+    print!(
+        "\nHow the episodes ended (%)\n\n{}",
+        ends.report().to_markdown()
+    );
     if let Some(out) = &args.json {
         let text = serde_json::to_string_pretty(&report.to_json())?;
         std::fs::write(out, text + "\n").with_context(|| format!("writing {}", out.display()))?;

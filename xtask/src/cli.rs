@@ -107,6 +107,10 @@ pub(crate) struct RunArgs {
     /// Training demonstrations (seen split).
     #[arg(long, default_value_t = 200)]
     pub(crate) episodes: usize,
+    /// Held-out training-split demonstrations after the training ones: the
+    /// open-loop diagnostics after every phase.
+    #[arg(long, default_value_t = 20)]
+    pub(crate) holdout_episodes: usize,
     /// Evaluation episodes per split (100: one success moves SR by 1 point).
     #[arg(long, default_value_t = 100)]
     pub(crate) eval_episodes: usize,
@@ -172,6 +176,7 @@ impl RunArgs {
         RunConfig {
             preset: self.preset,
             episodes: self.episodes,
+            holdout_episodes: self.holdout_episodes,
             eval_episodes: self.eval_episodes,
             epochs: self.epochs,
             batch: self.batch,

@@ -5,10 +5,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use forefly_metrics::{Protocol, write_episodes};
+use forefly_metrics::{Evaluation, Protocol, outcome_metrics, write_episodes};
 use forefly_model::InstructionTokenizer;
-use forefly_sim::Baseline;
-use forefly_train::{EvalSet, evaluate_baseline, evaluate_model, report};
+use forefly_train::{Baseline, EvalSet, evaluate_baseline, evaluate_model, report};
 
 use crate::cli::{Bars, devices, parse_splits};
 
@@ -19,7 +18,8 @@ pub(crate) struct Args {
     /// e.g. runs/train-tiny-s0/model; without it, --policy is evaluated.
     #[arg(long)]
     checkpoint: Option<PathBuf>,
-    /// Baseline policy when no --checkpoint is given: random, fixed or expert.
+    /// Baseline policy when no --checkpoint is given: random, fixed,
+    /// bearing (the guidance token's navigation aids alone) or expert.
     #[arg(long, default_value = "expert")]
     policy: Baseline,
     /// Device for --checkpoint: flex, ndarray or wgpu.
@@ -77,5 +77,14 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         started.elapsed().as_secs_f64()
     );
     print!("{}", report.to_markdown());
+    let mut ends = Evaluation::with_metrics(protocol, outcome_metrics())?;
+    for e in &episodes {
+        ends.add(e)?;
+    }
+    // As bench-metrics prints it, so the two tables of an episodes file agree.
+    print!(
+        "\nHow the episodes ended (%)\n\n{}",
+        ends.report().to_markdown()
+    );
     Ok(())
 }

@@ -6,7 +6,8 @@
 //! every evaluated policy and `results.json`.
 
 use anyhow::Result;
-use forefly_train::{TrainError, train_and_evaluate};
+use forefly_metrics::{Report, outcome_table, policy_table};
+use forefly_train::{PolicyReport, TrainError, train_and_evaluate};
 
 use crate::chart::plot_losses;
 use crate::cli::{Bars, RunArgs, devices};
@@ -32,12 +33,18 @@ pub(crate) fn run(args: &RunArgs) -> Result<()> {
     plot_losses(&outcome.log, &png)?;
     eprintln!("wrote {} and {}", outcome.log.display(), png.display());
     if !outcome.reports.is_empty() {
-        let rows: Vec<(&str, &forefly_metrics::Report)> = outcome
-            .reports
-            .iter()
-            .map(|(n, r)| (n.as_str(), r))
-            .collect();
-        print!("{}", forefly_metrics::policy_table(&rows));
+        let rows = |f: fn(&PolicyReport) -> &Report| -> Vec<(&str, &Report)> {
+            outcome
+                .reports
+                .iter()
+                .map(|(n, r)| (n.as_str(), f(r)))
+                .collect()
+        };
+        print!("{}", policy_table(&rows(|r| &r.metrics)));
+        print!(
+            "\nHow the episodes ended\n\n{}",
+            outcome_table(&rows(|r| &r.outcomes))
+        );
     }
     Ok(())
 }

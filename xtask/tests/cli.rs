@@ -131,8 +131,11 @@ fn bench_metrics_prints_the_table_and_writes_json() {
     ]);
     assert!(out.status.success());
     let table = String::from_utf8(out.stdout).expect("utf-8");
-    assert_eq!(table.lines().count(), 7);
+    // The metrics table (7 lines), a blank line, a title, a blank line and
+    // the table of how the episodes ended (7 lines).
+    assert_eq!(table.lines().count(), 17, "{table}");
     assert!(table.contains("| unseen_object | 1 | 10.00 | 100.00 | 100.00 |"));
+    assert!(table.contains("How the episodes ended"), "{table}");
     let v: Value =
         serde_json::from_str(&std::fs::read_to_string(&out_json).expect("written")).expect("json");
     assert_eq!(v["all"]["full"]["n"], json!(6));

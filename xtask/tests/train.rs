@@ -20,6 +20,8 @@ const ARGS: &[&str] = &[
     "tiny",
     "--episodes",
     "4",
+    "--holdout-episodes",
+    "2",
     "--eval-episodes",
     "1",
     "--pretrain-steps",
@@ -49,7 +51,7 @@ fn losses(out: &Path) -> Vec<(String, u64, f64)> {
     let text = std::fs::read_to_string(out.join("train.jsonl")).expect("log");
     text.lines()
         .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("json line"))
-        .filter(|v| v["phase"] != "pretrain")
+        .filter(|v| v["phase"] != "pretrain" && v.get("loss").is_some())
         .map(|v| {
             (
                 v["phase"].as_str().expect("phase").to_string(),
@@ -73,14 +75,16 @@ fn train_kill_resume_eval_and_plot() {
         "| forefly-no-dagger |",
         "| random |",
         "| fixed |",
+        "| bearing |",
     ] {
         assert!(table.contains(row), "{table}");
     }
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(full.join("results.json")).expect("results"))
             .expect("json");
-    for key in ["forefly", "forefly_no_dagger", "random", "fixed"] {
+    for key in ["forefly", "forefly_no_dagger", "random", "fixed", "bearing"] {
         assert_eq!(results[key]["all"]["full"]["n"], 3, "{key}");
+        assert_eq!(results["outcomes"][key]["all"]["full"]["n"], 3, "{key}");
     }
     for f in [
         "loss.png",
@@ -196,6 +200,8 @@ fn the_cli_and_the_library_give_the_same_results() {
             "4",
             "--pretrain-steps",
             "20",
+            "--holdout-episodes",
+            "4",
             "--out",
         ])
         .arg(&cli)
@@ -209,6 +215,7 @@ fn the_cli_and_the_library_give_the_same_results() {
         dagger_rounds: 0,
         eval_episodes: 4,
         pretrain_steps: 20,
+        holdout_episodes: 4,
         ..forefly_train::RunConfig::default()
     };
     let devices = forefly_train::Devices::new(forefly_model::DeviceChoice::Flex).expect("flex");
@@ -219,7 +226,7 @@ fn the_cli_and_the_library_give_the_same_results() {
             .expect("json")
     };
     let (a, b) = (read(&cli), read(&lib));
-    for key in ["forefly", "random", "fixed"] {
+    for key in ["forefly", "random", "fixed", "bearing", "outcomes"] {
         assert_eq!(a[key], b[key], "{key}");
     }
     assert_eq!(a["forefly"]["all"]["full"]["n"], 12);

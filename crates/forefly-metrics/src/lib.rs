@@ -69,11 +69,12 @@ pub use episode::{Episode, Split, path_length_m};
 pub use error::{MetricsError, Result};
 pub use jsonl::{episode_to_json, parse_episode, read_episodes, write_episodes};
 pub use metric::{
-    EpisodeMetric, NavigationError, OracleSuccessRate, Spl, SuccessRate, standard_metrics,
+    EndRate, EpisodeMetric, NavigationError, OracleSuccessRate, Spl, SuccessRate, outcome_metrics,
+    standard_metrics,
 };
-pub use protocol::{Difficulty, Outcome, Protocol};
+pub use protocol::{Difficulty, EndState, Outcome, Protocol};
 pub use report::{Evaluation, Group, Report, Subset, Summary};
-pub use table::{cell, policy_table, variant_table};
+pub use table::{cell, outcome_table, policy_table, variant_table};
 
 pub use nalgebra::Point3;
 

@@ -2,7 +2,7 @@
 //! report averages it over a subset. A new metric is one type implementing
 //! [`EpisodeMetric`].
 
-use crate::protocol::Outcome;
+use crate::protocol::{EndState, Outcome};
 
 /// A per-episode metric averaged over a subset of episodes.
 pub trait EpisodeMetric: Send + Sync {
@@ -99,4 +99,37 @@ pub fn standard_metrics() -> Vec<Box<dyn EpisodeMetric>> {
         Box::new(OracleSuccessRate),
         Box::new(Spl),
     ]
+}
+
+/// The share of episodes that ended in one [`EndState`], percent: the
+/// outcome breakdown of a policy ([`outcome_metrics`]).
+#[derive(Debug, Clone, Copy)]
+pub struct EndRate(pub EndState);
+
+impl EpisodeMetric for EndRate {
+    fn key(&self) -> &'static str {
+        self.0.as_str()
+    }
+    fn label(&self) -> &'static str {
+        match self.0 {
+            EndState::Success => "success",
+            EndState::StoppedFar => "stopped far",
+            EndState::Collided => "collided",
+            EndState::TimedOut => "timed out",
+        }
+    }
+    fn scale(&self) -> f64 {
+        100.0
+    }
+    fn score(&self, o: &Outcome) -> f64 {
+        f64::from(u8::from(o.end == self.0))
+    }
+}
+
+/// How episodes ended: one [`EndRate`] per [`EndState`] (they sum to 100 %).
+pub fn outcome_metrics() -> Vec<Box<dyn EpisodeMetric>> {
+    EndState::ALL
+        .into_iter()
+        .map(|s| Box::new(EndRate(s)) as Box<dyn EpisodeMetric>)
+        .collect()
 }

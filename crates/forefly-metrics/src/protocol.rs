@@ -41,6 +41,39 @@ pub enum Difficulty {
     Hard,
 }
 
+/// How an episode ended: exactly one of these holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EndState {
+    /// Stopped within `r` of the target without a collision.
+    Success,
+    /// Stopped, without a collision, farther than `r` from the target.
+    StoppedFar,
+    /// Ended in a collision.
+    Collided,
+    /// Ran out of steps without stopping or colliding.
+    TimedOut,
+}
+
+impl EndState {
+    /// Every end state, in table order.
+    pub const ALL: [EndState; 4] = [
+        EndState::Success,
+        EndState::StoppedFar,
+        EndState::Collided,
+        EndState::TimedOut,
+    ];
+
+    /// Its key in JSON reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            EndState::Success => "success",
+            EndState::StoppedFar => "stopped_far",
+            EndState::Collided => "collided",
+            EndState::TimedOut => "timed_out",
+        }
+    }
+}
+
 /// The per-episode quantities every metric is computed from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Outcome {
@@ -58,6 +91,8 @@ pub struct Outcome {
     pub path_length_m: f64,
     /// Easy or Hard.
     pub difficulty: Difficulty,
+    /// How the episode ended.
+    pub end: EndState,
 }
 
 impl Protocol {
@@ -99,7 +134,14 @@ impl Protocol {
             (true, true) => reference / denom,
             (true, false) => 1.0,
         };
+        let end = match (episode.collided, episode.stopped, success) {
+            (true, _, _) => EndState::Collided,
+            (false, true, true) => EndState::Success,
+            (false, true, false) => EndState::StoppedFar,
+            (false, false, _) => EndState::TimedOut,
+        };
         Ok(Outcome {
+            end,
             ne_m: dist(last, gt_last),
             success,
             oracle_success,
@@ -220,5 +262,37 @@ mod tests {
             bad.validate(),
             Err(MetricsError::InvalidProtocol { .. })
         ));
+    }
+
+    #[test]
+    fn every_episode_has_exactly_one_end_state() {
+        let p = Protocol::default();
+        let near = ep(
+            &[(0.0, 0.0), (100.0, 0.0)],
+            &[(0.0, 0.0), (95.0, 0.0)],
+            (100.0, 0.0),
+        );
+        let far = ep(
+            &[(0.0, 0.0), (100.0, 0.0)],
+            &[(0.0, 0.0), (50.0, 0.0)],
+            (100.0, 0.0),
+        );
+        let end = |e: &Episode| p.evaluate(e).expect("valid").end;
+        assert_eq!(end(&near), EndState::Success);
+        assert_eq!(end(&far), EndState::StoppedFar);
+        let crashed = Episode {
+            collided: true,
+            ..near.clone()
+        };
+        assert_eq!(end(&crashed), EndState::Collided);
+        let flying = Episode {
+            stopped: false,
+            ..near
+        };
+        assert_eq!(end(&flying), EndState::TimedOut);
+        assert_eq!(
+            EndState::ALL.map(EndState::as_str),
+            ["success", "stopped_far", "collided", "timed_out"]
+        );
     }
 }

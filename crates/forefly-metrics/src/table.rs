@@ -44,6 +44,30 @@ pub fn policy_table(rows: &[(&str, &Report)]) -> String {
     s
 }
 
+/// One row per (report, group) of outcome reports
+/// ([`crate::outcome_metrics`]): `| Policy | Split | n | success | stopped far
+/// | collided | timed out |`, percent of the group's episodes.
+pub fn outcome_table(rows: &[(&str, &Report)]) -> String {
+    let mut s = String::from(
+        "| Policy | Split | n | success (%) | stopped far (%) | collided (%) | timed out (%) |\n|---|---|---:|---:|---:|---:|---:|\n",
+    );
+    for (name, report) in rows {
+        for g in GROUPS {
+            let _ = writeln!(
+                s,
+                "| {name} | {} | {} | {} | {} | {} | {} |",
+                g.as_str(),
+                report.get(g, Subset::Full).n,
+                cell(report, g, "success"),
+                cell(report, g, "stopped_far"),
+                cell(report, g, "collided"),
+                cell(report, g, "timed_out")
+            );
+        }
+    }
+    s
+}
+
 /// One row per report: NE, SR, OSR and SPL of seen, then of unseen (the
 /// layout of the paper's ablation tables).
 pub fn variant_table(rows: &[(&str, &Report)]) -> String {
@@ -88,6 +112,23 @@ mod tests {
         let t = policy_table(&[("p", &r)]);
         assert!(t.contains("| p | seen | 1 | 10.00 | 100.00 |"), "{t}");
         assert!(t.contains("| p | unseen_map | 0 | – | – | – | – |"), "{t}");
+        let mut e = Evaluation::with_metrics(Protocol::default(), crate::outcome_metrics())
+            .expect("protocol");
+        e.add(&Episode {
+            id: "b".into(),
+            split: Split::UnseenMap,
+            gt_path: vec![Point3::origin(), Point3::new(100.0, 0.0, 0.0)],
+            target: Point3::new(100.0, 0.0, 0.0),
+            path: vec![Point3::origin()],
+            stopped: false,
+            collided: true,
+        })
+        .expect("valid");
+        let o = outcome_table(&[("p", &e.report())]);
+        assert!(
+            o.contains("| p | unseen_map | 1 | 0.00 | 0.00 | 100.00 | 0.00 |"),
+            "{o}"
+        );
         let v = variant_table(&[("v", &r)]);
         assert!(v.contains("| v | 10.00 | 100.00 |"), "{v}");
         assert!(v.trim_end().ends_with("| – | – | – | – |"), "{v}");

@@ -65,14 +65,6 @@ pub enum SimError {
         /// What failed.
         message: String,
     },
-    /// A baseline policy name is not one of the built-in ones.
-    #[error("unknown policy {name:?}: expected {expected}")]
-    UnknownPolicy {
-        /// The name given.
-        name: String,
-        /// The names accepted.
-        expected: &'static str,
-    },
 }
 
 /// Result alias of this crate.

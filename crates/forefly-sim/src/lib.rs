@@ -36,7 +36,7 @@ pub use image::{ViewImage, write_rgb_png};
 pub use instruction::instruction;
 pub use kinematics::{Action, HEADING_MIN_MOTION_M, Pose, UavConfig, heading_after};
 pub use planner::{Expert, Occupancy, PlannerConfig, resample};
-pub use policy::{Baseline, ExpertPolicy, FixedPolicy, Policy, RandomPolicy, rollout};
+pub use policy::{ExpertPolicy, FixedPolicy, Policy, RandomPolicy, rollout};
 pub use rng::Rng;
 pub use scene::{Hit, Scene};
 pub use semantic::{NamedColour, PALETTE, SemanticClass};

@@ -5,7 +5,7 @@
 use forefly_metrics::Episode;
 use nalgebra::Vector3;
 
-use crate::env::{Env, EnvConfig, Observation, SimEnv};
+use crate::env::{Env, Observation, SimEnv};
 use crate::episode::{EpisodeSpec, World};
 use crate::error::Result;
 use crate::kinematics::Action;
@@ -137,61 +137,6 @@ impl Policy for ExpertPolicy {
             Some(e) => e.action(&obs.pose),
             None => Ok(Action::STOP),
         }
-    }
-}
-
-/// The built-in baselines by name: the paper's Random Action and Fixed
-/// Action rows, and the expert as an upper bound.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Baseline {
-    /// [`RandomPolicy`].
-    Random,
-    /// [`FixedPolicy`] at 5 m per step.
-    Fixed,
-    /// [`ExpertPolicy`].
-    Expert,
-}
-
-impl Baseline {
-    /// Every baseline, in table order.
-    pub const ALL: [Baseline; 3] = [Baseline::Random, Baseline::Fixed, Baseline::Expert];
-
-    /// Its name in tables, files and on the command line.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Baseline::Random => "random",
-            Baseline::Fixed => "fixed",
-            Baseline::Expert => "expert",
-        }
-    }
-
-    /// The policy; `seed` drives the random one, whose steps are at most
-    /// `env`'s UAV step.
-    pub fn policy(self, seed: u64, env: &EnvConfig) -> Box<dyn Policy> {
-        match self {
-            Baseline::Random => Box::new(RandomPolicy::new(seed, env.uav.max_step_m)),
-            Baseline::Fixed => Box::new(FixedPolicy::new(5.0)),
-            Baseline::Expert => Box::new(ExpertPolicy::new()),
-        }
-    }
-}
-
-impl std::str::FromStr for Baseline {
-    type Err = crate::error::SimError;
-    fn from_str(name: &str) -> Result<Self> {
-        Baseline::ALL
-            .into_iter()
-            .find(|b| b.as_str() == name)
-            .ok_or_else(|| crate::error::SimError::UnknownPolicy {
-                name: name.to_owned(),
-                expected: "random, fixed or expert",
-            })
-    }
-}
-
-impl std::fmt::Display for Baseline {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
     }
 }
 

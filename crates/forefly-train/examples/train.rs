@@ -38,7 +38,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let rows: Vec<_> = outcome
         .reports
         .iter()
-        .map(|(name, report)| (name.as_str(), report))
+        .map(|(name, report)| (name.as_str(), &report.metrics))
         .collect();
     print!("{}", forefly_metrics::policy_table(&rows));
     Ok(())

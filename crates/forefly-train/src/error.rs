@@ -148,6 +148,12 @@ pub enum TrainError {
         /// What serde said.
         reason: String,
     },
+    /// A baseline policy name is not one of [`crate::Baseline::ALL`].
+    #[error("unknown policy {name:?}: expected random, fixed, bearing or expert")]
+    UnknownPolicy {
+        /// The name given.
+        name: String,
+    },
     /// A worker thread panicked.
     #[error("a {what} thread panicked")]
     WorkerPanicked {

@@ -4,13 +4,15 @@
 
 use std::path::Path;
 
-use forefly_metrics::{Episode, Evaluation, Protocol, Report, Split, write_episodes};
-use forefly_model::{ForeFly, InstructionTokenizer};
-use forefly_sim::{Baseline, EnvConfig, EpisodeSpec, PlannerConfig, Purpose, SimEnv, WorldCache};
-
 use burn::tensor::Device;
+use forefly_metrics::{
+    Episode, Evaluation, Protocol, Report, Split, outcome_metrics, write_episodes,
+};
+use forefly_model::{ForeFly, InstructionTokenizer};
+use forefly_sim::{EnvConfig, EpisodeSpec, PlannerConfig, Purpose, SimEnv, WorldCache};
 
 use crate::agent::{FlightConfig, fly};
+use crate::baseline::Baseline;
 use crate::error::{Result, TrainError, io};
 use crate::observer::Observer;
 
@@ -117,12 +119,28 @@ pub fn report(episodes: &[Episode], protocol: Protocol) -> Result<Report> {
     Ok(eval.report())
 }
 
+/// A policy's results: the metrics of the paper's tables and how its
+/// episodes ended (success, stopped far, collided, timed out; percent).
+#[derive(Debug, Clone)]
+pub struct PolicyReport {
+    /// NE, SR, OSR, SPL per group and subset.
+    pub metrics: Report,
+    /// [`forefly_metrics::outcome_metrics`] per group and subset.
+    pub outcomes: Report,
+}
+
 /// Writes `out/episodes/<policy>-<split>.jsonl` (one file per split, the
-/// `bench-metrics` format) and returns the report of the default protocol.
-pub fn write_policy_episodes(out: &Path, policy: &str, episodes: &[Episode]) -> Result<Report> {
+/// `bench-metrics` format) and returns the policy's reports under the
+/// default protocol.
+pub fn write_policy_episodes(
+    out: &Path,
+    policy: &str,
+    episodes: &[Episode],
+) -> Result<PolicyReport> {
     let dir = out.join("episodes");
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
     let mut eval = Evaluation::new(Protocol::default())?;
+    let mut ends = Evaluation::with_metrics(Protocol::default(), outcome_metrics())?;
     for split in Split::ALL {
         let path = dir.join(format!("{policy}-{}.jsonl", split.as_str()));
         let file = std::fs::File::create(&path).map_err(io(&path))?;
@@ -131,7 +149,11 @@ pub fn write_policy_episodes(out: &Path, policy: &str, episodes: &[Episode]) -> 
             .map_err(io(&path))?;
         for e in of_split {
             eval.add(e)?;
+            ends.add(e)?;
         }
     }
-    Ok(eval.report())
+    Ok(PolicyReport {
+        metrics: eval.report(),
+        outcomes: ends.report(),
+    })
 }

@@ -22,12 +22,14 @@
 //! let devices = Devices::new(DeviceChoice::Flex)?;
 //! let outcome = train_and_evaluate(&config, &devices, "runs/mine".as_ref(), false, &Silent)?;
 //! println!("{}", forefly_metrics::policy_table(&outcome.reports.iter()
-//!     .map(|(n, r)| (n.as_str(), r)).collect::<Vec<_>>()));
+//!     .map(|(n, r)| (n.as_str(), &r.metrics)).collect::<Vec<_>>()));
 //! # Ok::<(), forefly_train::TrainError>(())
 //! ```
 
 mod agent;
+mod baseline;
 mod batch;
+mod bearing;
 mod checkpoint;
 mod dagger;
 mod demo;
@@ -38,6 +40,7 @@ mod evaluate;
 mod features;
 mod guidance;
 mod observer;
+mod open_loop;
 mod phase;
 mod pipeline;
 mod prepare;
@@ -49,7 +52,9 @@ mod schedule;
 mod stage;
 
 pub use agent::{FlightConfig, Rollout, corrected_demo, fly};
+pub use baseline::Baseline;
 pub use batch::{BatchShape, EpisodeView, TrainBatch, make_batch};
+pub use bearing::BearingPolicy;
 pub use checkpoint::{
     LATEST_FILE, Progress, Resumed, latest_checkpoint, load_train_checkpoint, read_progress,
     save_train_checkpoint,
@@ -58,10 +63,13 @@ pub use demo::Demo;
 pub use demonstrations::{DemonstrationSet, demonstration, render_demonstrations, write_dataset};
 pub use devices::Devices;
 pub use error::{Result, TrainError};
-pub use evaluate::{EvalSet, evaluate_baseline, evaluate_model, report, write_policy_episodes};
+pub use evaluate::{
+    EvalSet, PolicyReport, evaluate_baseline, evaluate_model, report, write_policy_episodes,
+};
 pub use features::{EpisodeFeatures, FEATURES_KEY};
 pub use guidance::{GUIDANCE_DIMS, GUIDANCE_SCALE_M, GuidanceConfig, guidance};
 pub use observer::{Flow, Observer, Silent};
+pub use open_loop::{OpenLoop, open_loop};
 pub use phase::{Phase, UnknownPhase};
 pub use pipeline::{CHECKPOINTS_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
 pub use prepare::{ENCODER_FILE, FEATURES_DIR, Prepared};

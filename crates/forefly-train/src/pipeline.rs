@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use burn::module::Module;
 use forefly_data::SampleConfig;
 use forefly_losses::Objective;
 use forefly_model::{ForeFly, ForeFlyConfig, HeadVariant, save_checkpoint};
@@ -22,6 +23,7 @@ use crate::demo::Demo;
 use crate::devices::Devices;
 use crate::error::{Result, TrainError, io};
 use crate::observer::{Flow, Observer};
+use crate::open_loop::open_loop;
 use crate::phase::Phase;
 use crate::prepare::Prepared;
 use crate::run_config::RunConfig;
@@ -255,6 +257,18 @@ impl Run<'_> {
                 clock.elapsed().as_secs_f64(),
                 set.len()
             ));
+            if !prep.holdout.is_empty() {
+                let ol = open_loop(&m.valid(), &prep.holdout, &dev.plain, 64)?;
+                log.write(&json!({"phase": name, "open_loop": ol}))?;
+                obs.note(&format!(
+                    "{phase} on {} held-out samples: direction {:.1} deg, magnitude {:.2} m, stop precision {:.2} recall {:.2}",
+                    ol.samples,
+                    ol.direction_error_deg,
+                    ol.magnitude_error_m,
+                    ol.stop_precision,
+                    ol.stop_recall
+                ));
+            }
             current = Some(m);
         }
         let Some(trained) = current else {

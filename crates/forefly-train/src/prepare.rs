@@ -40,6 +40,9 @@ pub struct Prepared {
     pub demos: Vec<Demo>,
     /// Their episodes.
     pub specs: Vec<EpisodeSpec>,
+    /// Held-out demonstrations of the training split (the episodes after
+    /// `demos` in the same stream), never trained on.
+    pub holdout: Vec<Demo>,
     /// Seconds per step taken (`data`, `pretrain`, `features`, or `cache`).
     pub timings: Vec<(String, f64)>,
 }
@@ -59,13 +62,13 @@ fn encoder_id(path: &std::path::Path) -> Result<String> {
 }
 
 impl Run<'_> {
-    /// The training episodes of this run, in order.
+    /// The training episodes of this run, then the held-out ones, in order.
     pub fn training_specs(&self) -> Result<Vec<EpisodeSpec>> {
         let mut worlds = WorldCache::new(PlannerConfig::default());
         Ok(worlds.episodes(
             forefly_metrics::Split::Seen,
             Purpose::Train,
-            self.config.episodes,
+            self.config.episodes + self.config.holdout_episodes,
         )?)
     }
 
@@ -92,10 +95,12 @@ impl Run<'_> {
         if cached {
             let encoder = load_weights(model.visual.init(&dev.train)?, &enc_path)?.frozen();
             let encoder_id = encoder_id(&enc_path)?;
-            let demos = specs
+            let mut demos = specs
                 .iter()
                 .map(|s| Demo::load(&feat_dir.join(&s.id), &encoder_id, d, &sample_cfg))
                 .collect::<Result<Vec<_>>>()?;
+            let holdout = demos.split_off(config.episodes);
+            let specs = specs[..config.episodes].to_vec();
             obs.note(&format!(
                 "reusing {} demonstrations and the encoder in {}",
                 demos.len(),
@@ -108,24 +113,30 @@ impl Run<'_> {
                 encoder_id,
                 demos,
                 specs,
+                holdout,
                 timings,
             });
         }
 
-        let set = DemonstrationSet::training(config.episodes, size, config.threads);
+        let set = DemonstrationSet::training(specs.len(), size, config.threads);
         let episodes = render_demonstrations(&set, obs, |_, ep| Ok(ep))?;
         timings.push(("data".into(), clock.elapsed().as_secs_f64()));
         obs.note(&format!(
-            "{} demonstrations ({} states) rendered in {:.1} s",
+            "{} demonstrations ({} states; the last {} held out) rendered in {:.1} s",
             episodes.len(),
             episodes.iter().map(|e| e.len()).sum::<usize>(),
+            config.holdout_episodes,
             clock.elapsed().as_secs_f64()
         ));
 
         let clock = Instant::now();
         dev.train.seed(config.seed ^ 0xe4c0);
         let encoder = model.visual.init(&dev.train)?;
-        let frames: Vec<_> = episodes.iter().map(|e| &e.frames).collect();
+        // Pretraining sees the training demonstrations only.
+        let frames: Vec<_> = episodes[..config.episodes]
+            .iter()
+            .map(|e| &e.frames)
+            .collect();
         let cfg = PretrainConfig {
             steps: config.pretrain_steps,
             batch: 64,
@@ -188,6 +199,8 @@ impl Run<'_> {
             obs.advance(None);
         }
         obs.task_done();
+        let holdout = demos.split_off(config.episodes);
+        let specs = specs[..config.episodes].to_vec();
         timings.push(("features".into(), clock.elapsed().as_secs_f64()));
         obs.note(&format!(
             "features cached in {:.1} s",
@@ -199,6 +212,7 @@ impl Run<'_> {
             encoder_id,
             demos,
             specs,
+            holdout,
             timings,
         })
     }

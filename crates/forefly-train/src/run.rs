@@ -1,7 +1,7 @@
 //! The whole run behind `cargo xtask train`, as one library call:
 //! demonstrations -> `ψ` pretraining -> feature cache -> stage 1 -> stage 2
-//! -> DAgger -> closed-loop evaluation beside the Random and Fixed
-//! baselines, everything written to the run folder:
+//! -> DAgger -> closed-loop evaluation beside the Random, Fixed and
+//! guidance-only Bearing baselines, everything written to the run folder:
 //!
 //! | path | what |
 //! |---|---|
@@ -11,21 +11,22 @@
 //! | `dagger/round-<r>/` | each round's corrected demonstrations |
 //! | `model/`, `model-no-dagger/` | the trained network before and after DAgger |
 //! | `episodes/<policy>-<split>.jsonl` | every evaluated flight |
-//! | `results.json` | the reports of every policy and the run's settings and timings |
+//! | `results.json` | the reports of every policy, how their episodes ended (`outcomes`), the run's settings and timings |
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use forefly_metrics::Report;
 use forefly_model::{DeviceChoice, Preset};
-use forefly_sim::Baseline;
 use serde_json::{Value, json};
 
+use crate::baseline::Baseline;
 use crate::checkpoint::LATEST_FILE;
 use crate::devices::Devices;
 use crate::error::{Result, TrainError, io};
-use crate::evaluate::{EvalSet, evaluate_baseline, evaluate_model, write_policy_episodes};
+use crate::evaluate::{
+    EvalSet, PolicyReport, evaluate_baseline, evaluate_model, write_policy_episodes,
+};
 use crate::observer::Observer;
 use crate::phase::Phase;
 use crate::pipeline::{CHECKPOINTS_DIR, NO_DAGGER_DIR, Run};
@@ -45,9 +46,10 @@ pub struct RunOutcome {
     pub log: PathBuf,
     /// `results.json` (`None` when evaluation was off).
     pub results: Option<PathBuf>,
-    /// The report of every evaluated policy, in table order (`forefly`,
-    /// `forefly-no-dagger` with DAgger rounds, `random`, `fixed`).
-    pub reports: Vec<(String, Report)>,
+    /// The reports of every evaluated policy, in table order (`forefly`,
+    /// `forefly-no-dagger` with DAgger rounds, `random`, `fixed`,
+    /// `bearing`).
+    pub reports: Vec<(String, PolicyReport)>,
     /// Seconds per part of the run, then `total`.
     pub timings: Vec<(String, f64)>,
 }
@@ -127,7 +129,7 @@ pub fn train_and_evaluate(
         observer,
         "eval forefly",
     )?;
-    let mut reports: Vec<(String, Report)> = Vec::new();
+    let mut reports: Vec<(String, PolicyReport)> = Vec::new();
     reports.push((
         "forefly".into(),
         write_policy_episodes(out, "forefly", &episodes)?,
@@ -147,7 +149,7 @@ pub fn train_and_evaluate(
             write_policy_episodes(out, "forefly-no-dagger", &episodes)?,
         ));
     }
-    for baseline in [Baseline::Random, Baseline::Fixed] {
+    for baseline in [Baseline::Random, Baseline::Fixed, Baseline::Bearing] {
         let episodes = evaluate_baseline(baseline, &set, config.seed, observer)?;
         reports.push((
             baseline.to_string(),
@@ -176,21 +178,32 @@ pub fn train_and_evaluate(
     })
 }
 
-/// `results.json`: each policy's report (key with `_` for `-`), then `run`.
+/// `results.json`: each policy's report (key with `_` for `-`), how their
+/// episodes ended (`outcomes`), then `run`.
 fn results_json(
     config: &RunConfig,
     devices: &Devices,
-    reports: &[(String, Report)],
+    reports: &[(String, PolicyReport)],
     timings: &[(String, f64)],
 ) -> Value {
     let mut results = serde_json::Map::new();
     for (name, r) in reports {
-        results.insert(name.replace('-', "_"), r.to_json());
+        results.insert(name.replace('-', "_"), r.metrics.to_json());
     }
+    results.insert(
+        "outcomes".into(),
+        Value::Object(
+            reports
+                .iter()
+                .map(|(name, r)| (name.replace('-', "_"), r.outcomes.to_json()))
+                .collect(),
+        ),
+    );
     results.insert(
         "run".into(),
         json!({
             "preset": config.preset.as_str(), "episodes": config.episodes,
+            "holdout_episodes": config.holdout_episodes,
             "eval_episodes": config.eval_episodes,
             "epochs": config.epochs, "batch": config.batch, "lr": config.lr,
             "pretrain_steps": config.pretrain_steps, "dagger_rounds": config.dagger_rounds,

@@ -17,6 +17,10 @@ pub struct RunConfig {
     pub preset: Preset,
     /// Training demonstrations (seen split).
     pub episodes: usize,
+    /// Demonstrations after the training ones in the same stream, never
+    /// trained on: the open-loop diagnostics after every phase (and the
+    /// episodes to tune on; the evaluation episodes are for final tables).
+    pub holdout_episodes: usize,
     /// Evaluation episodes per split (100: one success moves SR by 1 point).
     pub eval_episodes: usize,
     /// Epochs of stage 2 over the demonstrations (stage 1 runs a third).
@@ -56,6 +60,7 @@ impl Default for RunConfig {
         Self {
             preset: Preset::Tiny,
             episodes: 200,
+            holdout_episodes: 20,
             eval_episodes: 100,
             epochs: 3.0,
             batch: 16,

@@ -19,6 +19,7 @@ fn temp(name: &str) -> PathBuf {
 fn config() -> RunConfig {
     RunConfig {
         episodes: 4,
+        holdout_episodes: 2,
         eval_episodes: 1,
         pretrain_steps: 4,
         epochs: 1.5,
@@ -78,6 +79,29 @@ fn tensors(path: &Path) -> Vec<(String, Vec<u8>)> {
     out
 }
 
+/// Open-loop figures of the same weights (compared bit for bit below): equal
+/// up to the last bits of an f64 mean. Measured: after a resume, one
+/// near-zero predicted magnitude can differ in its last f32 bit, which moves
+/// `magnitude_error_m` by about 5e-16 m.
+fn assert_open_loop_close(a: &serde_json::Value, b: &serde_json::Value, line: usize) {
+    assert_eq!(a["samples"], b["samples"], "line {line}");
+    for k in [
+        "direction_error_deg",
+        "magnitude_error_m",
+        "stop_precision",
+        "stop_recall",
+    ] {
+        let (x, y) = (
+            a[k].as_f64().expect("number"),
+            b[k].as_f64().expect("number"),
+        );
+        assert!(
+            (x - y).abs() <= 1e-9 * x.abs().max(1.0),
+            "line {line}: {k} {x} vs {y}"
+        );
+    }
+}
+
 #[test]
 fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     let devices = Devices::new(DeviceChoice::Flex).expect("flex");
@@ -87,6 +111,14 @@ fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     let phases: Vec<&str> = want.iter().filter_map(|v| v["phase"].as_str()).collect();
     for p in ["pretrain", "stage1", "stage2", "dagger1"] {
         assert!(phases.contains(&p), "{phases:?}");
+    }
+    // Open-loop figures on the held-out demonstrations after every phase.
+    let open: Vec<&serde_json::Value> = want.iter().filter_map(|v| v.get("open_loop")).collect();
+    assert_eq!(open.len(), 3);
+    for o in open {
+        let deg = o["direction_error_deg"].as_f64().expect("degrees");
+        assert!((0.0..=180.0).contains(&deg), "{o}");
+        assert!(o["samples"].as_u64().expect("count") > 0);
     }
     // A second fresh run into the same folder is refused.
     let again = train_and_evaluate(&config(), &devices, &full, false, &Silent);
@@ -104,11 +136,17 @@ fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     let partial = log(&cut);
     assert!(partial.len() < want.len(), "stopped early");
     train_and_evaluate(&config(), &devices, &cut, true, &Silent).expect("resume");
-    assert_eq!(
-        log(&cut),
-        want,
-        "the resumed run repeats the uninterrupted log"
-    );
+    let got = log(&cut);
+    assert_eq!(got.len(), want.len());
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        match (g.get("open_loop"), w.get("open_loop")) {
+            (Some(a), Some(b)) => assert_open_loop_close(a, b, i),
+            _ => assert_eq!(
+                g, w,
+                "line {i}: the resumed run repeats the uninterrupted log"
+            ),
+        }
+    }
     for f in [
         "model/model.safetensors",
         "model-no-dagger/model.safetensors",

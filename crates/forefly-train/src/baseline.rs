@@ -1,0 +1,80 @@
+//! The reference policies of a results table, by name.
+
+use forefly_sim::{EnvConfig, ExpertPolicy, FixedPolicy, PlannerConfig, Policy, RandomPolicy};
+
+use crate::bearing::BearingPolicy;
+use crate::error::TrainError;
+use crate::guidance::GuidanceConfig;
+
+/// The built-in reference policies: the paper's Random Action and Fixed
+/// Action rows, the guidance-only [`BearingPolicy`], and the expert as an
+/// upper bound.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Baseline {
+    /// [`RandomPolicy`].
+    Random,
+    /// [`FixedPolicy`] at 5 m per step.
+    Fixed,
+    /// [`BearingPolicy`]: the navigation aids alone.
+    Bearing,
+    /// [`ExpertPolicy`].
+    Expert,
+}
+
+impl Baseline {
+    /// Every baseline, in table order.
+    pub const ALL: [Baseline; 4] = [
+        Baseline::Random,
+        Baseline::Fixed,
+        Baseline::Bearing,
+        Baseline::Expert,
+    ];
+
+    /// Its name in tables, files and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Baseline::Random => "random",
+            Baseline::Fixed => "fixed",
+            Baseline::Bearing => "bearing",
+            Baseline::Expert => "expert",
+        }
+    }
+
+    /// The policy; `seed` drives the random one, whose steps are at most
+    /// `env`'s UAV step.
+    pub fn policy(self, seed: u64, env: &EnvConfig) -> Box<dyn Policy> {
+        match self {
+            Baseline::Random => Box::new(RandomPolicy::new(seed, env.uav.max_step_m)),
+            Baseline::Fixed => Box::new(FixedPolicy::new(5.0)),
+            Baseline::Bearing => {
+                let planner = PlannerConfig::default();
+                Box::new(BearingPolicy::new(
+                    GuidanceConfig {
+                        down_fov_deg: env.camera.fov_deg,
+                    },
+                    planner.cruise_altitude_m - 5.0,
+                    planner.step_m,
+                ))
+            }
+            Baseline::Expert => Box::new(ExpertPolicy::new()),
+        }
+    }
+}
+
+impl std::str::FromStr for Baseline {
+    type Err = TrainError;
+    fn from_str(name: &str) -> Result<Self, TrainError> {
+        Baseline::ALL
+            .into_iter()
+            .find(|b| b.as_str() == name)
+            .ok_or_else(|| TrainError::UnknownPolicy {
+                name: name.to_owned(),
+            })
+    }
+}
+
+impl std::fmt::Display for Baseline {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
