@@ -5,6 +5,10 @@
 //! never another command's module. Results go to stdout (JSON or a Markdown
 //! table) and nothing else does; logs and errors go to stderr.
 
+// The doc comments of the argument structs are the commands' `--help` text
+// (clap), where `<preset>` is a placeholder, not an HTML tag.
+#![allow(rustdoc::invalid_html_tags)]
+
 mod ablate;
 mod anchors;
 mod bench_metrics;
@@ -53,7 +57,7 @@ enum Command {
     /// Bird's-eye PNGs of executed vs ground-truth trajectories.
     Plot(plot::Args),
     /// Trains ForeFly on the built-in world (both stages, DAgger) and evaluates it closed loop.
-    Train(cli::RunArgs),
+    Train(train::Args),
     /// Trains the built-in instruction tokenizer (byte-level BPE) on the world's instructions.
     TrainTokenizer(train_tokenizer::Args),
 }

@@ -338,7 +338,7 @@ mod tests {
         assert_eq!(poses[0].yaw_rad, spec.start.yaw_rad);
         for (t, w) in spec.gt_path.windows(2).enumerate() {
             let d = w[1] - w[0];
-            let want = if d.xy().norm() > 1e-3 {
+            let want = if d.xy().norm() > crate::HEADING_MIN_MOTION_M {
                 d.y.atan2(d.x)
             } else {
                 poses[t].yaw_rad

@@ -165,8 +165,12 @@ impl UavConfig {
     }
 }
 
-/// Horizontal motion below this does not turn the UAV, metres.
-pub const HEADING_MIN_MOTION_M: f64 = 1e-3;
+/// Horizontal motion up to this does not turn the UAV, metres: the heading
+/// follows real horizontal flight, not the sideways drift of a climb or a
+/// descent (a policy's near-vertical step drifts by decimetres, which with a
+/// millimetre threshold swung the yaw by tens of degrees per climb step). The
+/// same half metre below which an action is a stop.
+pub const HEADING_MIN_MOTION_M: f64 = 0.5;
 
 /// The yaw after a move of `delta` (metres) from heading `yaw_rad`: the yaw
 /// follows the horizontal motion, and stays where it was when that motion is
@@ -234,6 +238,25 @@ mod tests {
             .expect("finite");
         assert_eq!(next.position.z, 2.0);
         assert_eq!(next.yaw_rad, FRAC_PI_2);
+        // A climb drifting 0.3 m sideways keeps the heading; 0.6 m turns it.
+        for (side, turns) in [(0.3, false), (0.6, true)] {
+            let next = cfg
+                .next_pose(
+                    &pose,
+                    &Action {
+                        direction: Vector3::new(0.0, side, 5.0),
+                        magnitude_m: (side * side + 25.0_f64).sqrt(),
+                    },
+                    0,
+                )
+                .expect("finite");
+            assert_eq!(next.yaw_rad != FRAC_PI_2, turns, "{side} m sideways");
+        }
+        assert_eq!(heading_after(1.0, &Vector3::new(0.5, 0.0, 3.0)), 1.0);
+        assert_eq!(
+            heading_after(1.0, &Vector3::new(0.0, -0.51, 0.0)),
+            -FRAC_PI_2
+        );
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //!
 //! - [`trajectories`]: deterministic trajectory generators (integer-grid walks
 //!   with exact ties and hovering, smooth float flights, long straight runs).
-//! - [`reference`]: literal, deliberately naive implementations of the paper's
+//! - [`reference`](mod@reference): literal, deliberately naive implementations of the paper's
 //!   anchor construction (appendix A.1) and Algorithm 1, written from the text
 //!   without sharing code with `forefly-anchors`, to cross-check it.
 
