@@ -98,6 +98,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     let mut log = RunLog::open(&out.join("prepare.jsonl"), |_| false)?;
     let prep = run.prepare(&base, &mut log)?;
     let only: Option<Vec<&str>> = args.only.as_deref().map(|s| s.split(',').collect());
+    let specs = EvalSet::all(t.eval_episodes).specs()?;
     let mut done: Vec<(&str, &str, Report)> = Vec::new();
     let mut results = serde_json::Map::new();
     for (key, label, cfg) in variants(&base) {
@@ -112,7 +113,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         let eps = evaluate_model(
             &model.valid(),
             &prep.tokenizer,
-            &EvalSet::all(t.eval_episodes),
+            &specs,
             &dev.plain,
             &bars,
             key,

@@ -52,6 +52,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         ..Protocol::default()
     };
     protocol.validate()?;
+    let specs = set.specs()?;
     let bars = Bars::default();
     let started = std::time::Instant::now();
     let episodes = match &args.checkpoint {
@@ -60,9 +61,9 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             let (_, model) = forefly_model::load_checkpoint(dir, &device)
                 .with_context(|| format!("loading {}", dir.display()))?;
             let tokenizer = InstructionTokenizer::builtin()?;
-            evaluate_model(&model, &tokenizer, &set, &device, &bars, "forefly")?
+            evaluate_model(&model, &tokenizer, &specs, &device, &bars, "forefly")?
         }
-        None => evaluate_baseline(args.policy, &set, args.seed, &bars)?,
+        None => evaluate_baseline(args.policy, &specs, args.seed, &bars)?,
     };
     let report = report(&episodes, protocol)?;
     if let Some(p) = &args.out {

@@ -86,6 +86,10 @@ fn train_kill_resume_eval_and_plot() {
         assert_eq!(results[key]["all"]["full"]["n"], 3, "{key}");
         assert_eq!(results["outcomes"][key]["all"]["full"]["n"], 3, "{key}");
     }
+    // The two held-out training episodes, closed loop (what to tune on).
+    for key in ["forefly", "bearing"] {
+        assert_eq!(results["holdout"][key]["seen"]["full"]["n"], 2, "{key}");
+    }
     for f in [
         "loss.png",
         "model/model.safetensors",
@@ -226,7 +230,9 @@ fn the_cli_and_the_library_give_the_same_results() {
             .expect("json")
     };
     let (a, b) = (read(&cli), read(&lib));
-    for key in ["forefly", "random", "fixed", "bearing", "outcomes"] {
+    for key in [
+        "forefly", "random", "fixed", "bearing", "outcomes", "holdout",
+    ] {
         assert_eq!(a[key], b[key], "{key}");
     }
     assert_eq!(a["forefly"]["all"]["full"]["n"], 12);

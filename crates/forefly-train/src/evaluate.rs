@@ -56,22 +56,22 @@ impl EvalSet {
     }
 }
 
-/// Flies `model` (on the plain `device`) on every episode of `set`; the
-/// observer's task is `task`, one unit per episode.
+/// Flies `model` (on the plain `device`) on every episode of `specs` (an
+/// [`EvalSet`]'s, or held-out training episodes to tune on); the observer's
+/// task is `task`, one unit per episode.
 pub fn evaluate_model(
     model: &ForeFly,
     tokenizer: &InstructionTokenizer,
-    set: &EvalSet,
+    specs: &[EpisodeSpec],
     device: &Device,
     observer: &dyn Observer,
     task: &str,
 ) -> Result<Vec<Episode>> {
-    let specs = set.specs()?;
     observer.task(task, specs.len(), 0);
     let rollouts = fly(
         model,
         tokenizer,
-        &specs,
+        specs,
         &FlightConfig::for_model(model)?,
         device,
         |_| observer.advance(None),
@@ -80,11 +80,11 @@ pub fn evaluate_model(
     Ok(rollouts.into_iter().map(|r| r.episode).collect())
 }
 
-/// The episodes of a baseline on `set` (`seed` drives the random one); the
-/// observer's task is the baseline's name.
+/// The episodes of a baseline on `specs` (`seed` drives the random one);
+/// the observer's task is the baseline's name.
 pub fn evaluate_baseline(
     baseline: Baseline,
-    set: &EvalSet,
+    specs: &[EpisodeSpec],
     seed: u64,
     observer: &dyn Observer,
 ) -> Result<Vec<Episode>> {
@@ -92,10 +92,9 @@ pub fn evaluate_baseline(
     let mut policy = baseline.policy(seed, &config);
     config.render = policy.needs_views();
     let mut env = SimEnv::new(config)?;
-    let specs = set.specs()?;
     observer.task(baseline.as_str(), specs.len(), 0);
     let mut out = Vec::with_capacity(specs.len());
-    for spec in &specs {
+    for spec in specs {
         out.push(
             forefly_sim::rollout(&mut env, policy.as_mut(), spec).map_err(|source| {
                 TrainError::Episode {

@@ -43,6 +43,8 @@ pub struct Prepared {
     /// Held-out demonstrations of the training split (the episodes after
     /// `demos` in the same stream), never trained on.
     pub holdout: Vec<Demo>,
+    /// Their episodes.
+    pub holdout_specs: Vec<EpisodeSpec>,
     /// Seconds per step taken (`data`, `pretrain`, `features`, or `cache`).
     pub timings: Vec<(String, f64)>,
 }
@@ -100,7 +102,10 @@ impl Run<'_> {
                 .map(|s| Demo::load(&feat_dir.join(&s.id), &encoder_id, d, &sample_cfg))
                 .collect::<Result<Vec<_>>>()?;
             let holdout = demos.split_off(config.episodes);
-            let specs = specs[..config.episodes].to_vec();
+            let (specs, holdout_specs) = (
+                specs[..config.episodes].to_vec(),
+                specs[config.episodes..].to_vec(),
+            );
             obs.note(&format!(
                 "reusing {} demonstrations and the encoder in {}",
                 demos.len(),
@@ -114,6 +119,7 @@ impl Run<'_> {
                 demos,
                 specs,
                 holdout,
+                holdout_specs,
                 timings,
             });
         }
@@ -200,7 +206,10 @@ impl Run<'_> {
         }
         obs.task_done();
         let holdout = demos.split_off(config.episodes);
-        let specs = specs[..config.episodes].to_vec();
+        let (specs, holdout_specs) = (
+            specs[..config.episodes].to_vec(),
+            specs[config.episodes..].to_vec(),
+        );
         timings.push(("features".into(), clock.elapsed().as_secs_f64()));
         obs.note(&format!(
             "features cached in {:.1} s",
@@ -213,6 +222,7 @@ impl Run<'_> {
             demos,
             specs,
             holdout,
+            holdout_specs,
             timings,
         })
     }

@@ -10,8 +10,8 @@
 //! | `checkpoints/` | resumable training checkpoints |
 //! | `dagger/round-<r>/` | each round's corrected demonstrations |
 //! | `model/`, `model-no-dagger/` | the trained network before and after DAgger |
-//! | `episodes/<policy>-<split>.jsonl` | every evaluated flight |
-//! | `results.json` | the reports of every policy, how their episodes ended (`outcomes`), the run's settings and timings |
+//! | `episodes/<policy>-<split>.jsonl` | every evaluated flight (`holdout-<policy>-seen.jsonl`: the held-out training episodes) |
+//! | `results.json` | the reports of every policy, how their episodes ended (`outcomes`), the held-out training episodes (`holdout`: what to tune on), the run's settings and timings |
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -120,11 +120,11 @@ pub fn train_and_evaluate(
         });
     }
     let clock = Instant::now();
-    let set = EvalSet::all(config.eval_episodes);
+    let specs = EvalSet::all(config.eval_episodes).specs()?;
     let episodes = evaluate_model(
         &model.valid(),
         &prep.tokenizer,
-        &set,
+        &specs,
         &devices.plain,
         observer,
         "eval forefly",
@@ -139,7 +139,7 @@ pub fn train_and_evaluate(
         let episodes = evaluate_model(
             &before,
             &prep.tokenizer,
-            &set,
+            &specs,
             &devices.plain,
             observer,
             "eval forefly-no-dagger",
@@ -150,20 +150,63 @@ pub fn train_and_evaluate(
         ));
     }
     for baseline in [Baseline::Random, Baseline::Fixed, Baseline::Bearing] {
-        let episodes = evaluate_baseline(baseline, &set, config.seed, observer)?;
+        let episodes = evaluate_baseline(baseline, &specs, config.seed, observer)?;
         reports.push((
             baseline.to_string(),
             write_policy_episodes(out, baseline.as_str(), &episodes)?,
         ));
     }
+    // The held-out training episodes, closed loop: the numbers to tune on
+    // (the evaluation episodes above are for the final tables).
+    let mut holdout: Vec<(String, PolicyReport)> = Vec::new();
+    if !prep.holdout_specs.is_empty() {
+        let episodes = evaluate_model(
+            &model.valid(),
+            &prep.tokenizer,
+            &prep.holdout_specs,
+            &devices.plain,
+            observer,
+            "held-out forefly",
+        )?;
+        holdout.push((
+            "forefly".into(),
+            write_policy_episodes(out, "holdout-forefly", &episodes)?,
+        ));
+        let episodes = evaluate_baseline(
+            Baseline::Bearing,
+            &prep.holdout_specs,
+            config.seed,
+            observer,
+        )?;
+        holdout.push((
+            "bearing".into(),
+            write_policy_episodes(out, "holdout-bearing", &episodes)?,
+        ));
+        let sr = |r: &PolicyReport| {
+            r.metrics
+                .value(
+                    forefly_metrics::Group::Seen,
+                    forefly_metrics::Subset::Full,
+                    "sr",
+                )
+                .unwrap_or(0.0)
+        };
+        observer.note(&format!(
+            "{} held-out training episodes: forefly SR {:.1} %, bearing SR {:.1} %",
+            prep.holdout_specs.len(),
+            sr(&holdout[0].1),
+            sr(&holdout[1].1)
+        ));
+    }
     timings.push(("eval".into(), clock.elapsed().as_secs_f64()));
     timings.push(("total".into(), started.elapsed().as_secs_f64()));
     let results = out.join(RESULTS_FILE);
-    let text = serde_json::to_string_pretty(&results_json(config, devices, &reports, &timings))
-        .map_err(|e| TrainError::Json {
-            path: results.clone(),
-            reason: e.to_string(),
-        })?;
+    let text =
+        serde_json::to_string_pretty(&results_json(config, devices, &reports, &holdout, &timings))
+            .map_err(|e| TrainError::Json {
+                path: results.clone(),
+                reason: e.to_string(),
+            })?;
     forefly_metrics::write_atomic(&results, text.as_bytes()).map_err(io(&results))?;
     observer.note(&format!(
         "wrote {} ({:.0} s in all)",
@@ -179,11 +222,13 @@ pub fn train_and_evaluate(
 }
 
 /// `results.json`: each policy's report (key with `_` for `-`), how their
-/// episodes ended (`outcomes`), then `run`.
+/// episodes ended (`outcomes`), the held-out training episodes' reports
+/// (`holdout`, to tune on), then `run`.
 fn results_json(
     config: &RunConfig,
     devices: &Devices,
     reports: &[(String, PolicyReport)],
+    holdout: &[(String, PolicyReport)],
     timings: &[(String, f64)],
 ) -> Value {
     let mut results = serde_json::Map::new();
@@ -196,6 +241,15 @@ fn results_json(
             reports
                 .iter()
                 .map(|(name, r)| (name.replace('-', "_"), r.outcomes.to_json()))
+                .collect(),
+        ),
+    );
+    results.insert(
+        "holdout".into(),
+        Value::Object(
+            holdout
+                .iter()
+                .map(|(name, r)| (name.clone(), r.metrics.to_json()))
                 .collect(),
         ),
     );
