@@ -168,6 +168,10 @@ pub(crate) struct RunArgs {
     /// model alone.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub(crate) guidance: bool,
+    /// Give the visual encoder each camera's depth as a fourth channel
+    /// (TravelUAV's cameras record it); `--depth false`: RGB alone.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub(crate) depth: bool,
 }
 
 impl RunArgs {
@@ -192,6 +196,7 @@ impl RunArgs {
             threads: self.threads,
             evaluate: !self.no_eval,
             guidance: self.guidance,
+            depth: self.depth,
         }
     }
 }

@@ -28,6 +28,21 @@ pub struct Frames {
     pub semantic: Option<Vec<u8>>,
 }
 
+/// Range of the depth bytes, metres: TravelUAV's depth images store
+/// `clip(m, 0, 100) / 100 * 255`.
+pub const DEPTH_RANGE_M: f32 = 100.0;
+
+/// A depth in metres as the byte TravelUAV's depth images store
+/// ([`DEPTH_RANGE_M`]); a non-finite depth (no hit) reads as the far end.
+pub fn depth_byte(metres: f32) -> u8 {
+    let m = if metres.is_finite() {
+        metres
+    } else {
+        DEPTH_RANGE_M
+    };
+    (m.clamp(0.0, DEPTH_RANGE_M) / DEPTH_RANGE_M * 255.0).round() as u8
+}
+
 impl Frames {
     /// Bytes of one view image (`H * W * 3`).
     pub fn image_len(&self) -> usize {

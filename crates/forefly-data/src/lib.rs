@@ -24,7 +24,7 @@ pub use episode::{
     TargetRecord, VIEWS, read_dataset, read_episode, read_manifest, write_episode, write_manifest,
 };
 pub use error::{DataError, Result};
-pub use frames::Frames;
+pub use frames::{DEPTH_RANGE_M, Frames, depth_byte};
 pub use samples::{ActionLabel, Sample, SampleConfig, action_label, build_samples};
 pub use traveluav::{
     CAMERA_FOLDERS, decode_png_rgb, ned_quaternion_yaw, ned_to_zup, read_traveluav,

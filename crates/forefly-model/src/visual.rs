@@ -107,6 +107,11 @@ impl VisualEncoder {
         grid * self.patch.kernel_size[0]
     }
 
+    /// Input channels it reads (3: RGB; 4: RGB and depth).
+    pub fn channels(&self) -> usize {
+        self.patch.weight.val().dims()[1]
+    }
+
     /// Width of the tokens it outputs (`d_model`).
     pub fn d_model(&self) -> usize {
         self.proj.weight.val().dims()[1]

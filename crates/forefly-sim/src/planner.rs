@@ -34,6 +34,22 @@ pub struct PlannerConfig {
     pub step_m: f64,
     /// Altitude of the final hover above the target, metres.
     pub final_altitude_m: f64,
+    /// Horizontal distance from the goal, metres, at which the route leaves
+    /// the cruise altitude for a straight glide to the goal, as TravelUAV's
+    /// trajectories approach and descend onto their target: about where a
+    /// 90-degree down camera at cruise first sees a target on the ground,
+    /// so the approach starts when the landing notice can fire. 0: fly to
+    /// above the goal and descend vertically. Where something stands under
+    /// the glide, the route falls back to the vertical descent.
+    pub glide_start_m: f64,
+    /// A state off the cruise altitude by at most this much (metres; a
+    /// policy's drift) rejoins it while flying on, reaching it
+    /// [`PlannerConfig::rejoin_m`] further along the route, instead of
+    /// correcting with a pure vertical move first. It stays above anything
+    /// that is overflown at cruise (below `cruise - overfly_margin_m`).
+    pub rejoin_band_m: f64,
+    /// Horizontal metres over which a drifted altitude is corrected.
+    pub rejoin_m: f64,
 }
 
 impl Default for PlannerConfig {
@@ -45,6 +61,9 @@ impl Default for PlannerConfig {
             overfly_margin_m: 5.0,
             step_m: 5.0,
             final_altitude_m: 8.0,
+            glide_start_m: 28.0,
+            rejoin_band_m: 3.0,
+            rejoin_m: 20.0,
         }
     }
 }
@@ -57,6 +76,8 @@ pub struct Occupancy {
     nx: usize,
     ny: usize,
     blocked: Vec<bool>,
+    /// Highest top (metres) of anything within the clearance of each cell.
+    top: Vec<f32>,
 }
 
 impl Occupancy {
@@ -69,14 +90,13 @@ impl Occupancy {
         let nx = (extent / cfg.cell_m).ceil() as usize;
         let ny = nx;
         let mut blocked = vec![false; nx * ny];
+        let mut top = vec![0.0f32; nx * ny];
         for o in &city.objects {
             // Buildings and towers are never overflown (routes keep to streets
             // and parks, as urban UAV rules ask); anything else only when it
             // stays below the cruise altitude with a margin.
             let structure = matches!(o.class, SemanticClass::Building | SemanticClass::Tower);
-            if !structure && o.top_m() <= cfg.cruise_altitude_m - cfg.overfly_margin_m {
-                continue;
-            }
+            let blocks = structure || o.top_m() > cfg.cruise_altitude_m - cfg.overfly_margin_m;
             let (hx, hy, round) = match o.solid {
                 Solid::Box { half } => (half.x, half.y, false),
                 Solid::Cylinder { radius, .. } | Solid::Ball { radius } => (radius, radius, true),
@@ -103,7 +123,8 @@ impl Occupancy {
                         (dx - hx).max(0.0).hypot((dy - hy).max(0.0))
                     };
                     if d < c + cfg.cell_m * 0.71 {
-                        blocked[j * nx + i] = true;
+                        blocked[j * nx + i] |= blocks;
+                        top[j * nx + i] = top[j * nx + i].max(o.top_m() as f32);
                     }
                 }
             }
@@ -114,7 +135,19 @@ impl Occupancy {
             nx,
             ny,
             blocked,
+            top,
         }
+    }
+
+    /// Whether the straight segment `a -> b` (metres) keeps `margin_m` above
+    /// everything standing within the clearance of its cells.
+    fn overflies(&self, a: &Point3<f64>, b: &Point3<f64>, margin_m: f64) -> bool {
+        let n = ((b - a).norm() / (self.cell_m * 0.25)).ceil().max(1.0) as usize;
+        (0..=n).all(|k| {
+            let p = a + (b - a) * (k as f64 / n as f64);
+            self.cell_of(p.x, p.y)
+                .is_some_and(|(i, j)| p.z >= f64::from(self.top[j * self.nx + i]) + margin_m)
+        })
     }
 
     fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
@@ -198,6 +231,13 @@ const NEIGHBOURS: [(i64, i64, f32); 8] = [
     (-1, -1, std::f32::consts::SQRT_2),
 ];
 
+/// Corners closer than this (metres) are skipped by [`Expert::action`], well
+/// above the world's stop threshold.
+const MIN_LEG_M: f64 = 1.0;
+
+/// Metres kept above anything under a glide towards the goal.
+const GLIDE_MARGIN_M: f64 = 2.0;
+
 /// The expert for one goal: queryable from any position.
 #[derive(Debug, Clone)]
 pub struct Expert {
@@ -277,8 +317,11 @@ impl Expert {
         self.goal
     }
 
-    /// The corner points of the route from `from`: `from`, the climb, the
-    /// cruise corners, the point above the goal and the goal.
+    /// The corner points of the route from `from`: `from`, the climb (or,
+    /// for a small drift, the point where the cruise altitude is rejoined),
+    /// the cruise corners, the start of the glide (or the point above the
+    /// goal) and the goal. Within [`PlannerConfig::glide_start_m`] of the
+    /// goal with a clear line, straight to the goal.
     pub fn corners(&self, from: &Point3<f64>) -> Result<Vec<Point3<f64>>> {
         let no_route = || SimError::NoRoute {
             map_seed: self.map_seed,
@@ -290,7 +333,11 @@ impl Expert {
         let cruise = self.cfg.cruise_altitude_m;
         let mut out = vec![*from];
         let horizontal = (from.xy() - self.goal.xy()).norm();
-        if horizontal < self.cfg.cell_m {
+        // On the approach: straight to the goal when nothing is in the way.
+        let approaching = horizontal <= self.cfg.glide_start_m + 1e-6
+            && from.z <= cruise + 0.5
+            && self.occ.overflies(from, &self.goal, GLIDE_MARGIN_M);
+        if horizontal < self.cfg.cell_m || approaching {
             out.push(self.goal);
             return Ok(out);
         }
@@ -337,15 +384,51 @@ impl Expert {
             corners.push(pts[far]);
             k = far;
         }
+        // The approach: leave the last leg `glide_start_m` before the goal.
+        let glide = (self.cfg.glide_start_m > 0.0).then(|| {
+            let n = corners.len();
+            let prev = corners[n.saturating_sub(2)];
+            let leg = self.goal.xy() - prev;
+            let from_prev = leg.norm() <= self.cfg.glide_start_m || n < 2;
+            let g = if from_prev {
+                prev
+            } else {
+                self.goal.xy() - leg.normalize() * self.cfg.glide_start_m
+            };
+            (g, from_prev)
+        });
+        let glide = glide.filter(|(g, _)| {
+            self.occ
+                .overflies(&Point3::new(g.x, g.y, cruise), &self.goal, GLIDE_MARGIN_M)
+        });
         let start_xy = corners[0];
+        let drift = from.z - cruise;
+        let rejoin = (start_xy - from.xy()).norm() <= 1e-9
+            && drift.abs() <= self.cfg.rejoin_band_m
+            && corners.len() > 1;
         if (start_xy - from.xy()).norm() > 1e-9 {
             // Leave a blocked cell at the current altitude first.
             out.push(Point3::new(start_xy.x, start_xy.y, from.z));
         }
-        if (from.z - cruise).abs() > 0.5 {
+        // The 2-D cruise corners after the start, the glide's start last.
+        let mut cruise_xy: Vec<Point2<f64>> = corners[1..].to_vec();
+        if let Some((g, from_prev)) = glide {
+            cruise_xy.pop();
+            if !from_prev {
+                cruise_xy.push(g);
+            }
+        }
+        if rejoin && drift.abs() > 0.5 {
+            // Correct a drifted altitude while flying on along the first leg.
+            if let Some(&next) = cruise_xy.first() {
+                let leg = next - start_xy;
+                let p = start_xy + leg * (self.cfg.rejoin_m / leg.norm().max(1e-9)).min(1.0);
+                out.push(Point3::new(p.x, p.y, cruise));
+            }
+        } else if drift.abs() > 0.5 {
             out.push(Point3::new(start_xy.x, start_xy.y, cruise));
         }
-        for c in &corners[1..] {
+        for c in &cruise_xy {
             out.push(Point3::new(c.x, c.y, cruise));
         }
         out.push(self.goal);
@@ -365,7 +448,11 @@ impl Expert {
         if (pose.position - self.goal).norm() < 1.0 {
             return Ok(Action::STOP);
         }
-        let corners = self.corners(&pose.position)?;
+        let mut corners = self.corners(&pose.position)?;
+        // A corner a hair ahead (the glide's start, say) would read as a stop.
+        while corners.len() > 2 && (corners[1] - pose.position).norm() < MIN_LEG_M {
+            corners.remove(1);
+        }
         let next = resample(&corners[..2.min(corners.len())], self.cfg.step_m)
             .get(1)
             .copied()
@@ -439,6 +526,60 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 0);
+    }
+
+    #[test]
+    fn routes_glide_onto_the_goal_and_rejoin_the_cruise_while_flying_on() {
+        let city = City::generate(5, &CityConfig::default()).expect("valid");
+        let cfg = PlannerConfig::default();
+        let occ = Occupancy::new(&city, &cfg);
+        let cruise = cfg.cruise_altitude_m;
+        let (mut glides, mut drifts) = (0, 0);
+        for target in city.landmarks.iter().filter(|l| l.height_m < 10.0).take(6) {
+            let hover = target.position + Vector3::new(0.0, 0.0, cfg.final_altitude_m);
+            let expert = Expert::new(&city, &occ, &hover, &cfg).expect("plannable");
+            let start = Point3::new(city.x_streets[1].centre, city.y_streets[1].centre, 5.0);
+            let corners = expert.corners(&start).expect("route");
+            let n = corners.len();
+            let (g, goal) = (corners[n - 2], corners[n - 1]);
+            assert_eq!(goal, expert.goal());
+            if (g.xy() - goal.xy()).norm() > 1.0 {
+                // The approach: from cruise, at most glide_start_m out, straight on.
+                assert_eq!(g.z, cruise);
+                assert!((g.xy() - goal.xy()).norm() <= cfg.glide_start_m + 1e-9);
+                glides += 1;
+                let mid = g + (goal - g) * 0.5;
+                let a = expert
+                    .action(&Pose {
+                        position: mid,
+                        yaw_rad: 0.0,
+                    })
+                    .expect("action");
+                assert!((a.direction - (goal - mid).normalize()).norm() < 1e-9);
+            }
+            // A state drifted 2 m below cruise far from the goal keeps flying on
+            // while it climbs back; 10 m below, it climbs first.
+            let route = expert.route(&start).expect("route");
+            let Some(p) = route
+                .iter()
+                .find(|p| p.z == cruise && (p.xy() - goal.xy()).norm() > 60.0)
+            else {
+                continue;
+            };
+            let action = |dz: f64| {
+                let pose = Pose {
+                    position: Point3::new(p.x, p.y, cruise - dz),
+                    yaw_rad: 0.0,
+                };
+                expert.action(&pose).expect("action").direction
+            };
+            let d = action(2.0);
+            assert!(d.z > 0.0 && d.xy().norm() > 2.0 * d.z, "{d:?}");
+            let d = action(10.0);
+            assert!(d.xy().norm() < 1e-9 && d.z > 0.0, "{d:?}");
+            drifts += 1;
+        }
+        assert!(glides > 0 && drifts > 0, "{glides} glides, {drifts} drifts");
     }
 
     #[test]

@@ -16,7 +16,7 @@ use nalgebra::Vector3;
 use crate::batch::{BatchShape, EpisodeView, make_batch};
 use crate::demo::{Demo, pose_records};
 use crate::error::{Result, TrainError};
-use crate::features::{EpisodeFeatures, encode_rgb};
+use crate::features::{EpisodeFeatures, encode_views};
 
 /// One closed-loop episode of the model.
 #[derive(Debug, Clone)]
@@ -44,6 +44,7 @@ struct Running {
     yaws: Vec<f64>,
     features: Option<EpisodeFeatures>,
     views: Vec<u8>,
+    depth: Vec<u8>,
 }
 
 fn memory_error(episode: &str, e: forefly_memory::MemoryError) -> TrainError {
@@ -135,6 +136,7 @@ pub fn fly(
                 yaws: Vec::new(),
                 features: None,
                 views: Vec::new(),
+                depth: Vec::new(),
             };
             r.observe(&obs)?;
             running.push(r);
@@ -148,7 +150,11 @@ pub fn fly(
             .iter()
             .flat_map(|r| r.views.iter().copied())
             .collect();
-        let values = encode_rgb(&model.visual, &bytes, [n, h, w], device)?;
+        let depth: Vec<u8> = running
+            .iter()
+            .flat_map(|r| r.depth.iter().copied())
+            .collect();
+        let values = encode_views(&model.visual, &bytes, Some(&depth), [n, h, w], device)?;
         let per = values.len() / n;
         for (r, f) in running.iter_mut().zip(values.chunks_exact(per)) {
             r.push_features(f)?;
@@ -164,13 +170,19 @@ pub fn fly(
         let dir = host(action.direction, "action directions")?;
         let mag = host(action.magnitude, "action magnitudes")?;
         let mut still = Vec::with_capacity(n);
+        // Directions come in the batch's frame; the kinematics take the body's.
+        let body: Vec<[f64; 3]> = items
+            .iter()
+            .enumerate()
+            .map(|(j, (e, s))| {
+                let d = [dir[3 * j], dir[3 * j + 1], dir[3 * j + 2]].map(f64::from);
+                shape.frame_to_body(e, s.t, d)
+            })
+            .collect();
+        drop(items);
         for (j, mut r) in running.drain(..).enumerate() {
             let a = Action {
-                direction: Vector3::new(
-                    f64::from(dir[3 * j]),
-                    f64::from(dir[3 * j + 1]),
-                    f64::from(dir[3 * j + 2]),
-                ),
+                direction: Vector3::from(body[j]),
                 magnitude_m: f64::from(mag[j]),
             };
             let t = r.env.step(&a)?;
@@ -217,8 +229,11 @@ impl Running {
             got: 0,
         })?;
         self.views.clear();
+        self.depth.clear();
         for v in views {
             self.views.extend_from_slice(&v.rgb);
+            self.depth
+                .extend(v.depth_m.iter().map(|&d| forefly_data::depth_byte(d)));
         }
         let p = obs.pose.position;
         self.positions.push(point(p));

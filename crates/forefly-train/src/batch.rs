@@ -1,10 +1,19 @@
 //! Model inputs and training targets of a set of samples (appendix A.1-A.3):
-//! the instruction, the body-frame trajectory, the five current views, the
+//! the instruction, the trajectory, the five current views, the
 //! recent memory (front-view tokens of `M_t^p`), the route memory (front-view
 //! global tokens of `A_t`), the latent targets `ψ(o_{t+1})` and
 //! `ψ(o_{a_t^+})` (front view, 17 tokens), the action label, and the
 //! guidance vector when the shape asks for it ([`crate::guidance`]). Inputs read
 //! only frames `<= t` ([`Sample::input_frames`]); targets are the only future.
+//!
+//! The history and the action label are expressed in the frame of
+//! [`BatchShape::frame_yaw`]: with the guidance token, TravelUAV's
+//! target-aligned start frame (`x` horizontally from the start towards the
+//! target, [`start_bearing`]), in which its model reads the history and
+//! predicts waypoints; without it, the body frame of the current pose (the
+//! paper's convention, where the instruction and views are all there is).
+//! The views are always the body-mounted cameras'; the guidance's bearing
+//! entries say how the body is turned in the target frame.
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use forefly_data::{Sample, VIEWS};
@@ -14,7 +23,7 @@ use forefly_model::{
 
 use crate::error::{Result, TrainError};
 use crate::features::EpisodeFeatures;
-use crate::guidance::{GUIDANCE_DIMS, GuidanceConfig, guidance};
+use crate::guidance::{GUIDANCE_DIMS, GuidanceConfig, guidance, rotate_yaw, start_bearing};
 
 /// What a batch needs of one demonstration.
 #[derive(Debug, Clone, Copy)]
@@ -42,7 +51,7 @@ pub struct TrainBatch {
     pub target_route: Tensor<3>,
     /// 1 where the sample has latent targets, `[B]`.
     pub has_targets: Tensor<1>,
-    /// Label direction (body frame), `[B, 3]`.
+    /// Label direction (in the frame of [`BatchShape::frame_yaw`]), `[B, 3]`.
     pub direction: Tensor<2>,
     /// Label magnitude, metres, `[B]`.
     pub magnitude: Tensor<1>,
@@ -88,6 +97,27 @@ impl BatchShape {
             pad_id: 0,
             guidance,
         })
+    }
+
+    /// The yaw (radians) of the frame the history and the actions of state
+    /// `t` of `episode` are expressed in: the target-aligned start frame
+    /// with the guidance token, the body frame of state `t` without.
+    pub fn frame_yaw(&self, episode: &EpisodeView<'_>, t: usize) -> f64 {
+        match (&self.guidance, episode.positions.first()) {
+            (Some(_), Some(&start)) => start_bearing(start, episode.target),
+            _ => episode.yaws[t],
+        }
+    }
+
+    /// A body-frame vector of state `t` in the frame of [`BatchShape::frame_yaw`].
+    pub fn body_to_frame(&self, episode: &EpisodeView<'_>, t: usize, v: [f64; 3]) -> [f64; 3] {
+        rotate_yaw(v, episode.yaws[t] - self.frame_yaw(episode, t))
+    }
+
+    /// A vector in the frame of [`BatchShape::frame_yaw`] in the body frame
+    /// of state `t` (what the world's kinematics take).
+    pub fn frame_to_body(&self, episode: &EpisodeView<'_>, t: usize, v: [f64; 3]) -> [f64; 3] {
+        rotate_yaw(v, self.frame_yaw(episode, t) - episode.yaws[t])
     }
 
     /// [`BatchShape::for_guidance_dims`] of a network's configuration.
@@ -168,7 +198,12 @@ pub fn make_batch(
         );
         tc.extend_from_slice(s.route_target.map_or(&zeros[..], |f| e.features.view(f, 0)));
         has.push(if s.is_terminal() { 0.0f32 } else { 1.0 });
-        dir.extend(s.action.direction.iter().map(|&v| v as f32));
+        dir.extend(
+            shape
+                .body_to_frame(e, s.t, s.action.direction)
+                .iter()
+                .map(|&v| v as f32),
+        );
         mag.push(s.action.magnitude_m as f32);
         if let Some(cfg) = &shape.guidance {
             guide.extend(guidance(
@@ -182,7 +217,7 @@ pub fn make_batch(
         histories.push(body_frame_history(
             &e.positions[..s.t],
             e.positions[s.t],
-            e.yaws[s.t],
+            shape.frame_yaw(e, s.t),
             trajectory.max_points(),
         ));
     }

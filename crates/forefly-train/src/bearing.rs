@@ -11,7 +11,7 @@
 use forefly_sim::{Action, EpisodeSpec, Observation, Policy, World};
 use nalgebra::Vector3;
 
-use crate::guidance::{GUIDANCE_SCALE_M, GuidanceConfig, guidance};
+use crate::guidance::{GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, guidance};
 
 /// Flies the guidance alone (see the module docs).
 #[derive(Debug, Clone)]
@@ -69,7 +69,7 @@ impl Policy for BearingPolicy {
         );
         let bearing = f64::from(g[1]).atan2(f64::from(g[0]));
         let left_m = f64::from(g[3]) * GUIDANCE_SCALE_M;
-        let up_m = f64::from(g[4]) * GUIDANCE_SCALE_M;
+        let up_m = f64::from(g[4]) * GUIDANCE_Z_SCALE_M;
         self.landing |= g[5] > 0.5;
         let (direction, magnitude_m) = if self.landing {
             if up_m <= Self::STOP_ABOVE_START_M {

@@ -46,7 +46,7 @@ impl DemonstrationSet {
 
 /// The demonstration of `spec` in `world`: the expert route's poses (the
 /// yaw following the motion, [`EpisodeSpec::route_poses`]) and the five views
-/// of each (RGB, depth scaled to bytes over the camera's range, semantics).
+/// of each (RGB, depth as TravelUAV's bytes, semantics).
 pub fn demonstration(world: &World, spec: &EpisodeSpec, renderer: &Renderer) -> EpisodeData {
     let poses = spec.route_poses();
     let cam = renderer.config();
@@ -57,15 +57,10 @@ pub fn demonstration(world: &World, spec: &EpisodeSpec, renderer: &Renderer) -> 
         Vec::with_capacity(n),
         Vec::with_capacity(n),
     );
-    let max = cam.max_depth_m as f32;
     for pose in &poses {
         for img in renderer.render_all(&world.city, &world.scene, pose) {
             rgb.extend_from_slice(&img.rgb);
-            depth.extend(
-                img.depth_m
-                    .iter()
-                    .map(|&d| (d.clamp(0.0, max) / max * 255.0).round() as u8),
-            );
+            depth.extend(img.depth_m.iter().map(|&d| forefly_data::depth_byte(d)));
             semantic.extend_from_slice(&img.semantic);
         }
     }

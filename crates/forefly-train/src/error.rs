@@ -82,6 +82,12 @@ pub enum TrainError {
         /// [`crate::GUIDANCE_DIMS`].
         expected: usize,
     },
+    /// An encoder that reads depth was given frames without it.
+    #[error("the visual encoder reads {channels} channels per pixel; these frames carry no depth")]
+    MissingDepth {
+        /// The encoder's input channels.
+        channels: usize,
+    },
     /// A tensor could not be read back to the host.
     #[error("reading back {what}: {reason}")]
     Readback {

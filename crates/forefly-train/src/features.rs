@@ -47,12 +47,16 @@ impl EpisodeFeatures {
             });
         }
         let (h, w) = (frames.height, frames.width);
-        let per_frame = VIEWS.len() * h * w * 3;
+        let per_frame = VIEWS.len() * h * w;
         let mut values = Vec::new();
         for start in (0..frames.steps).step_by(chunk.max(1)) {
             let n = chunk.max(1).min(frames.steps - start);
-            let bytes = &frames.rgb[start * per_frame..(start + n) * per_frame];
-            values.extend(encode_rgb(encoder, bytes, [n, h, w], device)?);
+            let rgb = &frames.rgb[3 * start * per_frame..3 * (start + n) * per_frame];
+            let depth = frames
+                .depth
+                .as_deref()
+                .map(|d| &d[start * per_frame..(start + n) * per_frame]);
+            values.extend(encode_views(encoder, rgb, depth, [n, h, w], device)?);
         }
         let d = values.len() / (frames.steps.max(1) * VIEWS.len() * TOKENS_PER_VIEW);
         Ok(Self {
@@ -198,15 +202,51 @@ impl EpisodeFeatures {
 
 /// `ψ` of `n` frames of five RGB views (`[n, 5, h, w, 3]` bytes), as
 /// `[n, 5, 17, d]` values.
-pub(crate) fn encode_rgb(
+/// The encoder's input of `count` images: RGB (`[count, H, W, 3]` bytes)
+/// and, for an encoder of 4 channels, depth (`[count, H, W]` bytes,
+/// [`forefly_data::depth_byte`]) as the fourth; values in `[0, 1]`, laid
+/// out `[count, C, H, W]`.
+pub(crate) fn image_pixels(
+    channels: usize,
+    rgb: &[u8],
+    depth: Option<&[u8]>,
+    count: usize,
+    hw: usize,
+) -> Result<Vec<f32>> {
+    let depth = match (channels, depth) {
+        (3, _) => None,
+        (_, Some(d)) => Some(d),
+        (_, None) => return Err(TrainError::MissingDepth { channels }),
+    };
+    let mut out = Vec::with_capacity(count * channels * hw);
+    for k in 0..count {
+        let img = &rgb[3 * k * hw..3 * (k + 1) * hw];
+        for c in 0..3 {
+            out.extend((0..hw).map(|p| f32::from(img[3 * p + c]) / 255.0));
+        }
+        if let Some(d) = depth {
+            out.extend(
+                d[k * hw..(k + 1) * hw]
+                    .iter()
+                    .map(|&b| f32::from(b) / 255.0),
+            );
+        }
+    }
+    Ok(out)
+}
+
+/// `ψ` of `n` observations of five views each (`rgb` `[n, 5, H, W, 3]`
+/// bytes, `depth` `[n, 5, H, W]` bytes where the encoder reads depth).
+pub(crate) fn encode_views(
     encoder: &VisualEncoder,
-    bytes: &[u8],
+    rgb: &[u8],
+    depth: Option<&[u8]>,
     [n, h, w]: [usize; 3],
     device: &Device,
 ) -> Result<Vec<f32>> {
-    let pixels: Vec<f32> = bytes.iter().map(|&b| f32::from(b) / 255.0).collect();
-    let images = Tensor::<5>::from_data(TensorData::new(pixels, [n, VIEWS.len(), h, w, 3]), device)
-        .permute([0, 1, 4, 2, 3]);
+    let c = encoder.channels();
+    let pixels = image_pixels(c, rgb, depth, n * VIEWS.len(), h * w)?;
+    let images = Tensor::<5>::from_data(TensorData::new(pixels, [n, VIEWS.len(), c, h, w]), device);
     encoder
         .forward(images)
         .into_data()

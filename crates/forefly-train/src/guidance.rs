@@ -11,10 +11,14 @@
 //! | index | value |
 //! |---|---|
 //! | 0, 1 | `cos δ`, `sin δ`: the start-to-target bearing in the current body frame (radians, counter-clockwise) |
-//! | 2, 3, 4 | the position relative to the start in the target frame (`x` towards the target, `y` left, `z` up), metres / [`GUIDANCE_SCALE_M`] |
+//! | 2, 3 | the position relative to the start in the target frame (`x` towards the target, `y` left), metres / [`GUIDANCE_SCALE_M`] |
+//! | 4 | the height above the start, metres / [`GUIDANCE_Z_SCALE_M`] (finer: climb, cruise and landing differ by metres) |
 //! | 5 | 1 when the target is inside the down camera's field of view (an ideal detector: the world has no occluder above a target), else 0 |
 //!
 //! The distance to the target is not given (TravelUAV gives none).
+
+/// Metres per unit of the height entry.
+pub const GUIDANCE_Z_SCALE_M: f64 = 10.0;
 
 /// Width of the guidance vector.
 pub const GUIDANCE_DIMS: usize = 6;
@@ -36,10 +40,28 @@ impl Default for GuidanceConfig {
     }
 }
 
+/// The start-to-target bearing (radians, counter-clockwise from `x`): the
+/// yaw of TravelUAV's target-aligned start frame, in which the model reads
+/// its history and predicts its waypoints. A start directly above the target
+/// has bearing 0 (the world's `x`).
+pub fn start_bearing(start: [f64; 3], target: [f64; 3]) -> f64 {
+    let (dx, dy) = (target[0] - start[0], target[1] - start[1]);
+    if dx.hypot(dy) > 1e-9 {
+        dy.atan2(dx)
+    } else {
+        0.0
+    }
+}
+
+/// Rotates `v` by `angle_rad` about the vertical axis (counter-clockwise).
+pub(crate) fn rotate_yaw(v: [f64; 3], angle_rad: f64) -> [f64; 3] {
+    let (s, c) = angle_rad.sin_cos();
+    [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
+}
+
 /// The guidance vector of the state at `position` with `yaw_rad` (metres,
 /// radians), for an episode that started at `start` towards `target`
-/// (the target object's centre). A start directly above the target has
-/// bearing 0 (`x` of the start's yaw).
+/// (the target object's centre), [`start_bearing`] giving the frame.
 pub fn guidance(
     start: [f64; 3],
     target: [f64; 3],
@@ -47,12 +69,7 @@ pub fn guidance(
     yaw_rad: f64,
     cfg: &GuidanceConfig,
 ) -> [f32; GUIDANCE_DIMS] {
-    let (dx, dy) = (target[0] - start[0], target[1] - start[1]);
-    let bearing = if dx.hypot(dy) > 1e-9 {
-        dy.atan2(dx)
-    } else {
-        0.0
-    };
+    let bearing = start_bearing(start, target);
     let delta = bearing - yaw_rad;
     let (s, c) = bearing.sin_cos();
     let (px, py, pz) = (
@@ -71,7 +88,7 @@ pub fn guidance(
         delta.sin() as f32,
         (along / GUIDANCE_SCALE_M) as f32,
         (left / GUIDANCE_SCALE_M) as f32,
-        (pz / GUIDANCE_SCALE_M) as f32,
+        (pz / GUIDANCE_Z_SCALE_M) as f32,
         if seen { 1.0 } else { 0.0 },
     ]
 }
@@ -100,7 +117,7 @@ mod tests {
         // 70 m short of it horizontally, outside the 30 m down footprint.
         let g = guidance([0.0; 3], [0.0, 100.0, 0.0], [10.0, 40.0, 30.0], 0.0, &cfg);
         assert!((g[2] - 0.4).abs() < 1e-7 && (g[3] + 0.1).abs() < 1e-7);
-        assert!((g[4] - 0.3).abs() < 1e-7 && g[5] == 0.0);
+        assert!((g[4] - 3.0).abs() < 1e-7 && g[5] == 0.0);
         // 20 m away at 30 m above it: inside (tan 45 deg * 30 m = 30 m).
         let g = guidance([0.0; 3], [0.0, 100.0, 0.0], [0.0, 80.0, 30.0], 0.0, &cfg);
         assert_eq!(g[5], 1.0);

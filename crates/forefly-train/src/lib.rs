@@ -67,9 +67,11 @@ pub use evaluate::{
     EvalSet, PolicyReport, evaluate_baseline, evaluate_model, report, write_policy_episodes,
 };
 pub use features::{EpisodeFeatures, FEATURES_KEY};
-pub use guidance::{GUIDANCE_DIMS, GUIDANCE_SCALE_M, GuidanceConfig, guidance};
+pub use guidance::{
+    GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, guidance, start_bearing,
+};
 pub use observer::{Flow, Observer, Silent};
-pub use open_loop::{OpenLoop, open_loop};
+pub use open_loop::{OpenLoop, TURN_DEG, open_loop};
 pub use phase::{Phase, UnknownPhase};
 pub use pipeline::{CHECKPOINTS_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
 pub use prepare::{ENCODER_FILE, FEATURES_DIR, Prepared};

@@ -20,6 +20,12 @@ pub struct OpenLoop {
     /// Mean angle between predicted and labelled directions, degrees, over
     /// the samples whose label moves.
     pub direction_error_deg: f64,
+    /// The same over the samples whose labelled direction turns more than
+    /// [`TURN_DEG`] from the previous state's (the first heading, corners,
+    /// the start of the glide): the rare states a "carry on" policy misses.
+    pub turn_direction_error_deg: f64,
+    /// Samples of `turn_direction_error_deg`.
+    pub turns: usize,
     /// Mean `|Δρ̂ - Δρ|`, metres, over every sample.
     pub magnitude_error_m: f64,
     /// Of the predicted stops (a magnitude below the UAV's stop threshold),
@@ -27,6 +33,20 @@ pub struct OpenLoop {
     pub stop_precision: f64,
     /// Of the labelled stops, the share predicted as stops.
     pub stop_recall: f64,
+    /// Mean predicted magnitude at the labelled stops, metres (how far from
+    /// stopping a missed stop is).
+    pub stop_magnitude_m: f64,
+}
+
+/// A labelled direction that turns more than this from the previous
+/// state's (degrees) is a turn state of [`OpenLoop`].
+pub const TURN_DEG: f64 = 15.0;
+
+fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+        * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
+    (dot / n.max(1e-12)).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
 fn host<const N: usize>(t: burn::tensor::Tensor<N>) -> Result<Vec<f32>> {
@@ -53,31 +73,54 @@ pub fn open_loop(
         .iter()
         .flat_map(|d| d.samples.iter().map(move |s| (d.view(), s)))
         .collect();
+    // Labels in the frame the network predicts in; whether each turns.
+    let labels: Vec<([f64; 3], bool)> = demos
+        .iter()
+        .flat_map(|d| {
+            let v = d.view();
+            let world: Vec<[f64; 3]> = d
+                .samples
+                .iter()
+                .map(|s| crate::guidance::rotate_yaw(s.action.direction, v.yaws[s.t]))
+                .collect();
+            d.samples.iter().enumerate().map(move |(k, s)| {
+                let turn = k > 0
+                    && s.action.magnitude_m >= stop_below
+                    && angle_deg(world[k], world[k - 1]) > TURN_DEG;
+                (shape.body_to_frame(&v, s.t, s.action.direction), turn)
+            })
+        })
+        .collect();
     let (mut angle_sum, mut moving, mut mag_sum) = (0.0, 0usize, 0.0);
+    let (mut turn_sum, mut turns, mut stop_mag) = (0.0, 0usize, 0.0);
     let (mut predicted, mut labelled, mut hits) = (0usize, 0usize, 0usize);
-    for part in items.chunks(chunk.max(1)) {
+    let chunk = chunk.max(1);
+    for (c, part) in items.chunks(chunk).enumerate() {
         let batch = make_batch(part, &model.trajectory, shape, device);
         let action = model.forward(batch.input).action;
         let dir = host(action.direction)?;
         let mag = host(action.magnitude)?;
         for (k, (_, s)) in part.iter().enumerate() {
+            let (label, turn) = labels[c * chunk + k];
             let (want, got) = (&s.action, &dir[3 * k..3 * k + 3]);
             let got_mag = f64::from(mag[k]);
             mag_sum += (got_mag - want.magnitude_m).abs();
             let stop_label = want.magnitude_m < stop_below;
             let stop_pred = got_mag < stop_below;
             labelled += usize::from(stop_label);
+            if stop_label {
+                stop_mag += got_mag;
+            }
             predicted += usize::from(stop_pred);
             hits += usize::from(stop_label && stop_pred);
             if !stop_label {
-                let g = [f64::from(got[0]), f64::from(got[1]), f64::from(got[2])];
-                let norm = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt().max(1e-12);
-                let cos = (g[0] * want.direction[0]
-                    + g[1] * want.direction[1]
-                    + g[2] * want.direction[2])
-                    / norm;
-                angle_sum += cos.clamp(-1.0, 1.0).acos().to_degrees();
+                let err = angle_deg([got[0], got[1], got[2]].map(f64::from), label);
+                angle_sum += err;
                 moving += 1;
+                if turn {
+                    turn_sum += err;
+                    turns += 1;
+                }
             }
         }
     }
@@ -85,8 +128,11 @@ pub fn open_loop(
     Ok(OpenLoop {
         samples: items.len(),
         direction_error_deg: angle_sum / moving.max(1) as f64,
+        turn_direction_error_deg: turn_sum / turns.max(1) as f64,
+        turns,
         magnitude_error_m: mag_sum / items.len().max(1) as f64,
         stop_precision: ratio(hits, predicted),
         stop_recall: ratio(hits, labelled),
+        stop_magnitude_m: stop_mag / labelled.max(1) as f64,
     })
 }

@@ -261,12 +261,15 @@ impl Run<'_> {
                 let ol = open_loop(&m.valid(), &prep.holdout, &dev.plain, 64)?;
                 log.write(&json!({"phase": name, "open_loop": ol}))?;
                 obs.note(&format!(
-                    "{phase} on {} held-out samples: direction {:.1} deg, magnitude {:.2} m, stop precision {:.2} recall {:.2}",
+                    "{phase} on {} held-out samples: direction {:.1} deg ({:.1} at {} turns), magnitude {:.2} m, stop precision {:.2} recall {:.2} (predicted {:.2} m there)",
                     ol.samples,
                     ol.direction_error_deg,
+                    ol.turn_direction_error_deg,
+                    ol.turns,
                     ol.magnitude_error_m,
                     ol.stop_precision,
-                    ol.stop_recall
+                    ol.stop_recall,
+                    ol.stop_magnitude_m
                 ));
             }
             current = Some(m);

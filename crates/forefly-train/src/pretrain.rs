@@ -14,6 +14,7 @@ use forefly_model::VisualEncoder;
 use forefly_sim::Rng;
 
 use crate::error::{Result, TrainError};
+use crate::features::image_pixels;
 
 /// The encoder and the probes the pretraining loss reads.
 #[derive(Module, Debug)]
@@ -98,7 +99,8 @@ pub fn pretrain_encoder(
     let cell = size / GRID;
     for step in 0..cfg.steps {
         let mut rng = Rng::derive(cfg.seed, 0x00e7_c0de ^ step as u64);
-        let mut pixels = Vec::with_capacity(b * 3 * size * size);
+        let channels = net.encoder.channels();
+        let mut pixels = Vec::with_capacity(b * channels * size * size);
         let mut hist = vec![0f32; b * (1 + GRID * GRID) * cfg.classes];
         let mut depth = vec![0f32; b * GRID * GRID];
         for j in 0..b {
@@ -106,11 +108,9 @@ pub fn pretrain_encoder(
             let f = frames[i];
             let n = size * size;
             let rgb = &f.rgb[k * 3 * n..(k + 1) * 3 * n];
-            for c in 0..3 {
-                pixels.extend((0..n).map(|p| f32::from(rgb[3 * p + c]) / 255.0));
-            }
             let sem = &f.semantic.as_deref().unwrap_or_default()[k * n..(k + 1) * n];
             let dep = &f.depth.as_deref().unwrap_or_default()[k * n..(k + 1) * n];
+            pixels.extend(image_pixels(channels, rgb, Some(dep), 1, n)?);
             let norm = 1.0 / (cell * cell) as f32;
             for p in 0..n {
                 let (y, x) = (p / size, p % size);
@@ -121,7 +121,8 @@ pub fn pretrain_encoder(
                 depth[j * GRID * GRID + c] += f32::from(dep[p]) / 255.0 * norm;
             }
         }
-        let images = Tensor::<4>::from_data(TensorData::new(pixels, [b, 3, size, size]), device);
+        let images =
+            Tensor::<4>::from_data(TensorData::new(pixels, [b, channels, size, size]), device);
         let tokens = net.encoder.encode(images);
         let logits = net.semantic.forward(tokens.clone());
         let target = Tensor::<3>::from_data(

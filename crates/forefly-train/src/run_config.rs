@@ -51,8 +51,14 @@ pub struct RunConfig {
     /// Evaluate closed loop after training.
     pub evaluate: bool,
     /// Give the model TravelUAV's navigation aids as a guidance token
-    /// ([`crate::guidance`]); `false`: instruction and views alone.
+    /// ([`crate::guidance`]) and read its history and actions in the
+    /// target-aligned start frame; `false`: instruction and views alone, in
+    /// the body frame.
     pub guidance: bool,
+    /// Give the visual encoder each camera's depth as a fourth channel
+    /// (TravelUAV's cameras record depth; [`forefly_data::depth_byte`]);
+    /// `false`: RGB alone.
+    pub depth: bool,
 }
 
 impl Default for RunConfig {
@@ -76,6 +82,7 @@ impl Default for RunConfig {
             threads: 2,
             evaluate: true,
             guidance: true,
+            depth: true,
         }
     }
 }
@@ -84,9 +91,12 @@ impl RunConfig {
     /// The network this run trains: the preset, with the guidance token
     /// when [`RunConfig::guidance`] is on.
     pub fn model_config(&self) -> ForeFlyConfig {
-        self.preset
-            .config()
-            .with_guidance_dims(if self.guidance { GUIDANCE_DIMS } else { 0 })
+        let mut config =
+            self.preset
+                .config()
+                .with_guidance_dims(if self.guidance { GUIDANCE_DIMS } else { 0 });
+        config.visual.channels = if self.depth { 4 } else { 3 };
+        config
     }
 
     /// The DAgger rounds' peak learning rate.

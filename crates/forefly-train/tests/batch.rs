@@ -126,11 +126,71 @@ fn batches_read_only_the_past_and_target_the_right_frames() {
     // The first sample has no past: all of its trajectory is padding.
     let tpad = mask(batch.input.trajectory_pad);
     assert!(tpad[..8].iter().all(|&p| p));
-    // At t = 7 the last 7 slots hold p_0..p_6, body frame (yaw 0): x = 3k - 21.
+    // At t = 7 the last 7 slots hold p_0..p_6 in the target-aligned start
+    // frame (x from the start towards TARGET): p_0 - p_7 = (-21, 0, 0) world.
     assert!(tpad[8..9].iter().all(|&p| p) && tpad[9..16].iter().all(|&p| !p));
     let tr = host(batch.input.trajectory);
     let scale = 50.0f32; // TrajectoryEncoderConfig's default scale_m
-    assert!((tr[(8 + 1) * 3] * scale - (-21.0)).abs() < 1e-4);
-    // Straight moves of 3 m.
+    let bearing = TARGET[1].atan2(TARGET[0]);
+    let (sb, cb) = bearing.sin_cos();
+    assert!((f64::from(tr[(8 + 1) * 3] * scale) - (-21.0 * cb)).abs() < 1e-4);
+    assert!((f64::from(tr[(8 + 1) * 3 + 1] * scale) - (21.0 * sb)).abs() < 1e-4);
+    // Straight moves of 3 m, labelled in the same frame: world +x at the
+    // first sample, world +y after the corner (t = 20, yaw 90 degrees).
     assert!((mag[0] - 3.0).abs() < 1e-6);
+    let dir = host(batch.direction);
+    for (row, world) in [(0, [1.0, 0.0]), (2, [0.0, 1.0])] {
+        let want = [
+            cb * world[0] + sb * world[1],
+            -sb * world[0] + cb * world[1],
+            0.0,
+        ];
+        for k in 0..3 {
+            assert!(
+                (f64::from(dir[3 * row + k]) - want[k]).abs() < 1e-6,
+                "{row} {k}"
+            );
+        }
+        // And back to the body frame the kinematics take.
+        let t = samples[picks[row]].t;
+        let d = [0, 1, 2].map(|k| f64::from(dir[3 * row + k]));
+        let body = shape.frame_to_body(&ep, t, d);
+        for k in 0..3 {
+            assert!((body[k] - samples[picks[row]].action.direction[k]).abs() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn without_guidance_history_and_labels_stay_in_the_body_frame() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    let poses = flight();
+    let samples = build_samples("e", &poses, &SampleConfig::default()).expect("samples");
+    let feats = features(poses.len());
+    let positions: Vec<[f64; 3]> = poses.iter().map(|p| p.position).collect();
+    let yaws: Vec<f64> = poses.iter().map(|p| p.yaw_rad).collect();
+    let ep = EpisodeView {
+        tokens: &[5],
+        positions: &positions,
+        yaws: &yaws,
+        target: TARGET,
+        features: &feats,
+    };
+    let traj = TrajectoryEncoderConfig::new(D)
+        .with_max_points(8)
+        .init(&device);
+    let shape = BatchShape::for_guidance_dims(0).expect("no guidance");
+    let batch = make_batch(
+        &[(ep, &samples[7]), (ep, &samples[20])],
+        &traj,
+        shape,
+        &device,
+    );
+    let tr = host(batch.input.trajectory);
+    assert!((tr[3] * 50.0 - (-21.0)).abs() < 1e-4 && tr[4].abs() < 1e-6);
+    // Body frame: both straight moves are "forward".
+    let dir = host(batch.direction);
+    for (got, want) in dir.iter().zip([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]) {
+        assert!((got - want).abs() < 1e-6, "{dir:?}");
+    }
 }
