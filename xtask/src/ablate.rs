@@ -5,19 +5,22 @@
 //! Table 3 rows without FGAR use the MLP head, as the paper's do ("future
 //! state prediction alone is insufficient"); its last row is the full model,
 //! which is also Table 5's FGAR row, and Table 5's MLP row is Table 3's
-//! "+ query priming" row, so eight variants cover both tables.
+//! "+ query priming" row, so eight variants cover both tables. `--seeds 0,1`
+//! repeats everything per seed (data, encoder, initialisation) and prints
+//! mean ± std over the seeds.
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Result;
 use burn::module::Module;
-use forefly_metrics::{Report, variant_table};
+use forefly_metrics::{Group, Report, Subset, variant_table};
 use forefly_model::{ForeFlyConfig, HeadVariant};
 use forefly_train::{EvalSet, Run, RunConfig, RunLog, evaluate_model, write_policy_episodes};
 use serde_json::json;
 
-use crate::cli::{Bars, devices};
+use crate::cli::{Bars, devices, mean_std};
 
 #[derive(clap::Args, Debug)]
 #[command(allow_negative_numbers = true)]
@@ -32,6 +35,10 @@ pub(crate) struct Args {
     /// Comma-separated variant keys to run (default: all eight).
     #[arg(long)]
     only: Option<String>,
+    /// Run once per seed (comma-separated; replaces --seed), each into
+    /// `<out>/s<seed>`, then print mean ± std over the seeds.
+    #[arg(long, value_delimiter = ',')]
+    seeds: Vec<u64>,
 }
 
 /// `(key, label, config)` of every variant.
@@ -73,8 +80,66 @@ fn variants(base: &ForeFlyConfig) -> Vec<(&'static str, &'static str, ForeFlyCon
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
+    if args.seeds.is_empty() {
+        return run_seed(args, &args.train).map(|_| ());
+    }
+    let mut per_seed = Vec::new();
+    for &seed in &args.seeds {
+        let mut t = args.train.clone();
+        t.seed = seed;
+        t.out = Some(
+            args.train
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("runs").join(format!("ablate-{}", t.preset)))
+                .join(format!("s{seed}")),
+        );
+        per_seed.push(run_seed(args, &t)?);
+    }
+    print!(
+        "\nOver seeds {:?}\n\n{}",
+        args.seeds,
+        seeds_table(&per_seed)
+    );
+    Ok(())
+}
+
+/// SR and NE (mean ± std over seeds) of every variant, seen and unseen.
+fn seeds_table(per_seed: &[Vec<(&'static str, &'static str, Report)>]) -> String {
+    let mut s = String::from(
+        "| Variant | seeds | Seen SR↑ | Seen NE↓ | Unseen SR↑ | Unseen NE↓ |\n|---|---:|---:|---:|---:|---:|\n",
+    );
+    let Some(first) = per_seed.first() else {
+        return s;
+    };
+    for (key, label, _) in first {
+        let pick = |g: Group, k: &str| -> Vec<f64> {
+            per_seed
+                .iter()
+                .filter_map(|runs| runs.iter().find(|(k2, _, _)| k2 == key))
+                .filter_map(|(_, _, r)| r.value(g, Subset::Full, k))
+                .collect()
+        };
+        let n = pick(Group::Seen, "sr").len();
+        let _ = writeln!(
+            s,
+            "| {label} | {n} | {} | {} | {} | {} |",
+            mean_std(&pick(Group::Seen, "sr")),
+            mean_std(&pick(Group::Seen, "ne")),
+            mean_std(&pick(Group::Unseen, "sr")),
+            mean_std(&pick(Group::Unseen, "ne")),
+        );
+    }
+    s
+}
+
+/// Every selected variant at `t`'s seed: trained, evaluated, both tables
+/// printed and `ablation.json` written; the reports in variant order.
+fn run_seed(
+    args: &Args,
+    t: &crate::cli::RunArgs,
+) -> Result<Vec<(&'static str, &'static str, Report)>> {
     let started = Instant::now();
-    let t = &args.train;
     let config = RunConfig {
         dagger_rounds: if args.dagger { t.dagger_rounds } else { 0 },
         ..t.config()
@@ -99,7 +164,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     let prep = run.prepare(&base, &mut log)?;
     let only: Option<Vec<&str>> = args.only.as_deref().map(|s| s.split(',').collect());
     let specs = EvalSet::all(t.eval_episodes).specs()?;
-    let mut done: Vec<(&str, &str, Report)> = Vec::new();
+    let mut done: Vec<(&'static str, &'static str, Report)> = Vec::new();
     let mut results = serde_json::Map::new();
     for (key, label, cfg) in variants(&base) {
         if only.as_ref().is_some_and(|o| !o.contains(&key)) {
@@ -156,7 +221,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         started.elapsed().as_secs_f64(),
         path.display()
     );
-    Ok(())
+    Ok(done)
 }
 
 #[cfg(test)]

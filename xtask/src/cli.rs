@@ -109,7 +109,7 @@ pub(crate) struct RunArgs {
     pub(crate) episodes: usize,
     /// Held-out training-split demonstrations after the training ones: the
     /// open-loop diagnostics after every phase.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 50)]
     pub(crate) holdout_episodes: usize,
     /// Evaluation episodes per split (100: one success moves SR by 1 point).
     #[arg(long, default_value_t = 100)]
@@ -199,4 +199,19 @@ impl RunArgs {
             depth: self.depth,
         }
     }
+}
+
+/// `mean ± std` (sample standard deviation; `–` without values).
+pub(crate) fn mean_std(v: &[f64]) -> String {
+    if v.is_empty() {
+        return "–".into();
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    format!("{mean:.2} ± {:.2}", var.sqrt())
 }

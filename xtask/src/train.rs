@@ -13,7 +13,7 @@ use forefly_metrics::{Group, Report, Subset, outcome_table, policy_table};
 use forefly_train::{PolicyReport, RunOutcome, TrainError, train_and_evaluate};
 
 use crate::chart::plot_losses;
-use crate::cli::{Bars, RunArgs, devices};
+use crate::cli::{Bars, RunArgs, devices, mean_std};
 
 #[derive(clap::Args, Debug)]
 #[command(allow_negative_numbers = true)]
@@ -41,21 +41,6 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     }
     print!("\nOver seeds {:?}\n\n{}", args.seeds, seeds_table(&runs));
     Ok(())
-}
-
-/// `mean ± std` (sample standard deviation; `–` without values).
-fn mean_std(v: &[f64]) -> String {
-    if v.is_empty() {
-        return "–".into();
-    }
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 {
-        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
-    } else {
-        0.0
-    };
-    format!("{mean:.2} ± {:.2}", var.sqrt())
 }
 
 /// SR, NE and the collision share of every policy and split, over runs.

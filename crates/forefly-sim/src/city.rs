@@ -529,7 +529,9 @@ impl City {
         }
     }
 
-    fn near_intersection(&self, x: f64, y: f64) -> bool {
+    /// Whether `(x, y)` lies where a north-south and an east-west street
+    /// cross (within 6 m of both).
+    pub(crate) fn near_intersection(&self, x: f64, y: f64) -> bool {
         let near = |v: f64, lines: &[Street]| {
             lines
                 .iter()
@@ -538,7 +540,7 @@ impl City {
         near(x, &self.x_streets) && near(y, &self.y_streets)
     }
 
-    fn on_street(&self, x: f64, y: f64) -> bool {
+    pub(crate) fn on_street(&self, x: f64, y: f64) -> bool {
         let on =
             |v: f64, lines: &[Street]| lines.iter().any(|s| (v - s.centre).abs() <= s.width / 2.0);
         on(x, &self.x_streets) || on(y, &self.y_streets)

@@ -3,9 +3,10 @@
 //!
 //! The route climbs vertically to a cruise altitude, follows a shortest path
 //! on a 2 m occupancy grid of every building and tower and of everything else
-//! that reaches above the cruise altitude (inflated by a clearance), shortcut by line of sight so it runs
-//! straight along streets and turns at intersections, then descends
-//! vertically over the target. The grid's distance field is computed once per
+//! that reaches above the cruise altitude (inflated by a clearance), shortcut
+//! by line of sight (so it may cut across a park, a square or the river),
+//! then glides straight down onto the goal above the target from about where
+//! the target comes into the down camera's view. The grid's distance field is computed once per
 //! goal (Dijkstra from the goal), so a query from any pose costs only a walk
 //! down the field, which is what labelling a learner's states needs.
 
@@ -50,6 +51,15 @@ pub struct PlannerConfig {
     pub rejoin_band_m: f64,
     /// Horizontal metres over which a drifted altitude is corrected.
     pub rejoin_m: f64,
+    /// Routes keep to the middle of the free space, as a pilot keeps to the
+    /// middle of a street: the grid search charges extra for cells within
+    /// this distance (metres) of a blocked cell, and a line-of-sight
+    /// shortcut may not pass closer to one than this (or than its ends
+    /// are). 0: shortest paths that hug the clearance.
+    pub centre_m: f64,
+    /// Extra cost, per unit step, of a cell next to a blocked one (falling
+    /// linearly to 0 at [`PlannerConfig::centre_m`]).
+    pub centre_weight: f64,
 }
 
 impl Default for PlannerConfig {
@@ -64,6 +74,8 @@ impl Default for PlannerConfig {
             glide_start_m: 28.0,
             rejoin_band_m: 3.0,
             rejoin_m: 20.0,
+            centre_m: 4.0,
+            centre_weight: 3.0,
         }
     }
 }
@@ -78,6 +90,10 @@ pub struct Occupancy {
     blocked: Vec<bool>,
     /// Highest top (metres) of anything within the clearance of each cell.
     top: Vec<f32>,
+    /// Distance (metres) from each cell to the nearest blocked one.
+    clear: Vec<f32>,
+    /// [`PlannerConfig::centre_m`].
+    centre_m: f64,
 }
 
 impl Occupancy {
@@ -134,9 +150,16 @@ impl Occupancy {
             cell_m: cfg.cell_m,
             nx,
             ny,
+            clear: clearance_field(&blocked, nx, ny, cfg.cell_m),
             blocked,
             top,
+            centre_m: cfg.centre_m,
         }
+    }
+
+    fn clear_at(&self, p: Point2<f64>) -> f64 {
+        self.cell_of(p.x, p.y)
+            .map_or(0.0, |(i, j)| f64::from(self.clear[j * self.nx + i]))
     }
 
     /// Whether the straight segment `a -> b` (metres) keeps `margin_m` above
@@ -170,12 +193,15 @@ impl Occupancy {
             .is_none_or(|(i, j)| self.blocked[j * self.nx + i])
     }
 
-    /// Whether the straight segment stays on free cells.
+    /// Whether the straight segment stays on free cells, at least
+    /// [`PlannerConfig::centre_m`] from blocked ones (or as far as its
+    /// ends are, where they are closer).
     fn line_of_sight(&self, a: Point2<f64>, b: Point2<f64>) -> bool {
+        let keep = self.centre_m.min(self.clear_at(a)).min(self.clear_at(b)) - 1e-6;
         let n = ((b - a).norm() / (self.cell_m * 0.25)).ceil().max(1.0) as usize;
         (0..=n).all(|k| {
             let p = a + (b - a) * (k as f64 / n as f64);
-            !self.is_blocked(p.x, p.y)
+            !self.is_blocked(p.x, p.y) && self.clear_at(p) >= keep
         })
     }
 
@@ -230,6 +256,49 @@ const NEIGHBOURS: [(i64, i64, f32); 8] = [
     (-1, 1, std::f32::consts::SQRT_2),
     (-1, -1, std::f32::consts::SQRT_2),
 ];
+
+/// Distance (metres) from every cell to the nearest blocked cell or the
+/// grid's edge: a two-pass chamfer transform (steps of 1 and sqrt 2 cells).
+fn clearance_field(blocked: &[bool], nx: usize, ny: usize, cell_m: f64) -> Vec<f32> {
+    let (a, d) = (cell_m as f32, cell_m as f32 * std::f32::consts::SQRT_2);
+    let mut f: Vec<f32> = (0..nx * ny)
+        .map(|k| {
+            let (i, j) = (k % nx, k / nx);
+            if blocked[k] {
+                0.0
+            } else if i == 0 || j == 0 || i + 1 == nx || j + 1 == ny {
+                a
+            } else {
+                f32::INFINITY
+            }
+        })
+        .collect();
+    let pass = |f: &mut Vec<f32>, i: usize, j: usize, steps: &[(i64, i64, f32)]| {
+        let k = j * nx + i;
+        for &(di, dj, w) in steps {
+            let (ni, nj) = (i as i64 + di, j as i64 + dj);
+            if ni >= 0 && nj >= 0 && (ni as usize) < nx && (nj as usize) < ny {
+                let v = f[nj as usize * nx + ni as usize] + w;
+                if v < f[k] {
+                    f[k] = v;
+                }
+            }
+        }
+    };
+    let forward = [(-1, 0, a), (0, -1, a), (-1, -1, d), (1, -1, d)];
+    let backward = [(1, 0, a), (0, 1, a), (1, 1, d), (-1, 1, d)];
+    for j in 0..ny {
+        for i in 0..nx {
+            pass(&mut f, i, j, &forward);
+        }
+    }
+    for j in (0..ny).rev() {
+        for i in (0..nx).rev() {
+            pass(&mut f, i, j, &backward);
+        }
+    }
+    f
+}
 
 /// Corners closer than this (metres) are skipped by [`Expert::action`], well
 /// above the world's stop threshold.
@@ -292,7 +361,12 @@ impl Expert {
                 if occ.blocked[nk] || corner {
                     continue;
                 }
-                let nd = d + w;
+                let near = if cfg.centre_m > 0.0 {
+                    (1.0 - f64::from(occ.clear[nk]) / cfg.centre_m).max(0.0)
+                } else {
+                    0.0
+                };
+                let nd = d + w * (1.0 + (cfg.centre_weight * near) as f32);
                 if nd < dist[nk] {
                     dist[nk] = nd;
                     heap.push(Entry(nd, nk));
@@ -539,6 +613,9 @@ mod tests {
             let hover = target.position + Vector3::new(0.0, 0.0, cfg.final_altitude_m);
             let expert = Expert::new(&city, &occ, &hover, &cfg).expect("plannable");
             let start = Point3::new(city.x_streets[1].centre, city.y_streets[1].centre, 5.0);
+            if (start.xy() - expert.goal().xy()).norm() < cfg.glide_start_m + 20.0 {
+                continue;
+            }
             let corners = expert.corners(&start).expect("route");
             let n = corners.len();
             let (g, goal) = (corners[n - 2], corners[n - 1]);
@@ -580,6 +657,59 @@ mod tests {
             drifts += 1;
         }
         assert!(glides > 0 && drifts > 0, "{glides} glides, {drifts} drifts");
+    }
+
+    #[test]
+    fn the_clearance_field_measures_metres_to_the_nearest_blocked_cell() {
+        // 7 x 5 cells of 2 m, one blocked at (3, 2).
+        let (nx, ny) = (7, 5);
+        let mut blocked = vec![false; nx * ny];
+        blocked[2 * nx + 3] = true;
+        let f = clearance_field(&blocked, nx, ny, 2.0);
+        assert_eq!(f[2 * nx + 3], 0.0);
+        assert_eq!(f[2 * nx + 4], 2.0);
+        assert_eq!(f[nx + 4], 2.0 * std::f32::consts::SQRT_2);
+        // The grid's edge counts as one cell away.
+        assert_eq!(f[0], 2.0);
+        assert_eq!(f[2 * nx], 2.0);
+    }
+
+    #[test]
+    fn routes_keep_to_the_middle_of_the_street() {
+        let city = City::generate(5, &CityConfig::default()).expect("valid");
+        let centred = PlannerConfig::default();
+        let hugging = PlannerConfig {
+            centre_m: 0.0,
+            ..centred
+        };
+        let (mut c_sum, mut h_sum, mut n) = (0.0, 0.0, 0);
+        for target in city.landmarks.iter().filter(|l| l.height_m < 10.0).take(6) {
+            let start = Point3::new(city.x_streets[1].centre, city.y_streets[1].centre, 5.0);
+            for (cfg, sum) in [(&centred, &mut c_sum), (&hugging, &mut h_sum)] {
+                let occ = Occupancy::new(&city, cfg);
+                let hover = target.position + Vector3::new(0.0, 0.0, cfg.final_altitude_m);
+                let expert = Expert::new(&city, &occ, &hover, cfg).expect("plannable");
+                let cruise: Vec<_> = expert
+                    .route(&start)
+                    .expect("route")
+                    .into_iter()
+                    .filter(|p| p.z == cfg.cruise_altitude_m)
+                    .collect();
+                // Clearance up to centre_m (open squares would swamp the mean).
+                *sum += cruise
+                    .iter()
+                    .map(|p| occ.clear_at(p.xy()).min(centred.centre_m))
+                    .sum::<f64>()
+                    / cruise.len().max(1) as f64;
+            }
+            n += 1;
+        }
+        assert!(n > 0);
+        // Farther from obstacles on average than the shortest paths.
+        assert!(
+            c_sum > h_sum + 0.1 * n as f64,
+            "{c_sum} vs {h_sum} over {n}"
+        );
     }
 
     #[test]

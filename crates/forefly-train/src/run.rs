@@ -134,10 +134,14 @@ pub fn train_and_evaluate(
         "forefly".into(),
         write_policy_episodes(out, "forefly", &episodes)?,
     ));
-    if config.dagger_rounds > 0 {
-        let (_, before) = forefly_model::load_checkpoint(&out.join(NO_DAGGER_DIR), &devices.plain)?;
+    let before = if config.dagger_rounds > 0 {
+        Some(forefly_model::load_checkpoint(&out.join(NO_DAGGER_DIR), &devices.plain)?.1)
+    } else {
+        None
+    };
+    if let Some(before) = &before {
         let episodes = evaluate_model(
-            &before,
+            before,
             &prep.tokenizer,
             &specs,
             &devices.plain,
@@ -160,18 +164,23 @@ pub fn train_and_evaluate(
     // (the evaluation episodes above are for the final tables).
     let mut holdout: Vec<(String, PolicyReport)> = Vec::new();
     if !prep.holdout_specs.is_empty() {
-        let episodes = evaluate_model(
-            &model.valid(),
-            &prep.tokenizer,
-            &prep.holdout_specs,
-            &devices.plain,
-            observer,
-            "held-out forefly",
-        )?;
-        holdout.push((
-            "forefly".into(),
-            write_policy_episodes(out, "holdout-forefly", &episodes)?,
-        ));
+        let trained = model.valid();
+        let models = std::iter::once(("forefly", &trained))
+            .chain(before.as_ref().map(|m| ("forefly-no-dagger", m)));
+        for (name, m) in models {
+            let episodes = evaluate_model(
+                m,
+                &prep.tokenizer,
+                &prep.holdout_specs,
+                &devices.plain,
+                observer,
+                &format!("held-out {name}"),
+            )?;
+            holdout.push((
+                name.into(),
+                write_policy_episodes(out, &format!("holdout-{name}"), &episodes)?,
+            ));
+        }
         let episodes = evaluate_baseline(
             Baseline::Bearing,
             &prep.holdout_specs,
@@ -191,11 +200,14 @@ pub fn train_and_evaluate(
                 )
                 .unwrap_or(0.0)
         };
+        let rates: Vec<String> = holdout
+            .iter()
+            .map(|(name, r)| format!("{name} SR {:.1} %", sr(r)))
+            .collect();
         observer.note(&format!(
-            "{} held-out training episodes: forefly SR {:.1} %, bearing SR {:.1} %",
+            "{} held-out training episodes: {}",
             prep.holdout_specs.len(),
-            sr(&holdout[0].1),
-            sr(&holdout[1].1)
+            rates.join(", ")
         ));
     }
     timings.push(("eval".into(), clock.elapsed().as_secs_f64()));

@@ -66,7 +66,7 @@ impl Default for RunConfig {
         Self {
             preset: Preset::Tiny,
             episodes: 200,
-            holdout_episodes: 20,
+            holdout_episodes: 50,
             eval_episodes: 100,
             epochs: 3.0,
             batch: 16,

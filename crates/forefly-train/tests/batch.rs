@@ -145,18 +145,15 @@ fn batches_read_only_the_past_and_target_the_right_frames() {
             -sb * world[0] + cb * world[1],
             0.0,
         ];
-        for k in 0..3 {
-            assert!(
-                (f64::from(dir[3 * row + k]) - want[k]).abs() < 1e-6,
-                "{row} {k}"
-            );
+        let d = [0, 1, 2].map(|k| f64::from(dir[3 * row + k]));
+        for (got, want) in d.iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{row}: {d:?} vs {want:?}");
         }
         // And back to the body frame the kinematics take.
-        let t = samples[picks[row]].t;
-        let d = [0, 1, 2].map(|k| f64::from(dir[3 * row + k]));
-        let body = shape.frame_to_body(&ep, t, d);
-        for k in 0..3 {
-            assert!((body[k] - samples[picks[row]].action.direction[k]).abs() < 1e-6);
+        let s = &samples[picks[row]];
+        let body = shape.frame_to_body(&ep, s.t, d);
+        for (got, want) in body.iter().zip(s.action.direction) {
+            assert!((got - want).abs() < 1e-6, "{row}: {body:?}");
         }
     }
 }
