@@ -123,11 +123,16 @@ pub(crate) struct RunArgs {
     /// Peak learning rate.
     #[arg(long, default_value_t = 1e-3)]
     pub(crate) lr: f64,
+    /// Times each stop sample (the end of a demonstration) is drawn per
+    /// epoch: the rare state a magnitude regression otherwise outvotes.
+    #[arg(long, default_value_t = 8)]
+    pub(crate) stop_repeat: usize,
     /// Encoder pretraining steps (64 views each).
     #[arg(long, default_value_t = 300)]
     pub(crate) pretrain_steps: usize,
-    /// DAgger rounds after the two stages.
-    #[arg(long, default_value_t = 2)]
+    /// DAgger rounds after the two stages (0 by default: on the held-out
+    /// training episodes they lowered SR, docs/results.md).
+    #[arg(long, default_value_t = 0)]
     pub(crate) dagger_rounds: usize,
     /// Training episodes flown per DAgger round.
     #[arg(long, default_value_t = 60)]
@@ -185,6 +190,7 @@ impl RunArgs {
             epochs: self.epochs,
             batch: self.batch,
             lr: self.lr,
+            stop_repeat: self.stop_repeat,
             pretrain_steps: self.pretrain_steps,
             dagger_rounds: self.dagger_rounds,
             dagger_episodes: self.dagger_episodes,

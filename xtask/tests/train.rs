@@ -87,7 +87,7 @@ fn train_kill_resume_eval_and_plot() {
         assert_eq!(results["outcomes"][key]["all"]["full"]["n"], 3, "{key}");
     }
     // The two held-out training episodes, closed loop (what to tune on).
-    for key in ["forefly", "bearing"] {
+    for key in ["forefly", "forefly_no_dagger", "bearing"] {
         assert_eq!(results["holdout"][key]["seen"]["full"]["n"], 2, "{key}");
     }
     for f in [

@@ -157,7 +157,7 @@ impl Run<'_> {
             } else {
                 &prep.demos
             };
-            let set = TrainSet::from_demos(demos);
+            let set = TrainSet::from_demos(demos).with_stops_repeated(config.stop_repeat);
             let (epochs, peak) = match phase {
                 Phase::Stage1 => (config.epochs / 3.0, config.lr),
                 Phase::Stage2 => (config.epochs, config.lr),

@@ -261,7 +261,7 @@ fn results_json(
         Value::Object(
             holdout
                 .iter()
-                .map(|(name, r)| (name.clone(), r.metrics.to_json()))
+                .map(|(name, r)| (name.replace('-', "_"), r.metrics.to_json()))
                 .collect(),
         ),
     );

@@ -9,7 +9,7 @@ use crate::guidance::GUIDANCE_DIMS;
 
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
-/// the tiny preset on 200 demonstrations, about 11 minutes on 2 CPU cores.
+/// the tiny preset on 200 demonstrations, about 9 minutes on 2 CPU cores.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
@@ -29,6 +29,9 @@ pub struct RunConfig {
     pub batch: usize,
     /// Peak learning rate of both stages.
     pub lr: f64,
+    /// Times each stop sample is drawn per epoch
+    /// ([`crate::TrainSet::with_stops_repeated`]; 1: once, like any other).
+    pub stop_repeat: usize,
     /// Encoder pretraining steps (64 views each).
     pub pretrain_steps: usize,
     /// DAgger rounds after the two stages.
@@ -71,8 +74,9 @@ impl Default for RunConfig {
             epochs: 3.0,
             batch: 16,
             lr: 1e-3,
+            stop_repeat: 8,
             pretrain_steps: 300,
-            dagger_rounds: 2,
+            dagger_rounds: 0,
             dagger_episodes: 60,
             dagger_max_deviation_m: 25.0,
             dagger_lr: None,

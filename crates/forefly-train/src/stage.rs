@@ -48,7 +48,27 @@ impl<'a> TrainSet<'a> {
         )
     }
 
-    /// Number of samples.
+    /// The same set with every stop sample (a label of zero magnitude, the
+    /// end of a demonstration) drawn `times` times per epoch instead of once.
+    /// A demonstration has one stop among about 50 states, and under the L1
+    /// magnitude term of `L_A` a stop that looks like the glide steps before
+    /// it is outvoted by them (the median wins): in one seed of the default
+    /// run the model never learned to stop. Repeating the rare state is the
+    /// usual remedy; `times <= 1` leaves the set as it is.
+    pub fn with_stops_repeated(mut self, times: usize) -> Self {
+        let stops: Vec<(usize, usize)> = self
+            .index
+            .iter()
+            .copied()
+            .filter(|&(e, k)| self.samples[e][k].action.magnitude_m == 0.0)
+            .collect();
+        for _ in 1..times {
+            self.index.extend_from_slice(&stops);
+        }
+        self
+    }
+
+    /// Number of samples (repeated ones counted each time).
     pub fn len(&self) -> usize {
         self.index.len()
     }

@@ -140,3 +140,35 @@ fn a_non_finite_loss_stops_the_stage() {
         other => panic!("expected a non-finite loss, got {other:?}"),
     }
 }
+
+#[test]
+fn repeated_stops_are_drawn_that_many_times_per_epoch() {
+    let poses = flight();
+    let samples = build_samples("e", &poses, &SampleConfig::default()).expect("samples");
+    let n = samples.len();
+    let stop = n - 1;
+    assert_eq!(samples[stop].action.magnitude_m, 0.0);
+    assert!(samples[..stop].iter().all(|s| s.action.magnitude_m > 0.0));
+    let features = smooth_features(n, common::D);
+    let positions: Vec<[f64; 3]> = poses.iter().map(|p| p.position).collect();
+    let yaws: Vec<f64> = poses.iter().map(|p| p.yaw_rad).collect();
+    let ep = EpisodeView {
+        tokens: &[5],
+        positions: &positions,
+        yaws: &yaws,
+        target: [100.0, 0.0, 1.0],
+        features: &features,
+    };
+    let once = TrainSet::new(vec![ep], vec![samples.clone()]);
+    assert_eq!(once.len(), n);
+    let set = TrainSet::new(vec![ep], vec![samples]).with_stops_repeated(8);
+    assert_eq!(set.len(), n + 7);
+    // One epoch (batch 1): every moving sample once, the stop 8 times.
+    let drawn: Vec<(usize, usize)> = (0..set.len())
+        .flat_map(|step| set.batch_indices(3, step, 1))
+        .collect();
+    assert_eq!(drawn.iter().filter(|&&(_, k)| k == stop).count(), 8);
+    for k in 0..stop {
+        assert_eq!(drawn.iter().filter(|&&(_, j)| j == k).count(), 1, "{k}");
+    }
+}
