@@ -142,7 +142,7 @@ fn run_seed(
     let started = Instant::now();
     let config = RunConfig {
         dagger_rounds: if args.dagger { t.dagger_rounds } else { 0 },
-        ..t.config()
+        ..t.config()?
     };
     let base = config.model_config();
     let dev = devices(&t.device)?;
@@ -161,6 +161,13 @@ fn run_seed(
         observer: &bars,
     };
     let mut log = RunLog::open(&out.join("prepare.jsonl"), |_| false)?;
+    if let Some(dir) = &config.data
+        && forefly_data::Dataset::open(dir)?.layout() != forefly_data::DatasetLayout::Episodes
+    {
+        anyhow::bail!(
+            "ablate compares the variants closed loop in the built-in world: train on TravelUAV data with `cargo xtask train --data` and compare them with `cargo xtask eval --data`"
+        );
+    }
     let prep = run.prepare(&base, &mut log)?;
     let only: Option<Vec<&str>> = args.only.as_deref().map(|s| s.split(',').collect());
     let specs = EvalSet::all(t.eval_episodes).specs()?;

@@ -104,9 +104,11 @@ pub(crate) struct RunArgs {
     /// it does not fit the default run's 15-minute budget on 2 cores).
     #[arg(long, default_value = "tiny")]
     pub(crate) preset: Preset,
-    /// Training demonstrations (seen split).
-    #[arg(long, default_value_t = 200)]
-    pub(crate) episodes: usize,
+    /// Training demonstrations (seen split): 200 rendered from the built-in
+    /// world by default; with --data, the most taken from the dataset (all
+    /// but the held-out ones by default).
+    #[arg(long)]
+    pub(crate) episodes: Option<usize>,
     /// Held-out training-split demonstrations after the training ones: the
     /// open-loop diagnostics after every phase.
     #[arg(long, default_value_t = 50)]
@@ -174,17 +176,48 @@ pub(crate) struct RunArgs {
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub(crate) guidance: bool,
     /// Give the visual encoder each camera's depth as a fourth channel
-    /// (TravelUAV's cameras record it); `--depth false`: RGB alone.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    pub(crate) depth: bool,
+    /// (TravelUAV's cameras record it); `--depth false`: RGB alone. Default:
+    /// true, or with --data whether the dataset records depth.
+    #[arg(long, action = clap::ArgAction::Set)]
+    pub(crate) depth: Option<bool>,
+    /// Train on a dataset folder instead of rendering demonstrations: a
+    /// gen-data folder or a TravelUAV folder (<scene>/<trajectory>/...),
+    /// detected from its layout. Its last --holdout-episodes are held out.
+    #[arg(long)]
+    pub(crate) data: Option<PathBuf>,
 }
 
 impl RunArgs {
-    /// The library's configuration of these flags.
-    pub(crate) fn config(&self) -> RunConfig {
-        RunConfig {
+    /// The library's configuration of these flags; with --data, the
+    /// dataset is opened to fill in what was left to it (the episode count,
+    /// whether depth is recorded).
+    pub(crate) fn config(&self) -> Result<RunConfig> {
+        let dataset = match &self.data {
+            Some(dir) => Some(forefly_data::Dataset::open(dir)?),
+            None => None,
+        };
+        let episodes = match (self.episodes, &dataset) {
+            (Some(n), _) => n,
+            (None, Some(d)) => d.len(),
+            (None, None) => 200,
+        };
+        let depth = match (self.depth, &dataset) {
+            (Some(d), _) => d,
+            (None, None) => true,
+            (None, Some(d)) => {
+                let recorded = d.may_record_labels() && d.read(0)?.frames.depth.is_some();
+                if !recorded {
+                    eprintln!(
+                        "{}: no depth recorded: the encoder reads RGB alone (as --depth false)",
+                        d.root().display()
+                    );
+                }
+                recorded
+            }
+        };
+        Ok(RunConfig {
             preset: self.preset,
-            episodes: self.episodes,
+            episodes,
             holdout_episodes: self.holdout_episodes,
             eval_episodes: self.eval_episodes,
             epochs: self.epochs,
@@ -202,8 +235,9 @@ impl RunArgs {
             threads: self.threads,
             evaluate: !self.no_eval,
             guidance: self.guidance,
-            depth: self.depth,
-        }
+            depth,
+            data: self.data.clone(),
+        })
     }
 }
 

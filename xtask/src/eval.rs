@@ -1,13 +1,21 @@
 //! `cargo xtask eval --checkpoint DIR` (a trained ForeFly) or `--policy
 //! random|fixed|expert`: closed-loop episodes in the built-in world, written
-//! in the `bench-metrics` format, and the table.
+//! in the `bench-metrics` format, and the table. With `--data DIR` the
+//! checkpoint is scored open loop on a dataset folder's episodes instead
+//! (those its run did not train on).
 
-use std::path::PathBuf;
+use std::collections::HashSet;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
+use forefly_data::Dataset;
 use forefly_metrics::{Evaluation, Protocol, outcome_metrics, write_episodes};
 use forefly_model::InstructionTokenizer;
-use forefly_train::{Baseline, EvalSet, evaluate_baseline, evaluate_model, report};
+use forefly_train::{
+    Baseline, DataRecord, EvalSet, OpenLoop, evaluate_baseline, evaluate_model, evaluate_recorded,
+    report,
+};
 
 use crate::cli::{Bars, devices, parse_splits};
 
@@ -40,9 +48,21 @@ pub(crate) struct Args {
     /// Success radius, metres (finite, >= 0).
     #[arg(long, default_value_t = 20.0)]
     radius: f64,
+    /// Score --checkpoint open loop on this dataset folder (gen-data or
+    /// TravelUAV) instead of flying: direction and magnitude errors, stop
+    /// precision and recall, the latent losses, per split. Episodes the
+    /// checkpoint's run trained on (its data.json) are left out.
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// With --data: also write the figures as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
+    if let Some(data) = &args.data {
+        return open_loop(args, data);
+    }
     let set = EvalSet {
         splits: parse_splits(&args.split)?,
         per_split: args.episodes,
@@ -88,4 +108,99 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         ends.report().to_markdown()
     );
     Ok(())
+}
+
+/// The episodes of `dataset` to score: those the checkpoint's run did not
+/// train on, or all of them (flagged) when it trained on every one.
+fn held_out(dataset: &Dataset, checkpoint: &Path) -> Result<(Vec<usize>, bool)> {
+    let run = checkpoint.parent().unwrap_or(Path::new("."));
+    let trained: HashSet<String> = DataRecord::load(run)?
+        .map(|r| r.train.into_iter().collect())
+        .unwrap_or_default();
+    let fresh: Vec<usize> = dataset
+        .entries()
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| !trained.contains(&e.id))
+        .map(|(i, _)| i)
+        .collect();
+    if fresh.is_empty() {
+        return Ok(((0..dataset.len()).collect(), true));
+    }
+    Ok((fresh, false))
+}
+
+fn open_loop(args: &Args, data: &Path) -> Result<()> {
+    let Some(dir) = &args.checkpoint else {
+        bail!("--data scores a trained model: give it with --checkpoint RUN/model");
+    };
+    let device = devices(&args.device)?.plain;
+    let (_, model) = forefly_model::load_checkpoint(dir, &device)
+        .with_context(|| format!("loading {}", dir.display()))?;
+    let dataset = Dataset::open(data)?;
+    let (indices, trained_on) = held_out(&dataset, dir)?;
+    if trained_on {
+        eprintln!(
+            "every episode of {} was trained on by this checkpoint's run: these are training-set figures",
+            data.display()
+        );
+    } else {
+        eprintln!(
+            "{} of the {} episodes of {} (the ones its run did not train on)",
+            indices.len(),
+            dataset.len(),
+            data.display()
+        );
+    }
+    let tokenizer = InstructionTokenizer::builtin()?;
+    let started = std::time::Instant::now();
+    let rows = evaluate_recorded(
+        &model,
+        &tokenizer,
+        &dataset,
+        &indices,
+        &device,
+        &Bars::default(),
+    )?;
+    eprintln!("scored in {:.1} s", started.elapsed().as_secs_f64());
+    print!("{}", open_loop_table(&rows));
+    let json = serde_json::json!({
+        "checkpoint": dir, "data": data, "layout": dataset.layout().as_str(),
+        "episodes": indices.len(), "trained_on": trained_on,
+        "splits": rows.iter().map(|(k, v)| (k.clone(), serde_json::json!(v)))
+            .collect::<serde_json::Map<_, _>>(),
+    });
+    let text = serde_json::to_string_pretty(&json)?;
+    println!("\n{text}");
+    if let Some(p) = &args.json {
+        if p.exists() && std::fs::canonicalize(p).ok() == std::fs::canonicalize(data).ok() {
+            bail!("--json {} is the dataset folder", p.display());
+        }
+        std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+        eprintln!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+/// The open-loop figures as a Markdown table, one row per split.
+fn open_loop_table(rows: &[(String, OpenLoop)]) -> String {
+    let mut s = String::from(
+        "| Split | samples | direction err (deg) | at turns (deg) | magnitude err (m) | stop precision | stop recall | L_W | L_A |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for (name, o) in rows {
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {:.2} | {:.2} ({} turns) | {:.3} | {:.2} | {:.2} | {:.4} | {:.4} |",
+            o.samples,
+            o.direction_error_deg,
+            o.turn_direction_error_deg,
+            o.turns,
+            o.magnitude_error_m,
+            o.stop_precision,
+            o.stop_recall,
+            o.world_loss,
+            o.action_loss
+        );
+    }
+    s
 }

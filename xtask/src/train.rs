@@ -77,7 +77,7 @@ fn seeds_table(runs: &[RunOutcome]) -> String {
 }
 
 fn run_one(args: &RunArgs) -> Result<RunOutcome> {
-    let config = args.config();
+    let config = args.config()?;
     let dev = devices(&args.device)?;
     let out = args.out.clone().unwrap_or_else(|| config.default_out());
     eprintln!(

@@ -82,6 +82,14 @@ pub enum DataError {
         /// Images found.
         got: usize,
     },
+    /// A dataset folder is of no known layout, or inconsistent.
+    #[error("{path}: {reason}")]
+    Layout {
+        /// The folder.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// Building samples failed in the anchor tracker or memory.
     #[error("episode {episode}: {source}")]
     Memory {

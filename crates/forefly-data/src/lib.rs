@@ -1,4 +1,5 @@
-//! ForeFly's data layer: episodes on disk, the TravelUAV reader, and the
+//! ForeFly's data layer: episodes on disk, the TravelUAV reader, a dataset
+//! folder of either layout ([`Dataset`], read an episode at a time), and the
 //! training-sample builder.
 //!
 //! An episode is a folder with `episode.json` (instruction, target, poses) and
@@ -13,12 +14,15 @@
 //! appendix A.1-A.3 describe, with the memories of `forefly-memory` and the
 //! targets of `forefly-anchors`; it knows nothing of images or burn.
 
+mod dataset;
 mod episode;
 mod error;
 mod frames;
+mod resize;
 mod samples;
 mod traveluav;
 
+pub use dataset::{Dataset, DatasetEntry, DatasetLayout, TRAVELUAV_UNSEEN_MAPS};
 pub use episode::{
     DATASET_FORMAT, EPISODE_FORMAT, EpisodeData, EpisodeMeta, Manifest, MapRecord, PoseRecord,
     TargetRecord, VIEWS, read_dataset, read_episode, read_manifest, write_episode, write_manifest,

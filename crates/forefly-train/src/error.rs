@@ -88,6 +88,16 @@ pub enum TrainError {
         /// The encoder's input channels.
         channels: usize,
     },
+    /// A recorded episode has no depth for an encoder that reads it.
+    #[error(
+        "episode {episode} records no depth, but the visual encoder reads {channels} channels (RGB and depth); train with depth off (`depth: false`, `--depth false`)"
+    )]
+    DataWithoutDepth {
+        /// Episode id.
+        episode: String,
+        /// The encoder's input channels.
+        channels: usize,
+    },
     /// A tensor could not be read back to the host.
     #[error("reading back {what}: {reason}")]
     Readback {

@@ -4,6 +4,7 @@
 //! stop is what fails.
 
 use burn::tensor::Device;
+use forefly_losses::{LossBatch, Objective};
 use forefly_model::ForeFly;
 use forefly_sim::UavConfig;
 use serde::{Deserialize, Serialize};
@@ -36,6 +37,13 @@ pub struct OpenLoop {
     /// Mean predicted magnitude at the labelled stops, metres (how far from
     /// stopping a missed stop is).
     pub stop_magnitude_m: f64,
+    /// `L_W` (eq. `world_loss`, unweighted) over the samples with latent
+    /// targets (0 when none has them: corrected DAgger states).
+    #[serde(default)]
+    pub world_loss: f64,
+    /// `L_A` (unweighted) over every sample.
+    #[serde(default)]
+    pub action_loss: f64,
 }
 
 /// A labelled direction that turns more than this from the previous
@@ -73,8 +81,8 @@ pub fn open_loop(
         .iter()
         .flat_map(|d| d.samples.iter().map(move |s| (d.view(), s)))
         .collect();
-    // Labels in the frame the network predicts in; whether each turns.
-    let labels: Vec<([f64; 3], bool)> = demos
+    // Whether each label turns from the previous state's (in the world frame).
+    let turns_at: Vec<bool> = demos
         .iter()
         .flat_map(|d| {
             let v = d.view();
@@ -84,24 +92,51 @@ pub fn open_loop(
                 .map(|s| crate::guidance::rotate_yaw(s.action.direction, v.yaws[s.t]))
                 .collect();
             d.samples.iter().enumerate().map(move |(k, s)| {
-                let turn = k > 0
+                k > 0
                     && s.action.magnitude_m >= stop_below
-                    && angle_deg(world[k], world[k - 1]) > TURN_DEG;
-                (shape.body_to_frame(&v, s.t, s.action.direction), turn)
+                    && angle_deg(world[k], world[k - 1]) > TURN_DEG
             })
         })
         .collect();
+    let objective = Objective::paper();
+    let (mut world_sum, mut with_targets, mut action_sum) = (0.0, 0usize, 0.0);
     let (mut angle_sum, mut moving, mut mag_sum) = (0.0, 0usize, 0.0);
     let (mut turn_sum, mut turns, mut stop_mag) = (0.0, 0usize, 0.0);
     let (mut predicted, mut labelled, mut hits) = (0usize, 0usize, 0usize);
     let chunk = chunk.max(1);
     for (c, part) in items.chunks(chunk).enumerate() {
         let batch = make_batch(part, &model.trajectory, shape, device);
-        let action = model.forward(batch.input).action;
-        let dir = host(action.direction)?;
-        let mag = host(action.magnitude)?;
+        // The labels in the frame the network predicts in, as it trained on them.
+        let labels = host(batch.direction.clone())?;
+        let targets = part
+            .iter()
+            .filter(|(_, s)| s.proximal_target.is_some())
+            .count();
+        let out = model.forward(batch.input);
+        let dir = host(out.action.direction.clone())?;
+        let mag = host(out.action.magnitude.clone())?;
+        let (_, terms) = objective.forward(&LossBatch {
+            z_proximal: out.z_proximal,
+            target_proximal: batch.target_proximal,
+            z_route: out.z_route,
+            target_route: batch.target_route,
+            has_targets: batch.has_targets,
+            direction: out.action.direction,
+            target_direction: batch.direction,
+            magnitude: out.action.magnitude,
+            target_magnitude: batch.magnitude,
+        });
+        for t in terms {
+            let v = f64::from(host(t.value)?.first().copied().unwrap_or(f32::NAN));
+            match t.name {
+                "world" => world_sum += v * targets as f64,
+                _ => action_sum += v * part.len() as f64,
+            }
+        }
+        with_targets += targets;
         for (k, (_, s)) in part.iter().enumerate() {
-            let (label, turn) = labels[c * chunk + k];
+            let turn = turns_at[c * chunk + k];
+            let label = [labels[3 * k], labels[3 * k + 1], labels[3 * k + 2]].map(f64::from);
             let (want, got) = (&s.action, &dir[3 * k..3 * k + 3]);
             let got_mag = f64::from(mag[k]);
             mag_sum += (got_mag - want.magnitude_m).abs();
@@ -134,5 +169,7 @@ pub fn open_loop(
         stop_precision: ratio(hits, predicted),
         stop_recall: ratio(hits, labelled),
         stop_magnitude_m: stop_mag / labelled.max(1) as f64,
+        world_loss: world_sum / with_targets.max(1) as f64,
+        action_loss: action_sum / items.len().max(1) as f64,
     })
 }

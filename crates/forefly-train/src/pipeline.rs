@@ -76,6 +76,17 @@ fn stage_config(batch: usize, peak: f64, samples: usize, epochs: f64, seed: u64)
 }
 
 impl Run<'_> {
+    /// The DAgger rounds this run flies: [`RunConfig::dagger_rounds`], or
+    /// none when the demonstrations cannot be flown in the built-in world
+    /// (recorded data that is not its own, [`Prepared::in_world`]).
+    pub fn dagger_rounds(&self, prep: &Prepared) -> usize {
+        if prep.in_world() {
+            self.config.dagger_rounds
+        } else {
+            0
+        }
+    }
+
     /// The checkpoint a resumed run continues from, if any.
     pub fn resume_point(&self) -> Result<Option<(PathBuf, Progress)>> {
         if !self.resume {
@@ -117,7 +128,14 @@ impl Run<'_> {
         let d = model.llm.d_model;
         let mut extra: Vec<Demo> = Vec::new();
         let mut current: Option<ForeFly> = None;
-        for phase in Phase::training(config.dagger_rounds) {
+        let rounds = self.dagger_rounds(prep);
+        if rounds < config.dagger_rounds {
+            obs.note(&format!(
+                "DAgger skipped ({} rounds asked): the expert needs the simulator, and this data is not the built-in world's",
+                config.dagger_rounds
+            ));
+        }
+        for phase in Phase::training(rounds) {
             let phase_cfg = match phase {
                 Phase::Stage1 => model.clone().with_head(HeadVariant::Mlp),
                 _ => model.clone(),

@@ -1,12 +1,15 @@
 //! What every training phase (and every ablation variant) of a run shares:
 //! the expert demonstrations, `ψ` pretrained on their free labels and
 //! frozen, and every frame's features, cached in the run folder (Sec. 3.4:
-//! the frozen encoder's features are computed once).
+//! the frozen encoder's features are computed once). The demonstrations are
+//! rendered from the built-in world, or read from a dataset folder
+//! ([`crate::RunConfig::data`], [`crate::recorded`](crate::DataRecord)).
 
+use std::path::Path;
 use std::time::Instant;
 
 use burn::module::Module;
-use forefly_data::SampleConfig;
+use forefly_data::{Dataset, EpisodeData, Frames, SampleConfig};
 use forefly_model::{
     ForeFlyConfig, InstructionTokenizer, VisualEncoder, load_weights, save_weights,
 };
@@ -16,10 +19,12 @@ use serde_json::json;
 use crate::demo::Demo;
 use crate::demonstrations::{DemonstrationSet, render_demonstrations};
 use crate::error::{Result, TrainError, io};
-use crate::features::EpisodeFeatures;
 use crate::phase::Phase;
 use crate::pipeline::Run;
 use crate::pretrain::{PretrainConfig, pretrain_encoder};
+use crate::recorded::{
+    DataPlan, DataRecord, PRETRAIN_MAX_EPISODES, matches_world, recorded_demo, world_specs,
+};
 use crate::run_log::RunLog;
 
 /// The encoder file in a run folder.
@@ -38,15 +43,27 @@ pub struct Prepared {
     pub encoder_id: String,
     /// The expert demonstrations, in episode order.
     pub demos: Vec<Demo>,
-    /// Their episodes.
+    /// Their episodes in the built-in world (empty for recorded data that
+    /// is not the world's: TravelUAV).
     pub specs: Vec<EpisodeSpec>,
     /// Held-out demonstrations of the training split (the episodes after
-    /// `demos` in the same stream), never trained on.
+    /// `demos` in the same stream, or a dataset's last ones), never trained on.
     pub holdout: Vec<Demo>,
-    /// Their episodes.
+    /// Their episodes in the built-in world (as `specs`).
     pub holdout_specs: Vec<EpisodeSpec>,
+    /// What the run read from a dataset folder (`None`: rendered from the
+    /// built-in world).
+    pub recorded: Option<DataRecord>,
     /// Seconds per step taken (`data`, `pretrain`, `features`, or `cache`).
     pub timings: Vec<(String, f64)>,
+}
+
+impl Prepared {
+    /// Whether every demonstration is an episode of the built-in world that
+    /// can be flown again (DAgger, the held-out closed loop).
+    pub fn in_world(&self) -> bool {
+        self.specs.len() == self.demos.len() && self.holdout_specs.len() == self.holdout.len()
+    }
 }
 
 /// FNV-1a of `bytes`: identifies an encoder file.
@@ -56,11 +73,19 @@ fn fnv(bytes: &[u8]) -> u64 {
     })
 }
 
-fn encoder_id(path: &std::path::Path) -> Result<String> {
+fn encoder_id(path: &Path) -> Result<String> {
     Ok(format!(
         "{:016x}",
         fnv(&std::fs::read(path).map_err(io(path))?)
     ))
+}
+
+/// The encoder and the demonstrations of `ids` an earlier run cached, when
+/// every file is there.
+struct Cached {
+    encoder: VisualEncoder,
+    encoder_id: String,
+    demos: Vec<Demo>,
 }
 
 impl Run<'_> {
@@ -78,71 +103,60 @@ impl Run<'_> {
     /// network shaped as `model`, read from the run folder where an earlier
     /// (interrupted) run left them. Pretraining steps go to `log`.
     pub fn prepare(&self, model: &ForeFlyConfig, log: &mut RunLog) -> Result<Prepared> {
-        let (config, dev, obs) = (self.config, self.devices, self.observer);
-        let mut timings = Vec::new();
-        let tokenizer = InstructionTokenizer::builtin()?;
-        let size = model.visual.image_size;
-        let clock = Instant::now();
-        let specs = self.training_specs()?;
+        match &self.config.data {
+            None => self.prepare_world(model, log),
+            Some(dir) => self.prepare_recorded(model, log, dir),
+        }
+    }
 
+    fn cached(&self, model: &ForeFlyConfig, ids: &[&str]) -> Result<Option<Cached>> {
         let enc_path = self.out.join(ENCODER_FILE);
         let feat_dir = self.out.join(FEATURES_DIR);
         std::fs::create_dir_all(&feat_dir).map_err(io(&feat_dir))?;
-        let cached = enc_path.is_file()
-            && specs
+        let all = enc_path.is_file()
+            && ids
                 .iter()
-                .all(|s| feat_dir.join(format!("{}.json", s.id)).is_file());
-        let sample_cfg = SampleConfig::default();
-        let d = model.llm.d_model;
-        if cached {
-            let encoder = load_weights(model.visual.init(&dev.train)?, &enc_path)?.frozen();
-            let encoder_id = encoder_id(&enc_path)?;
-            let mut demos = specs
-                .iter()
-                .map(|s| Demo::load(&feat_dir.join(&s.id), &encoder_id, d, &sample_cfg))
-                .collect::<Result<Vec<_>>>()?;
-            let holdout = demos.split_off(config.episodes);
-            let (specs, holdout_specs) = (
-                specs[..config.episodes].to_vec(),
-                specs[config.episodes..].to_vec(),
-            );
-            obs.note(&format!(
-                "reusing {} demonstrations and the encoder in {}",
-                demos.len(),
-                self.out.display()
-            ));
-            timings.push(("cache".into(), clock.elapsed().as_secs_f64()));
-            return Ok(Prepared {
-                tokenizer,
-                encoder,
-                encoder_id,
-                demos,
-                specs,
-                holdout,
-                holdout_specs,
-                timings,
-            });
+                .all(|id| feat_dir.join(format!("{id}.json")).is_file());
+        if !all {
+            return Ok(None);
         }
-
-        let set = DemonstrationSet::training(specs.len(), size, config.threads);
-        let episodes = render_demonstrations(&set, obs, |_, ep| Ok(ep))?;
-        timings.push(("data".into(), clock.elapsed().as_secs_f64()));
-        obs.note(&format!(
-            "{} demonstrations ({} states; the last {} held out) rendered in {:.1} s",
-            episodes.len(),
-            episodes.iter().map(|e| e.len()).sum::<usize>(),
-            config.holdout_episodes,
-            clock.elapsed().as_secs_f64()
+        let encoder = load_weights(model.visual.init(&self.devices.train)?, &enc_path)?.frozen();
+        let encoder_id = encoder_id(&enc_path)?;
+        let demos = ids
+            .iter()
+            .map(|id| {
+                Demo::load(
+                    &feat_dir.join(id),
+                    &encoder_id,
+                    model.llm.d_model,
+                    &SampleConfig::default(),
+                )
+            })
+            .collect::<Result<Vec<_>>>()?;
+        self.observer.note(&format!(
+            "reusing {} demonstrations and the encoder in {}",
+            demos.len(),
+            self.out.display()
         ));
+        Ok(Some(Cached {
+            encoder,
+            encoder_id,
+            demos,
+        }))
+    }
 
+    /// `ψ` initialised from the run's seed, pretrained on `frames` (which
+    /// carry semantics and depth), frozen and saved; its id.
+    fn pretrain(
+        &self,
+        model: &ForeFlyConfig,
+        frames: &[&Frames],
+        log: &mut RunLog,
+    ) -> Result<(VisualEncoder, String)> {
+        let (config, dev, obs) = (self.config, self.devices, self.observer);
         let clock = Instant::now();
         dev.train.seed(config.seed ^ 0xe4c0);
         let encoder = model.visual.init(&dev.train)?;
-        // Pretraining sees the training demonstrations only.
-        let frames: Vec<_> = episodes[..config.episodes]
-            .iter()
-            .map(|e| &e.frames)
-            .collect();
         let cfg = PretrainConfig {
             steps: config.pretrain_steps,
             batch: 64,
@@ -154,7 +168,7 @@ impl Run<'_> {
         obs.task("pretrain ψ", cfg.steps, 0);
         let mut log_err = None;
         let phase = Phase::Pretrain.to_string();
-        let encoder = pretrain_encoder(encoder, &frames, &cfg, &dev.train, |l| {
+        let encoder = pretrain_encoder(encoder, frames, &cfg, &dev.train, |l| {
             obs.advance(Some(&format!(
                 "pretrain ψ semantic {:.3} depth {:.4}",
                 l.semantic, l.depth
@@ -170,51 +184,94 @@ impl Run<'_> {
             return Err(e);
         }
         let encoder = encoder.frozen();
+        let enc_path = self.out.join(ENCODER_FILE);
         save_weights(&encoder, &enc_path)?;
-        let encoder_id = encoder_id(&enc_path)?;
-        timings.push(("pretrain".into(), clock.elapsed().as_secs_f64()));
         obs.note(&format!(
             "ψ pretrained in {:.1} s ({} steps)",
             clock.elapsed().as_secs_f64(),
             cfg.steps
         ));
+        Ok((encoder, encoder_id(&enc_path)?))
+    }
 
+    /// Encodes `ep` with `encoder` (plain device) into a demonstration,
+    /// cached on disk under the encoder's `id`.
+    fn encode_demo(
+        &self,
+        ep: &EpisodeData,
+        prep: (&VisualEncoder, &InstructionTokenizer, &str),
+    ) -> Result<Demo> {
+        let (encoder, tokenizer, id) = prep;
+        let demo = recorded_demo(
+            ep,
+            encoder,
+            tokenizer,
+            &self.devices.plain,
+            &SampleConfig::default(),
+        )?;
+        demo.save(&self.out.join(FEATURES_DIR).join(&demo.id), id)?;
+        Ok(demo)
+    }
+
+    fn prepare_world(&self, model: &ForeFlyConfig, log: &mut RunLog) -> Result<Prepared> {
+        let (config, obs) = (self.config, self.observer);
+        let mut timings = Vec::new();
+        let tokenizer = InstructionTokenizer::builtin()?;
         let clock = Instant::now();
-        let plain_encoder = encoder.valid();
-        obs.task("encode ψ", episodes.len(), 0);
-        let mut demos = Vec::with_capacity(episodes.len());
-        for (ep, spec) in episodes.iter().zip(&specs) {
-            let features = EpisodeFeatures::encode(&plain_encoder, &ep.frames, &dev.plain, 8)?;
-            let tokens = tokenizer.encode(&ep.meta.instruction)?;
-            let demo = Demo::expert(
-                &ep.meta.id,
-                tokens,
-                &ep.meta.poses,
-                ep.meta.target.position,
-                features,
-                &sample_cfg,
-            )?;
-            if demo.id != spec.id {
-                return Err(TrainError::DemoOrder {
-                    demo: demo.id,
-                    episode: spec.id.clone(),
-                });
+        let mut specs = self.training_specs()?;
+        let ids: Vec<&str> = specs.iter().map(|s| s.id.as_str()).collect();
+        let (encoder, encoder_id, mut demos) = match self.cached(model, &ids)? {
+            Some(c) => {
+                timings.push(("cache".into(), clock.elapsed().as_secs_f64()));
+                (c.encoder, c.encoder_id, c.demos)
             }
-            demo.save(&feat_dir.join(&demo.id), &encoder_id)?;
-            demos.push(demo);
-            obs.advance(None);
-        }
-        obs.task_done();
+            None => {
+                let size = model.visual.image_size;
+                let set = DemonstrationSet::training(specs.len(), size, config.threads);
+                let episodes = render_demonstrations(&set, obs, |_, ep| Ok(ep))?;
+                timings.push(("data".into(), clock.elapsed().as_secs_f64()));
+                obs.note(&format!(
+                    "{} demonstrations ({} states; the last {} held out) rendered in {:.1} s",
+                    episodes.len(),
+                    episodes.iter().map(|e| e.len()).sum::<usize>(),
+                    config.holdout_episodes,
+                    clock.elapsed().as_secs_f64()
+                ));
+                let clock = Instant::now();
+                // Pretraining sees the training demonstrations only.
+                let frames: Vec<&Frames> = episodes[..config.episodes]
+                    .iter()
+                    .take(PRETRAIN_MAX_EPISODES)
+                    .map(|e| &e.frames)
+                    .collect();
+                let (encoder, encoder_id) = self.pretrain(model, &frames, log)?;
+                timings.push(("pretrain".into(), clock.elapsed().as_secs_f64()));
+                let clock = Instant::now();
+                obs.task("encode ψ", episodes.len(), 0);
+                let plain = encoder.valid();
+                let mut demos = Vec::with_capacity(episodes.len());
+                for (ep, spec) in episodes.iter().zip(&specs) {
+                    let demo = self.encode_demo(ep, (&plain, &tokenizer, &encoder_id))?;
+                    if demo.id != spec.id {
+                        return Err(TrainError::DemoOrder {
+                            demo: demo.id,
+                            episode: spec.id.clone(),
+                        });
+                    }
+                    demos.push(demo);
+                    obs.advance(None);
+                }
+                obs.task_done();
+                timings.push(("features".into(), clock.elapsed().as_secs_f64()));
+                obs.note(&format!(
+                    "features cached in {:.1} s",
+                    clock.elapsed().as_secs_f64()
+                ));
+                (encoder, encoder_id, demos)
+            }
+        };
         let holdout = demos.split_off(config.episodes);
-        let (specs, holdout_specs) = (
-            specs[..config.episodes].to_vec(),
-            specs[config.episodes..].to_vec(),
-        );
-        timings.push(("features".into(), clock.elapsed().as_secs_f64()));
-        obs.note(&format!(
-            "features cached in {:.1} s",
-            clock.elapsed().as_secs_f64()
-        ));
+        let holdout_specs = specs.split_off(config.episodes);
         Ok(Prepared {
             tokenizer,
             encoder,
@@ -223,6 +280,156 @@ impl Run<'_> {
             specs,
             holdout,
             holdout_specs,
+            recorded: None,
+            timings,
+        })
+    }
+
+    fn prepare_recorded(
+        &self,
+        model: &ForeFlyConfig,
+        log: &mut RunLog,
+        dir: &Path,
+    ) -> Result<Prepared> {
+        let (config, obs) = (self.config, self.observer);
+        let mut timings = Vec::new();
+        let tokenizer = InstructionTokenizer::builtin()?;
+        let clock = Instant::now();
+        let dataset = Dataset::open(dir)?;
+        let plan = DataPlan::new(dataset.len(), config.episodes, config.holdout_episodes);
+        let order: Vec<usize> = plan.train.iter().chain(&plan.holdout).copied().collect();
+        let entries = dataset.entries();
+        let ids: Vec<&str> = order.iter().map(|&i| entries[i].id.as_str()).collect();
+        let id_list =
+            |idx: &[usize]| -> Vec<String> { idx.iter().map(|&i| entries[i].id.clone()).collect() };
+        // Episodes of this version of the built-in world can be flown again.
+        let mut specs = if crate::recorded::flies_in_world(dataset.layout()) {
+            world_specs(&ids)
+        } else {
+            None
+        };
+        let unused = dataset.len() - order.len();
+        obs.note(&format!(
+            "{}: {} episodes ({} layout): {} trained on, {} held out{}",
+            dir.display(),
+            dataset.len(),
+            dataset.layout(),
+            plan.train.len(),
+            plan.holdout.len(),
+            if unused > 0 {
+                format!(", {unused} unused")
+            } else {
+                String::new()
+            }
+        ));
+        let (encoder, encoder_id, mut demos, pretrained_on) = match self.cached(model, &ids)? {
+            Some(c) => {
+                timings.push(("cache".into(), clock.elapsed().as_secs_f64()));
+                // The poses were compared when the cache was written.
+                let before = DataRecord::load(self.out)?;
+                if !before.as_ref().is_some_and(|r| r.in_world) {
+                    specs = None;
+                }
+                let on = before
+                    .map(|r| r.encoder_pretrained_on)
+                    .unwrap_or_else(|| "unknown (cache)".into());
+                (c.encoder, c.encoder_id, c.demos, on)
+            }
+            None => {
+                // The first training episodes, for pretraining (and encoded
+                // from memory after it); every other one is read when encoded.
+                let size = model.visual.image_size;
+                let first = plan.train.len().min(PRETRAIN_MAX_EPISODES);
+                let mut head = Vec::with_capacity(first);
+                obs.task("read", first, 0);
+                for &i in &plan.train[..first] {
+                    let ep = dataset.read(i)?;
+                    let frames = ep.frames.resized(size).ok_or(TrainError::FrameSize {
+                        width: ep.frames.width,
+                        height: ep.frames.height,
+                        expected: size,
+                    })?;
+                    head.push(EpisodeData {
+                        meta: ep.meta,
+                        frames,
+                    });
+                    obs.advance(None);
+                }
+                obs.task_done();
+                timings.push(("data".into(), clock.elapsed().as_secs_f64()));
+                let clock = Instant::now();
+                let labelled = head
+                    .iter()
+                    .all(|e| e.frames.semantic.is_some() && e.frames.depth.is_some());
+                let (encoder, encoder_id, on) = if labelled {
+                    let frames: Vec<&Frames> = head.iter().map(|e| &e.frames).collect();
+                    let (e, id) = self.pretrain(model, &frames, log)?;
+                    (e, id, "dataset".to_owned())
+                } else {
+                    obs.note(&format!(
+                        "the dataset records no semantic labels (or no depth): ψ is pretrained on {first} demonstrations of the built-in world instead"
+                    ));
+                    let set = DemonstrationSet::training(first, size, config.threads);
+                    let world = render_demonstrations(&set, obs, |_, ep| Ok(ep.frames))?;
+                    let frames: Vec<&Frames> = world.iter().collect();
+                    let (e, id) = self.pretrain(model, &frames, log)?;
+                    (e, id, "built-in world".to_owned())
+                };
+                timings.push(("pretrain".into(), clock.elapsed().as_secs_f64()));
+                let clock = Instant::now();
+                obs.task("encode ψ", order.len(), 0);
+                let plain = encoder.valid();
+                let mut demos = Vec::with_capacity(order.len());
+                let mut head = head.into_iter();
+                for (k, &i) in order.iter().enumerate() {
+                    let ep = match head.next() {
+                        Some(ep) => ep,
+                        None => dataset.read(i)?,
+                    };
+                    if let Some(s) = &specs
+                        && !matches_world(&ep, &s[k])
+                    {
+                        obs.note(&format!(
+                            "{}: the poses differ from the built-in world's episode of that id (another version of the world): no DAgger or held-out closed loop",
+                            ep.meta.id
+                        ));
+                        specs = None;
+                    }
+                    demos.push(self.encode_demo(&ep, (&plain, &tokenizer, &encoder_id))?);
+                    obs.advance(None);
+                }
+                obs.task_done();
+                timings.push(("features".into(), clock.elapsed().as_secs_f64()));
+                (encoder, encoder_id, demos, on)
+            }
+        };
+        let record = DataRecord {
+            dir: dir.to_path_buf(),
+            layout: dataset.layout().to_string(),
+            train: id_list(&plan.train),
+            holdout: id_list(&plan.holdout),
+            unused,
+            encoder_pretrained_on: pretrained_on,
+            in_world: specs.is_some(),
+        };
+        record.save(self.out)?;
+        let holdout = demos.split_off(plan.train.len());
+        let (specs, holdout_specs) = match specs {
+            Some(mut s) => {
+                let h = s.split_off(plan.train.len());
+                (s, h)
+            }
+            None => (Vec::new(), Vec::new()),
+        };
+        Ok(Prepared {
+            tokenizer,
+            encoder,
+            encoder_id,
+            demos,
+            specs,
+            holdout,
+            holdout_specs,
+            recorded: Some(record),
             timings,
         })
     }

@@ -110,7 +110,16 @@ pub fn train_and_evaluate(
     let clock = Instant::now();
     let model = run.train_model(&model_cfg, &prep, &mut log)?;
     timings.push(("train".into(), clock.elapsed().as_secs_f64()));
-    if !config.evaluate {
+    let world_eval = prep
+        .recorded
+        .as_ref()
+        .is_none_or(|r| r.layout == forefly_data::DatasetLayout::Episodes.as_str());
+    if config.evaluate && !world_eval {
+        observer.note(
+            "closed-loop evaluation skipped: it flies the built-in world, and this model was trained on TravelUAV data (evaluate it open loop: cargo xtask eval --checkpoint RUN/model --data DIR)",
+        );
+    }
+    if !config.evaluate || !world_eval {
         timings.push(("total".into(), started.elapsed().as_secs_f64()));
         return Ok(RunOutcome {
             log: log_path,
@@ -134,7 +143,7 @@ pub fn train_and_evaluate(
         "forefly".into(),
         write_policy_episodes(out, "forefly", &episodes)?,
     ));
-    let before = if config.dagger_rounds > 0 {
+    let before = if run.dagger_rounds(&prep) > 0 {
         Some(forefly_model::load_checkpoint(&out.join(NO_DAGGER_DIR), &devices.plain)?.1)
     } else {
         None
@@ -163,7 +172,7 @@ pub fn train_and_evaluate(
     // The held-out training episodes, closed loop: the numbers to tune on
     // (the evaluation episodes above are for the final tables).
     let mut holdout: Vec<(String, PolicyReport)> = Vec::new();
-    if !prep.holdout_specs.is_empty() {
+    if !prep.holdout_specs.is_empty() && prep.in_world() {
         let trained = model.valid();
         let models = std::iter::once(("forefly", &trained))
             .chain(before.as_ref().map(|m| ("forefly-no-dagger", m)));
@@ -213,12 +222,18 @@ pub fn train_and_evaluate(
     timings.push(("eval".into(), clock.elapsed().as_secs_f64()));
     timings.push(("total".into(), started.elapsed().as_secs_f64()));
     let results = out.join(RESULTS_FILE);
-    let text =
-        serde_json::to_string_pretty(&results_json(config, devices, &reports, &holdout, &timings))
-            .map_err(|e| TrainError::Json {
-                path: results.clone(),
-                reason: e.to_string(),
-            })?;
+    let mut value = results_json(config, devices, &reports, &holdout, &timings);
+    if let Some(r) = &prep.recorded {
+        value["data"] = json!({
+            "dir": r.dir, "layout": r.layout, "train_episodes": r.train.len(),
+            "holdout_episodes": r.holdout.len(), "unused_episodes": r.unused,
+            "encoder_pretrained_on": r.encoder_pretrained_on, "in_world": r.in_world,
+        });
+    }
+    let text = serde_json::to_string_pretty(&value).map_err(|e| TrainError::Json {
+        path: results.clone(),
+        reason: e.to_string(),
+    })?;
     forefly_metrics::write_atomic(&results, text.as_bytes()).map_err(io(&results))?;
     observer.note(&format!(
         "wrote {} ({:.0} s in all)",

@@ -62,6 +62,14 @@ pub struct RunConfig {
     /// (TravelUAV's cameras record depth; [`forefly_data::depth_byte`]);
     /// `false`: RGB alone.
     pub depth: bool,
+    /// Train on a dataset folder instead of rendering demonstrations: a
+    /// `cargo xtask gen-data` folder or a TravelUAV folder (detected from its
+    /// layout, [`forefly_data::Dataset`]). Its last `holdout_episodes` (all
+    /// but one at most) are held out, the first `episodes` of the rest
+    /// trained on. DAgger and the closed-loop evaluation fly the built-in
+    /// world: they run on a gen-data folder of this world and are skipped
+    /// for TravelUAV. `None`: the built-in world's demonstrations.
+    pub data: Option<std::path::PathBuf>,
 }
 
 impl Default for RunConfig {
@@ -87,6 +95,7 @@ impl Default for RunConfig {
             evaluate: true,
             guidance: true,
             depth: true,
+            data: None,
         }
     }
 }

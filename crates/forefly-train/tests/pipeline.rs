@@ -2,9 +2,12 @@
 //! observer after a stage-2 checkpoint and resumed writes the same log as
 //! the uninterrupted run, and lands the same model.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use common::{log, tensors};
 use forefly_model::DeviceChoice;
 use forefly_train::{
     Devices, Flow, Observer, Phase, Progress, RunConfig, Silent, TrainError, train_and_evaluate,
@@ -47,36 +50,6 @@ impl Observer for StopInStage2 {
             Flow::Continue
         }
     }
-}
-
-/// Every line of the log but its timing.
-fn log(out: &Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(out.join("train.jsonl"))
-        .expect("log")
-        .lines()
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).expect("json line");
-            if let Some(o) = v.as_object_mut() {
-                o.remove("steps_per_s");
-            }
-            v
-        })
-        .collect()
-}
-
-/// Every tensor of a safetensors file by name, as bytes (burn's metadata
-/// map is written in no fixed order, so the files themselves may differ).
-fn tensors(path: &Path) -> Vec<(String, Vec<u8>)> {
-    let bytes = std::fs::read(path).expect("weights");
-    let st = safetensors::SafeTensors::deserialize(&bytes).expect("safetensors");
-    let mut out: Vec<(String, Vec<u8>)> = st
-        .tensors()
-        .into_iter()
-        .map(|(name, view)| (name, view.data().to_vec()))
-        .collect();
-    out.sort();
-    assert!(!out.is_empty());
-    out
 }
 
 /// Open-loop figures of the same weights (compared bit for bit below): equal

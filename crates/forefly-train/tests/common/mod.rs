@@ -2,6 +2,8 @@
 
 #![allow(dead_code, unreachable_pub)]
 
+use std::path::Path;
+
 use burn::tensor::{Bool, Tensor};
 use forefly_data::PoseRecord;
 use forefly_train::EpisodeFeatures;
@@ -58,4 +60,34 @@ pub fn smooth_features(steps: usize, d: usize) -> EpisodeFeatures {
         })
         .collect();
     EpisodeFeatures::from_values(steps, d, values).expect("valid")
+}
+
+/// Every line of the log but its timing.
+pub fn log(out: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(out.join("train.jsonl"))
+        .expect("log")
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).expect("json line");
+            if let Some(o) = v.as_object_mut() {
+                o.remove("steps_per_s");
+            }
+            v
+        })
+        .collect()
+}
+
+/// Every tensor of a safetensors file by name, as bytes (burn's metadata
+/// map is written in no fixed order, so the files themselves may differ).
+pub fn tensors(path: &Path) -> Vec<(String, Vec<u8>)> {
+    let bytes = std::fs::read(path).expect("weights");
+    let st = safetensors::SafeTensors::deserialize(&bytes).expect("safetensors");
+    let mut out: Vec<(String, Vec<u8>)> = st
+        .tensors()
+        .into_iter()
+        .map(|(name, view)| (name, view.data().to_vec()))
+        .collect();
+    out.sort();
+    assert!(!out.is_empty());
+    out
 }
