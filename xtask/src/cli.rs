@@ -117,7 +117,7 @@ pub(crate) struct RunArgs {
     #[arg(long, default_value_t = 100)]
     pub(crate) eval_episodes: usize,
     /// Epochs of stage 2 over the demonstrations (stage 1 runs a third of them).
-    #[arg(long, default_value_t = 3.0)]
+    #[arg(long, default_value_t = 2.5)]
     pub(crate) epochs: f64,
     /// Samples per step.
     #[arg(long, default_value_t = 16)]
@@ -129,6 +129,19 @@ pub(crate) struct RunArgs {
     /// epoch: the rare state a magnitude regression otherwise outvotes.
     #[arg(long, default_value_t = 8)]
     pub(crate) stop_repeat: usize,
+    /// Times each turn state (a label turning more than 15 degrees from the
+    /// previous one: first heading, corners, glide start) is drawn per epoch.
+    #[arg(long, default_value_t = 4)]
+    pub(crate) turn_repeat: usize,
+    /// Training episodes the expert also flies with a slowly drifting yaw
+    /// added to its actions, every visited state labelled with its clean
+    /// action from there (DART: the way back from the drift a learned policy
+    /// makes). 0: none.
+    #[arg(long, default_value_t = 200)]
+    pub(crate) perturbed_episodes: usize,
+    /// Standard deviation of that yaw, degrees.
+    #[arg(long, default_value_t = 20.0)]
+    pub(crate) perturb_deg: f64,
     /// Encoder pretraining steps (64 views each).
     #[arg(long, default_value_t = 300)]
     pub(crate) pretrain_steps: usize,
@@ -224,6 +237,9 @@ impl RunArgs {
             batch: self.batch,
             lr: self.lr,
             stop_repeat: self.stop_repeat,
+            turn_repeat: self.turn_repeat,
+            perturbed_episodes: self.perturbed_episodes,
+            perturb_deg: self.perturb_deg,
             pretrain_steps: self.pretrain_steps,
             dagger_rounds: self.dagger_rounds,
             dagger_episodes: self.dagger_episodes,

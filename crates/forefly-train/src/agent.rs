@@ -305,7 +305,7 @@ pub fn corrected_demo(
     let expert = Expert::new(&world.city, &world.occupancy, &goal, &world.planner)?;
     let mut labels = Vec::with_capacity(rollout.poses.len());
     for p in &rollout.poses {
-        if deviation_m(&rollout.spec.gt_path, p.position) > max_deviation_m {
+        if route_deviation_m(&rollout.spec.gt_path, p.position) > max_deviation_m {
             break;
         }
         let pose = Pose {
@@ -315,16 +315,7 @@ pub fn corrected_demo(
         let Ok(a) = expert.action(&pose) else {
             break;
         };
-        let m = a.direction.norm();
-        labels.push(if a.magnitude_m > 0.0 && m > 0.0 {
-            let d = a.direction / m;
-            ActionLabel {
-                direction: [d.x, d.y, d.z],
-                magnitude_m: a.magnitude_m,
-            }
-        } else {
-            ActionLabel::STOP
-        });
+        labels.push(expert_label(&a));
     }
     let kept = labels.len();
     if kept == 0 {
@@ -347,12 +338,27 @@ pub fn corrected_demo(
     )
 }
 
+/// The label of an expert action: its unit body-frame direction and
+/// magnitude, or the stop.
+pub(crate) fn expert_label(a: &Action) -> ActionLabel {
+    let m = a.direction.norm();
+    if a.magnitude_m > 0.0 && m > 0.0 {
+        let d = a.direction / m;
+        ActionLabel {
+            direction: [d.x, d.y, d.z],
+            magnitude_m: a.magnitude_m,
+        }
+    } else {
+        ActionLabel::STOP
+    }
+}
+
 fn point(p: nalgebra::Point3<f64>) -> [f64; 3] {
     [p.x, p.y, p.z]
 }
 
 /// Horizontal distance (metres) from `p` to the polyline `path`.
-fn deviation_m(path: &[nalgebra::Point3<f64>], p: [f64; 3]) -> f64 {
+pub(crate) fn route_deviation_m(path: &[nalgebra::Point3<f64>], p: [f64; 3]) -> f64 {
     let q = nalgebra::Vector2::new(p[0], p[1]);
     let seg = |a: nalgebra::Vector2<f64>, b: nalgebra::Vector2<f64>| {
         let ab = b - a;
@@ -381,9 +387,9 @@ mod tests {
     #[test]
     fn deviation_is_the_horizontal_distance_to_the_route() {
         let path = [Point3::new(0.0, 0.0, 30.0), Point3::new(100.0, 0.0, 30.0)];
-        assert_eq!(deviation_m(&path, [50.0, 7.0, 0.0]), 7.0);
-        assert_eq!(deviation_m(&path, [-3.0, 4.0, 90.0]), 5.0);
-        assert_eq!(deviation_m(&path[..1], [3.0, 4.0, 0.0]), 5.0);
-        assert_eq!(deviation_m(&[], [3.0, 4.0, 0.0]), f64::INFINITY);
+        assert_eq!(route_deviation_m(&path, [50.0, 7.0, 0.0]), 7.0);
+        assert_eq!(route_deviation_m(&path, [-3.0, 4.0, 90.0]), 5.0);
+        assert_eq!(route_deviation_m(&path[..1], [3.0, 4.0, 0.0]), 5.0);
+        assert_eq!(route_deviation_m(&[], [3.0, 4.0, 0.0]), f64::INFINITY);
     }
 }

@@ -41,6 +41,7 @@ mod features;
 mod guidance;
 mod observer;
 mod open_loop;
+mod perturbed;
 mod phase;
 mod pipeline;
 mod prepare;

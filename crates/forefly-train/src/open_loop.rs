@@ -4,12 +4,13 @@
 //! stop is what fails.
 
 use burn::tensor::Device;
+use forefly_data::Sample;
 use forefly_losses::{LossBatch, Objective};
 use forefly_model::ForeFly;
 use forefly_sim::UavConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::batch::{BatchShape, make_batch};
+use crate::batch::{BatchShape, EpisodeView, make_batch};
 use crate::demo::Demo;
 use crate::error::{Result, TrainError};
 
@@ -67,6 +68,26 @@ fn host<const N: usize>(t: burn::tensor::Tensor<N>) -> Result<Vec<f32>> {
         })
 }
 
+/// Whether each of an episode's samples (one per state, in order) is a turn
+/// state: its label moves and turns more than [`TURN_DEG`] from the
+/// previous state's, compared in the world frame.
+pub(crate) fn turn_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<bool> {
+    let stop_below = UavConfig::default().stop_below_m;
+    let world: Vec<[f64; 3]> = samples
+        .iter()
+        .map(|s| crate::guidance::rotate_yaw(s.action.direction, view.yaws[s.t]))
+        .collect();
+    samples
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            k > 0
+                && s.action.magnitude_m >= stop_below
+                && angle_deg(world[k], world[k - 1]) > TURN_DEG
+        })
+        .collect()
+}
+
 /// Scores `model` (plain device) on every sample of `demos`, `chunk`
 /// samples per forward.
 pub fn open_loop(
@@ -81,22 +102,9 @@ pub fn open_loop(
         .iter()
         .flat_map(|d| d.samples.iter().map(move |s| (d.view(), s)))
         .collect();
-    // Whether each label turns from the previous state's (in the world frame).
     let turns_at: Vec<bool> = demos
         .iter()
-        .flat_map(|d| {
-            let v = d.view();
-            let world: Vec<[f64; 3]> = d
-                .samples
-                .iter()
-                .map(|s| crate::guidance::rotate_yaw(s.action.direction, v.yaws[s.t]))
-                .collect();
-            d.samples.iter().enumerate().map(move |(k, s)| {
-                k > 0
-                    && s.action.magnitude_m >= stop_below
-                    && angle_deg(world[k], world[k - 1]) > TURN_DEG
-            })
-        })
+        .flat_map(|d| turn_states(&d.view(), &d.samples))
         .collect();
     let objective = Objective::paper();
     let (mut world_sum, mut with_targets, mut action_sum) = (0.0, 0usize, 0.0);

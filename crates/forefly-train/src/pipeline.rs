@@ -168,14 +168,16 @@ impl Run<'_> {
             if resume.as_ref().is_some_and(|(_, p)| phase < p.phase) {
                 continue;
             }
-            let union: Vec<Demo>;
-            let demos: &[Demo] = if phase.dagger_round().is_some() {
-                union = prep.demos.iter().chain(&extra).cloned().collect();
-                &union
+            // The expert's demonstrations, its perturbed ones, and in a
+            // DAgger round the corrected states of the rounds so far.
+            let dagger = if phase.dagger_round().is_some() {
+                &extra[..]
             } else {
-                &prep.demos
+                &[]
             };
-            let set = TrainSet::from_demos(demos).with_stops_repeated(config.stop_repeat);
+            let set = TrainSet::from_demos(prep.demos.iter().chain(&prep.perturbed).chain(dagger))
+                .with_stops_repeated(config.stop_repeat)
+                .with_turns_repeated(config.turn_repeat);
             let (epochs, peak) = match phase {
                 Phase::Stage1 => (config.epochs / 3.0, config.lr),
                 Phase::Stage2 => (config.epochs, config.lr),

@@ -19,6 +19,9 @@ use serde_json::json;
 use crate::demo::Demo;
 use crate::demonstrations::{DemonstrationSet, render_demonstrations};
 use crate::error::{Result, TrainError, io};
+use crate::perturbed::{
+    PERTURB_CORRELATION, PerturbConfig, PerturbedFlight, perturbed_flight, perturbed_id,
+};
 use crate::phase::Phase;
 use crate::pipeline::Run;
 use crate::pretrain::{PretrainConfig, pretrain_encoder};
@@ -51,6 +54,11 @@ pub struct Prepared {
     pub holdout: Vec<Demo>,
     /// Their episodes in the built-in world (as `specs`).
     pub holdout_specs: Vec<EpisodeSpec>,
+    /// The expert's flights of the first training episodes with noise
+    /// injected, labelled with its clean actions
+    /// ([`crate::RunConfig::perturbed_episodes`], DART; trained on beside
+    /// `demos`).
+    pub perturbed: Vec<Demo>,
     /// What the run read from a dataset folder (`None`: rendered from the
     /// built-in world).
     pub recorded: Option<DataRecord>,
@@ -103,10 +111,104 @@ impl Run<'_> {
     /// network shaped as `model`, read from the run folder where an earlier
     /// (interrupted) run left them. Pretraining steps go to `log`.
     pub fn prepare(&self, model: &ForeFlyConfig, log: &mut RunLog) -> Result<Prepared> {
-        match &self.config.data {
-            None => self.prepare_world(model, log),
-            Some(dir) => self.prepare_recorded(model, log, dir),
+        let mut prep = match &self.config.data {
+            None => self.prepare_world(model, log)?,
+            Some(dir) => self.prepare_recorded(model, log, dir)?,
+        };
+        let clock = Instant::now();
+        prep.perturbed = self.perturbed(model, &prep)?;
+        if !prep.perturbed.is_empty() {
+            prep.timings
+                .push(("perturbed".into(), clock.elapsed().as_secs_f64()));
         }
+        Ok(prep)
+    }
+
+    /// The perturbed demonstrations of the first
+    /// [`crate::RunConfig::perturbed_episodes`] training episodes (none for
+    /// data the built-in world cannot fly), read from the feature cache
+    /// where an earlier run left them.
+    fn perturbed(&self, model: &ForeFlyConfig, prep: &Prepared) -> Result<Vec<Demo>> {
+        let (config, obs) = (self.config, self.observer);
+        let n = config.perturbed_episodes.min(prep.specs.len());
+        if n == 0 || !prep.in_world() {
+            return Ok(Vec::new());
+        }
+        let specs = &prep.specs[..n];
+        let feat_dir = self.out.join(FEATURES_DIR);
+        let ids: Vec<String> = specs.iter().map(perturbed_id).collect();
+        let cached: Vec<&String> = ids
+            .iter()
+            .filter(|id| feat_dir.join(format!("{id}.json")).is_file())
+            .collect();
+        let d = model.llm.d_model;
+        if cached.len() == ids.len() {
+            return ids
+                .iter()
+                .map(|id| {
+                    Demo::load(
+                        &feat_dir.join(id),
+                        &prep.encoder_id,
+                        d,
+                        &SampleConfig::default(),
+                    )
+                })
+                .collect();
+        }
+        let cfg = PerturbConfig {
+            sigma_deg: config.perturb_deg,
+            correlation: PERTURB_CORRELATION,
+            max_deviation_m: config.dagger_max_deviation_m,
+            seed: config.seed,
+        };
+        let size = model.visual.image_size;
+        let threads = config.threads.clamp(1, 16);
+        obs.task("perturbed flights", n, 0);
+        let flown: Vec<Result<Vec<(usize, Option<PerturbedFlight>)>>> =
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = (0..threads)
+                    .map(|w| {
+                        scope.spawn(move || {
+                            let mut done = Vec::new();
+                            for (k, spec) in
+                                specs.iter().enumerate().filter(|(k, _)| k % threads == w)
+                            {
+                                done.push((k, perturbed_flight(spec, size, &cfg)?));
+                                obs.advance(None);
+                            }
+                            Ok(done)
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join().unwrap_or(Err(TrainError::WorkerPanicked {
+                            what: "perturbed flights",
+                        }))
+                    })
+                    .collect()
+            });
+        obs.task_done();
+        let mut flights = Vec::with_capacity(n);
+        for r in flown {
+            flights.extend(r?);
+        }
+        flights.sort_by_key(|(k, _)| *k);
+        let plain = prep.encoder.valid();
+        let mut demos = Vec::with_capacity(n);
+        for flight in flights.into_iter().filter_map(|(_, f)| f) {
+            let demo = flight.demo(&prep.tokenizer, &plain, &self.devices.plain)?;
+            demo.save(&feat_dir.join(&demo.id), &prep.encoder_id)?;
+            demos.push(demo);
+        }
+        obs.note(&format!(
+            "{} perturbed demonstrations ({} states, yaw noise {} deg)",
+            demos.len(),
+            demos.iter().map(|d| d.samples.len()).sum::<usize>(),
+            config.perturb_deg
+        ));
+        Ok(demos)
     }
 
     fn cached(&self, model: &ForeFlyConfig, ids: &[&str]) -> Result<Option<Cached>> {
@@ -280,6 +382,7 @@ impl Run<'_> {
             specs,
             holdout,
             holdout_specs,
+            perturbed: Vec::new(),
             recorded: None,
             timings,
         })
@@ -429,6 +532,7 @@ impl Run<'_> {
             specs,
             holdout,
             holdout_specs,
+            perturbed: Vec::new(),
             recorded: Some(record),
             timings,
         })

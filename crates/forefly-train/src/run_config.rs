@@ -9,7 +9,8 @@ use crate::guidance::GUIDANCE_DIMS;
 
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
-/// the tiny preset on 200 demonstrations, about 9 minutes on 2 CPU cores.
+/// the tiny preset on 200 demonstrations and their 200 perturbed flights,
+/// about 11 minutes on 2 CPU cores.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
@@ -32,6 +33,15 @@ pub struct RunConfig {
     /// Times each stop sample is drawn per epoch
     /// ([`crate::TrainSet::with_stops_repeated`]; 1: once, like any other).
     pub stop_repeat: usize,
+    /// Times each turn state is drawn per epoch
+    /// ([`crate::TrainSet::with_turns_repeated`]; 1: once).
+    pub turn_repeat: usize,
+    /// Training episodes the expert also flies with noise injected
+    /// ([`crate::Prepared::perturbed`], DART): their states, off the route,
+    /// are labelled with the expert's way back. 0: none.
+    pub perturbed_episodes: usize,
+    /// Standard deviation of the yaw added to the perturbed flights' actions, degrees.
+    pub perturb_deg: f64,
     /// Encoder pretraining steps (64 views each).
     pub pretrain_steps: usize,
     /// DAgger rounds after the two stages.
@@ -79,10 +89,13 @@ impl Default for RunConfig {
             episodes: 200,
             holdout_episodes: 50,
             eval_episodes: 100,
-            epochs: 3.0,
+            epochs: 2.5,
             batch: 16,
             lr: 1e-3,
             stop_repeat: 8,
+            turn_repeat: 4,
+            perturbed_episodes: 200,
+            perturb_deg: 20.0,
             pretrain_steps: 300,
             dagger_rounds: 0,
             dagger_episodes: 60,
@@ -157,6 +170,13 @@ impl RunConfig {
                 "dagger_max_deviation_m",
                 self.dagger_max_deviation_m.to_string(),
                 "a finite distance > 0",
+            );
+        }
+        if !(self.perturb_deg.is_finite() && self.perturb_deg >= 0.0) {
+            return bad(
+                "perturb_deg",
+                self.perturb_deg.to_string(),
+                "a finite angle >= 0",
             );
         }
         if self.checkpoint_every == 0 {

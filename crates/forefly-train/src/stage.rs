@@ -41,11 +41,12 @@ impl<'a> TrainSet<'a> {
     }
 
     /// Every sample of `demos`.
-    pub fn from_demos(demos: &'a [crate::demo::Demo]) -> Self {
-        Self::new(
-            demos.iter().map(crate::demo::Demo::view).collect(),
-            demos.iter().map(|d| d.samples.clone()).collect(),
-        )
+    pub fn from_demos(demos: impl IntoIterator<Item = &'a crate::demo::Demo>) -> Self {
+        let (episodes, samples) = demos
+            .into_iter()
+            .map(|d| (d.view(), d.samples.clone()))
+            .unzip();
+        Self::new(episodes, samples)
     }
 
     /// The same set with every stop sample (a label of zero magnitude, the
@@ -64,6 +65,33 @@ impl<'a> TrainSet<'a> {
             .collect();
         for _ in 1..times {
             self.index.extend_from_slice(&stops);
+        }
+        self
+    }
+
+    /// The same set with every turn state (a label that turns more than
+    /// [`crate::TURN_DEG`] from the previous state's: the first heading,
+    /// corners, the start of the glide) drawn `times` times per epoch. About
+    /// one state in 13 turns, and "carry on" is right at all the others, so
+    /// the turns are what a policy learns last and misses in closed loop;
+    /// `times <= 1` leaves the set as it is.
+    pub fn with_turns_repeated(mut self, times: usize) -> Self {
+        if times <= 1 {
+            return self;
+        }
+        let mut turns = Vec::new();
+        for (e, (view, samples)) in self.episodes.iter().zip(&self.samples).enumerate() {
+            for (k, turn) in crate::open_loop::turn_states(view, samples)
+                .into_iter()
+                .enumerate()
+            {
+                if turn {
+                    turns.push((e, k));
+                }
+            }
+        }
+        for _ in 1..times {
+            self.index.extend_from_slice(&turns);
         }
         self
     }

@@ -142,7 +142,7 @@ fn a_non_finite_loss_stops_the_stage() {
 }
 
 #[test]
-fn repeated_stops_are_drawn_that_many_times_per_epoch() {
+fn repeated_stops_and_turns_are_drawn_that_many_times_per_epoch() {
     let poses = flight();
     let samples = build_samples("e", &poses, &SampleConfig::default()).expect("samples");
     let n = samples.len();
@@ -161,6 +161,20 @@ fn repeated_stops_are_drawn_that_many_times_per_epoch() {
     };
     let once = TrainSet::new(vec![ep], vec![samples.clone()]);
     assert_eq!(once.len(), n);
+    // The one turn state: at the corner (state 13), the first label north.
+    let turned = TrainSet::new(vec![ep], vec![samples.clone()]).with_turns_repeated(4);
+    assert_eq!(turned.len(), n + 3);
+    let drawn: Vec<(usize, usize)> = (0..turned.len())
+        .flat_map(|step| turned.batch_indices(3, step, 1))
+        .collect();
+    assert_eq!(drawn.iter().filter(|&&(_, k)| k == 13).count(), 4);
+    assert_eq!(drawn.iter().filter(|&&(_, k)| k == 12).count(), 1);
+    assert_eq!(
+        TrainSet::new(vec![ep], vec![samples.clone()])
+            .with_turns_repeated(1)
+            .len(),
+        n
+    );
     let set = TrainSet::new(vec![ep], vec![samples]).with_stops_repeated(8);
     assert_eq!(set.len(), n + 7);
     // One epoch (batch 1): every moving sample once, the stop 8 times.
