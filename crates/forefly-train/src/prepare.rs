@@ -35,6 +35,9 @@ pub const ENCODER_FILE: &str = "encoder.safetensors";
 /// The feature cache folder in a run folder.
 pub const FEATURES_DIR: &str = "features";
 
+/// Perturbed flights, each with the index of its episode.
+type Numbered = Vec<(usize, Option<PerturbedFlight>)>;
+
 /// Demonstrations with cached features and the frozen pretrained encoder.
 #[derive(Debug, Clone)]
 pub struct Prepared {
@@ -164,31 +167,29 @@ impl Run<'_> {
         let size = model.visual.image_size;
         let threads = config.threads.clamp(1, 16);
         obs.task("perturbed flights", n, 0);
-        let flown: Vec<Result<Vec<(usize, Option<PerturbedFlight>)>>> =
-            std::thread::scope(|scope| {
-                let handles: Vec<_> = (0..threads)
-                    .map(|w| {
-                        scope.spawn(move || {
-                            let mut done = Vec::new();
-                            for (k, spec) in
-                                specs.iter().enumerate().filter(|(k, _)| k % threads == w)
-                            {
-                                done.push((k, perturbed_flight(spec, size, &cfg)?));
-                                obs.advance(None);
-                            }
-                            Ok(done)
-                        })
+        let flown: Vec<Result<Numbered>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|w| {
+                    scope.spawn(move || {
+                        let mut done = Vec::new();
+                        for (k, spec) in specs.iter().enumerate().filter(|(k, _)| k % threads == w)
+                        {
+                            done.push((k, perturbed_flight(spec, size, &cfg)?));
+                            obs.advance(None);
+                        }
+                        Ok(done)
                     })
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| {
-                        h.join().unwrap_or(Err(TrainError::WorkerPanicked {
-                            what: "perturbed flights",
-                        }))
-                    })
-                    .collect()
-            });
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or(Err(TrainError::WorkerPanicked {
+                        what: "perturbed flights",
+                    }))
+                })
+                .collect()
+        });
         obs.task_done();
         let mut flights = Vec::with_capacity(n);
         for r in flown {
