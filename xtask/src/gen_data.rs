@@ -49,13 +49,20 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             "training demonstrations come from the seen split only (use --purpose eval for the others)"
         );
     }
-    let Some(first) = usize::try_from(args.seed)
+    // Seed S writes positions S*1e5 .. S*1e5 + N of each split's stream; a
+    // stream ends at EPISODES_PER_STREAM, past which its positions would be
+    // another stream's episodes (training data that is evaluation data).
+    let limit = forefly_sim::EPISODES_PER_STREAM;
+    let first = usize::try_from(args.seed)
         .ok()
-        .and_then(|s| s.checked_mul(100_000))
+        .and_then(|s| s.checked_mul(100_000));
+    let Some(first) =
+        first.filter(|f| f.checked_add(args.episodes).is_some_and(|end| end <= limit))
     else {
         bail!(
-            "--seed {} is too large: the stream index overflows",
-            args.seed
+            "--seed {} with --episodes {} reaches past position {limit} of the episode stream (seed * 100000 + episodes must be at most {limit}): those episodes would be another stream's, e.g. seen evaluation episodes written as training demonstrations",
+            args.seed,
+            args.episodes
         );
     };
     let set = DemonstrationSet {

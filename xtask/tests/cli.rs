@@ -120,6 +120,43 @@ fn bad_inputs_fail_with_the_file_and_field() {
 }
 
 #[test]
+fn episode_positions_past_their_stream_are_refused() {
+    // Seed 10 would start the training stream at 1,000,000: the seen
+    // evaluation episodes. Refused before anything is written.
+    let dir = std::env::temp_dir().join(format!("forefly-gen-seed-{}", std::process::id()));
+    for (seed, episodes) in [("10", "1"), ("9", "100001"), ("18446744073709551615", "1")] {
+        let out = xtask(&[
+            "gen-data",
+            "--out",
+            dir.to_str().expect("utf-8"),
+            "--seed",
+            seed,
+            "--episodes",
+            episodes,
+        ]);
+        assert_eq!(out.status.code(), Some(1), "{seed}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--seed") && err.contains("1000000"), "{err}");
+        assert!(!dir.exists(), "nothing written for seed {seed}");
+    }
+    // An evaluation position that would wrap around into the training stream.
+    let out = xtask(&[
+        "render",
+        "--episode",
+        "18446744073709551615",
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("out of range") && err.contains("18446744073709551615"),
+        "{err}"
+    );
+    assert!(!dir.exists());
+}
+
+#[test]
 fn bench_metrics_prints_the_table_and_writes_json() {
     let out_json = std::env::temp_dir().join(format!("forefly-report-{}.json", std::process::id()));
     let out = xtask(&[

@@ -99,8 +99,27 @@ pub fn target_classes(split: Split) -> &'static [SemanticClass] {
     }
 }
 
-/// `(map seed, episode index)` of the `k`-th episode of a split.
-pub fn episode_slot(split: Split, purpose: Purpose, k: usize) -> (u64, usize) {
+/// Episodes per stream: each (split, purpose) stream holds the positions
+/// `k < EPISODES_PER_STREAM`, so the streams' episode indices never meet
+/// (training `0..1_000_000`, `seen` evaluation `1_000_000..2_000_000`,
+/// `unseen_map` `2_000_000..`, `unseen_object` `3_000_000..`).
+pub const EPISODES_PER_STREAM: usize = SEEN_EVAL_OFFSET;
+
+/// `(map seed, episode index)` of the `k`-th episode of a split; a `k` past
+/// [`EPISODES_PER_STREAM`] is refused (it would reach another stream's
+/// episodes: a training demonstration that is an evaluation episode).
+pub fn episode_slot(split: Split, purpose: Purpose, k: usize) -> Result<(u64, usize)> {
+    if k >= EPISODES_PER_STREAM {
+        return Err(SimError::EpisodeOutOfRange {
+            split: split.to_string(),
+            purpose: match purpose {
+                Purpose::Train => "train",
+                Purpose::Eval => "eval",
+            },
+            k,
+            limit: EPISODES_PER_STREAM,
+        });
+    }
     let maps = match split {
         Split::UnseenMap => UNSEEN_MAP_SEEDS,
         _ => SEEN_MAP_SEEDS,
@@ -110,10 +129,10 @@ pub fn episode_slot(split: Split, purpose: Purpose, k: usize) -> (u64, usize) {
     let index = match (split, purpose) {
         (Split::Seen, Purpose::Train) => k,
         (Split::Seen, Purpose::Eval) => SEEN_EVAL_OFFSET + k,
-        (Split::UnseenMap, _) => 2_000_000 + k,
-        (Split::UnseenObject, _) => 3_000_000 + k,
+        (Split::UnseenMap, _) => 2 * EPISODES_PER_STREAM + k,
+        (Split::UnseenObject, _) => 3 * EPISODES_PER_STREAM + k,
     };
-    (map, index)
+    Ok((map, index))
 }
 
 /// The `k`-th episode of a split: sampled in the slot's map, or, when that
@@ -130,7 +149,7 @@ pub fn find_episode(
         _ => SEEN_MAP_SEEDS,
     };
     let n = (maps.end - maps.start) as usize;
-    let (_, index) = episode_slot(split, purpose, k);
+    let (_, index) = episode_slot(split, purpose, k)?;
     let mut last = None;
     for j in 0..n {
         let map = maps.start + ((k + j) % n) as u64;
@@ -306,6 +325,73 @@ pub fn sample_episode(world: &World, split: Split, index: usize) -> Result<Episo
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    const STREAMS: [(Split, Purpose); 4] = [
+        (Split::Seen, Purpose::Train),
+        (Split::Seen, Purpose::Eval),
+        (Split::UnseenMap, Purpose::Eval),
+        (Split::UnseenObject, Purpose::Eval),
+    ];
+
+    #[test]
+    fn streams_end_where_the_next_begins() {
+        assert_eq!(
+            episode_slot(Split::Seen, Purpose::Train, 0).expect("slot"),
+            (0, 0)
+        );
+        assert_eq!(
+            episode_slot(Split::Seen, Purpose::Train, 999_999).expect("slot"),
+            (999_999 % 32, 999_999)
+        );
+        assert_eq!(
+            episode_slot(Split::Seen, Purpose::Eval, 0).expect("slot"),
+            (0, 1_000_000)
+        );
+        assert_eq!(
+            episode_slot(Split::UnseenMap, Purpose::Eval, 9).expect("slot"),
+            (1001, 2_000_009)
+        );
+        for (split, purpose) in STREAMS {
+            for k in [EPISODES_PER_STREAM, usize::MAX] {
+                let e = episode_slot(split, purpose, k).expect_err("past the stream");
+                assert!(
+                    matches!(e, SimError::EpisodeOutOfRange { k: got, limit: 1_000_000, .. } if got == k)
+                );
+            }
+        }
+        let msg = episode_slot(Split::Seen, Purpose::Train, 1_000_000)
+            .expect_err("past")
+            .to_string();
+        assert!(
+            msg.contains("seen") && msg.contains("train") && msg.contains("1000000"),
+            "{msg}"
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        /// Over the whole `usize` range: two streams that share maps never
+        /// give the same (map, index), so no training demonstration is an
+        /// evaluation episode whatever the seed or position.
+        #[test]
+        fn streams_never_share_an_episode(a in any::<usize>(), b in any::<usize>(),
+                                          small_a in 0usize..2_000_000, small_b in 0usize..2_000_000,
+                                          i in 0usize..4, j in 0usize..4) {
+            for (ka, kb) in [(a, b), (small_a, small_b), (a, small_b)] {
+                let (sa, pa) = STREAMS[i];
+                let (sb, pb) = STREAMS[j];
+                if let (Ok(x), Ok(y)) = (episode_slot(sa, pa, ka), episode_slot(sb, pb, kb)) {
+                    if i != j {
+                        prop_assert_ne!(x.1, y.1);
+                    }
+                    prop_assert!(x.1 < 4 * EPISODES_PER_STREAM);
+                }
+                prop_assert_eq!(episode_slot(sa, pa, ka).is_ok(), ka < EPISODES_PER_STREAM);
+            }
+        }
+    }
 
     #[test]
     fn episode_ids_read_back() {

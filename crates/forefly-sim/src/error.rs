@@ -47,6 +47,20 @@ pub enum SimError {
         /// Goal y, metres.
         to_y: f64,
     },
+    /// An episode position past the end of its stream.
+    #[error(
+        "episode {k} of the {split} {purpose} stream is out of range: a stream holds positions below {limit} (past them it would reach another stream's episodes)"
+    )]
+    EpisodeOutOfRange {
+        /// Split name.
+        split: String,
+        /// `train` or `eval`.
+        purpose: &'static str,
+        /// The requested position.
+        k: usize,
+        /// The positions a stream holds.
+        limit: usize,
+    },
     /// No episode with the requested properties could be sampled.
     #[error("map {map_seed}: could not sample an episode for split {split} after {tries} tries")]
     NoEpisode {
