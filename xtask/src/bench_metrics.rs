@@ -4,9 +4,9 @@
 
 use std::fs::File;
 use std::io::BufReader;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use forefly_metrics::{Evaluation, Protocol, outcome_metrics, read_episodes};
 
 #[derive(clap::Args, Debug)]
@@ -28,9 +28,23 @@ pub(crate) struct Args {
 
 pub(crate) fn run(args: &Args) -> Result<()> {
     let path = &args.episodes;
+    if let Some(out) = &args.json
+        && same_file(path, out)
+    {
+        bail!(
+            "--json {} is the --episodes input: writing the report there would overwrite the episodes",
+            out.display()
+        );
+    }
     let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let episodes =
         read_episodes(BufReader::new(file)).with_context(|| format!("in {}", path.display()))?;
+    if episodes.is_empty() {
+        bail!(
+            "{}: no episodes (an empty file, or blank lines only)",
+            path.display()
+        );
+    }
     let protocol = Protocol {
         success_radius_m: args.radius,
         hard_from_m: args.hard_from,
@@ -55,4 +69,13 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         eprintln!("wrote {}", out.display());
     }
     Ok(())
+}
+
+/// Whether `a` and `b` name one file (both exist and resolve to one path,
+/// or are spelt alike).
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
 }

@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use forefly_metrics::Split;
 use forefly_sim::Purpose;
 use forefly_train::{DemonstrationSet, write_dataset};
@@ -35,6 +35,40 @@ pub(crate) struct Args {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Write into a non-empty --out: its `manifest.json` and `episodes/`
+    /// are removed first (no stale episode stays beside the new manifest).
+    #[arg(long)]
+    force: bool,
+}
+
+/// Refuses a non-empty `out` unless `force`; with `force`, removes the
+/// dataset a previous run left there.
+fn prepare_out(out: &std::path::Path, force: bool) -> Result<()> {
+    let entries = match std::fs::read_dir(out) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e).with_context(|| format!("reading --out {}", out.display())),
+    };
+    if entries.count() == 0 {
+        return Ok(());
+    }
+    if !force {
+        bail!(
+            "--out {} is not empty: pass --force to replace the dataset there (its manifest.json and episodes/)",
+            out.display()
+        );
+    }
+    let episodes = out.join("episodes");
+    if episodes.is_dir() {
+        std::fs::remove_dir_all(&episodes)
+            .with_context(|| format!("removing {}", episodes.display()))?;
+    }
+    let manifest = out.join("manifest.json");
+    if manifest.is_file() {
+        std::fs::remove_file(&manifest)
+            .with_context(|| format!("removing {}", manifest.display()))?;
+    }
+    Ok(())
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
@@ -65,6 +99,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             args.episodes
         );
     };
+    prepare_out(&args.out, args.force)?;
     let set = DemonstrationSet {
         splits,
         purpose,

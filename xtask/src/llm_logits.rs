@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use forefly_model::{DeviceChoice, load_llama};
 use serde_json::json;
 
@@ -23,6 +23,9 @@ pub(crate) struct Args {
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
+    if args.tokens.is_empty() {
+        bail!("--tokens: give at least one token id (e.g. --tokens 1,2,3)");
+    }
     let device = args.device.parse::<DeviceChoice>()?.device()?;
     let (cfg, model) = load_llama(&args.model, &device)
         .with_context(|| format!("loading {}", args.model.display()))?;

@@ -5,9 +5,10 @@
 //! names (`<split>-<map seed>-<index>`); episodes of other worlds are drawn on
 //! a blank square around their paths.
 
+use std::collections::HashMap;
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use forefly_metrics::{Episode, Protocol, read_episodes};
 use forefly_sim::{PlannerConfig, World, parse_episode_id, write_rgb_png};
 use plotters::coord::types::RangedCoordf64;
@@ -29,6 +30,28 @@ pub(crate) struct Args {
     /// Image side, pixels.
     #[arg(long, default_value_t = 640)]
     size: u32,
+}
+
+/// Smallest and largest `--size`, pixels (the largest is a 192 MiB RGB
+/// buffer).
+const MIN_SIZE: u32 = 64;
+const MAX_SIZE: u32 = 8192;
+
+/// The file name (without `.png`) of an episode id: the id itself where it
+/// is made of ASCII letters, digits, `-` and `_`; otherwise those kept, the
+/// others replaced by `_`, and the id's FNV-1a hash appended, so that ids
+/// which differ only in the replaced characters (`a/b`, `a?b`, `a_b`) get
+/// different files.
+fn file_name(id: &str) -> String {
+    let keep = |c: char| c.is_ascii_alphanumeric() || c == '-' || c == '_';
+    if !id.is_empty() && id.chars().all(keep) {
+        return id.to_string();
+    }
+    let safe: String = id.chars().map(|c| if keep(c) { c } else { '_' }).collect();
+    let hash = id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{safe}-{hash:016x}")
 }
 
 /// The built-in world an episode id names, if it names one.
@@ -89,24 +112,30 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         .with_context(|| format!("opening {}", args.episodes.display()))?;
     let episodes = read_episodes(std::io::BufReader::new(file))
         .with_context(|| format!("reading {}", args.episodes.display()))?;
-    std::fs::create_dir_all(&args.out)?;
+    if !(MIN_SIZE..=MAX_SIZE).contains(&args.size) {
+        bail!(
+            "--size {} is out of range: an image side is {MIN_SIZE} to {MAX_SIZE} pixels",
+            args.size
+        );
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     let protocol = Protocol::default();
     let mut written = 0;
-    for (_, e) in episodes.iter().take(args.limit) {
+    let mut names: HashMap<String, (usize, &str)> = HashMap::new();
+    for (line, e) in episodes.iter().take(args.limit) {
+        let name = file_name(&e.id);
+        if let Some((first, id)) = names.insert(name.clone(), (*line, &e.id)) {
+            bail!(
+                "{}: episodes on lines {first} and {line} (ids {id:?} and {:?}) would both be plotted to {name}.png: ids must be unique",
+                args.episodes.display(),
+                e.id
+            );
+        }
         let success = protocol.evaluate(e)?.success;
         let mut buf = vec![255u8; (3 * args.size * args.size) as usize];
         draw(e, success, args.size, &mut buf)
             .map_err(|err| anyhow::anyhow!("drawing episode {}: {err}", e.id))?;
-        let name: String =
-            e.id.chars()
-                .map(|c| {
-                    if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                        c
-                    } else {
-                        '_'
-                    }
-                })
-                .collect();
         write_rgb_png(
             &args.out.join(format!("{name}.png")),
             args.size as usize,
@@ -121,4 +150,24 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         serde_json::json!({"plots": written, "out": args.out.display().to_string()})
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::file_name;
+
+    #[test]
+    fn ids_that_differ_get_different_files() {
+        assert_eq!(file_name("seen-0003-1000002"), "seen-0003-1000002");
+        assert_eq!(file_name("a_b"), "a_b");
+        let (slash, query) = (file_name("a/b"), file_name("a?b"));
+        assert!(
+            slash.starts_with("a_b-") && query.starts_with("a_b-"),
+            "{slash} {query}"
+        );
+        assert_ne!(slash, query);
+        assert_ne!(slash, "a_b");
+        assert!(file_name("").starts_with('-'));
+        assert!(file_name("../x").starts_with("___x-"));
+    }
 }

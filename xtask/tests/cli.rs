@@ -139,6 +139,50 @@ fn episode_positions_past_their_stream_are_refused() {
         assert!(err.contains("--seed") && err.contains("1000000"), "{err}");
         assert!(!dir.exists(), "nothing written for seed {seed}");
     }
+    // A non-empty --out is refused; --force replaces the dataset there,
+    // stale episodes included, and leaves the user's other files.
+    let generate = |force: bool| {
+        let mut args = vec![
+            "gen-data",
+            "--out",
+            dir.to_str().expect("utf-8"),
+            "--episodes",
+            "1",
+            "--size",
+            "16",
+        ];
+        if force {
+            args.push("--force");
+        }
+        xtask(&args)
+    };
+    let first = generate(false);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let stale = dir.join("episodes").join("stale-episode");
+    std::fs::create_dir_all(&stale).expect("stale");
+    std::fs::write(dir.join("notes.txt"), "mine").expect("notes");
+    let again = generate(false);
+    assert_eq!(again.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("not empty") && err.contains("--force"),
+        "{err}"
+    );
+    assert!(stale.exists(), "nothing removed without --force");
+    let forced = generate(true);
+    assert!(
+        forced.status.success(),
+        "{}",
+        String::from_utf8_lossy(&forced.stderr)
+    );
+    assert!(!stale.exists(), "the stale episode is gone");
+    assert!(dir.join("manifest.json").is_file() && dir.join("notes.txt").is_file());
+    std::fs::remove_dir_all(&dir).expect("clean up");
+
     // An evaluation position that would wrap around into the training stream.
     let out = xtask(&[
         "render",
@@ -178,6 +222,92 @@ fn bench_metrics_prints_the_table_and_writes_json() {
     assert_eq!(v["all"]["full"]["n"], json!(6));
     assert_eq!(v["unseen_object"]["easy"], json!({"n": 0}));
     assert_eq!(v["unseen"]["full"]["n"], json!(3));
+}
+
+#[test]
+fn bench_metrics_and_plot_refuse_what_would_lose_data() {
+    // The report written over its own input.
+    let copy = temp_file(
+        "own-input.jsonl",
+        &std::fs::read_to_string("../datasets/examples/episodes.jsonl").expect("example"),
+    );
+    let before = std::fs::read(&copy).expect("copy");
+    let p = copy.to_str().expect("utf-8");
+    let out = xtask(&["bench-metrics", "--episodes", p, "--json", p]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("overwrite"));
+    assert_eq!(std::fs::read(&copy).expect("kept"), before);
+    // An empty file: an error, not a table of dashes.
+    let empty = temp_file("empty.jsonl", "\n\n");
+    let out = xtask(&[
+        "bench-metrics",
+        "--episodes",
+        empty.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(out.stdout.is_empty());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no episodes"));
+
+    // plot: a side that would overflow, and ids that map to one file name.
+    let dir = std::env::temp_dir().join(format!("forefly-plot-ids-{}", std::process::id()));
+    let out = xtask(&[
+        "plot",
+        "--episodes",
+        p,
+        "--out",
+        dir.to_str().expect("utf-8"),
+        "--size",
+        "40000",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--size 40000"));
+    let good = std::fs::read_to_string("../datasets/examples/episodes.jsonl").expect("example");
+    let first: Value = serde_json::from_str(good.lines().next().expect("a line")).expect("json");
+    let lines: Vec<String> = ["a/b", "a_b", "a?b"]
+        .iter()
+        .map(|id| {
+            let mut e = first.clone();
+            e["id"] = json!(id);
+            e.to_string()
+        })
+        .collect();
+    let ids = temp_file("odd-ids.jsonl", &lines.join("\n"));
+    let out = xtask(&[
+        "plot",
+        "--episodes",
+        ids.to_str().expect("utf-8"),
+        "--out",
+        dir.to_str().expect("utf-8"),
+        "--size",
+        "64",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .expect("plots")
+        .map(|f| f.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 3, "{names:?}");
+    assert!(names.contains(&"a_b.png".to_string()), "{names:?}");
+    // The same id twice is refused, naming the line.
+    let twice = temp_file("twice.jsonl", &format!("{}\n{}", lines[1], lines[1]));
+    let out = xtask(&[
+        "plot",
+        "--episodes",
+        twice.to_str().expect("utf-8"),
+        "--out",
+        dir.to_str().expect("utf-8"),
+        "--size",
+        "64",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("line 2") && err.contains("duplicate"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -258,6 +388,18 @@ fn render_writes_views_and_the_map() {
         let bytes = std::fs::read(dir.join(name)).expect("written");
         assert_eq!(&bytes[1..4], b"PNG");
     }
+}
+
+#[test]
+fn llm_logits_without_tokens_is_an_error() {
+    let out = xtask(&[
+        "llm-logits",
+        "--model",
+        "../crates/forefly-model/tests/fixtures/llama-tiny",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(out.stdout.is_empty(), "no empty logits printed");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--tokens"));
 }
 
 #[test]

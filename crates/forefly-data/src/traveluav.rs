@@ -157,6 +157,16 @@ pub fn read_traveluav(dir: &Path, split: Split) -> Result<EpisodeData> {
             &merged_path,
             &format!("{key}[{i}].orientation"),
         )?;
+        // A quaternion far from unit length (all zeros, say) has no
+        // orientation: its yaw would read as 0 instead of an error.
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(0.5..=1.5).contains(&norm) {
+            return Err(field(
+                &merged_path,
+                format!("{key}[{i}].orientation"),
+                format!("not a unit quaternion (norm {norm})"),
+            ));
+        }
         poses.push(PoseRecord {
             position: ned_to_zup(p),
             yaw_rad: ned_quaternion_yaw(q),
@@ -166,10 +176,18 @@ pub fn read_traveluav(dir: &Path, split: Split) -> Result<EpisodeData> {
         .get("conversations")
         .and_then(Value::as_array)
         .ok_or_else(|| field(&merged_path, "conversations", "missing or not a list"))?;
+    // The instruction is the human turn; a file without one has none (the
+    // model's replies are not instructions).
     let turn = conv
         .iter()
         .position(|c| c.get("from").and_then(Value::as_str) == Some("human"))
-        .unwrap_or(0);
+        .ok_or_else(|| {
+            field(
+                &merged_path,
+                "conversations",
+                "no turn from \"human\" (the instruction)",
+            )
+        })?;
     let instruction = conv
         .get(turn)
         .and_then(|c| c.get("value"))

@@ -227,6 +227,22 @@ fn traveluav_bad_inputs_are_typed_errors() {
         read_traveluav(&dir, Split::Seen).expect_err("nan"),
         "trajectory_raw[2].position[1]",
     );
+    // A zero quaternion has no yaw (it used to read as 0).
+    let mut bad = merged.clone();
+    bad["trajectory_raw"][1]["orientation"] = json!([0.0, 0.0, 0.0, 0.0]);
+    std::fs::write(&merged_path, bad.to_string()).expect("write");
+    expect_field(
+        read_traveluav(&dir, Split::Seen).expect_err("zero quaternion"),
+        "trajectory_raw[1].orientation",
+    );
+    // Without a human turn there is no instruction (a gpt reply is not one).
+    let mut bad = merged.clone();
+    bad["conversations"] = json!([{"from": "gpt", "value": "Sure, flying now."}]);
+    std::fs::write(&merged_path, bad.to_string()).expect("write");
+    expect_field(
+        read_traveluav(&dir, Split::Seen).expect_err("no human turn"),
+        "conversations",
+    );
     let mut bad = merged.clone();
     bad["trajectory_raw"] = json!([]);
     std::fs::write(&merged_path, bad.to_string()).expect("write");

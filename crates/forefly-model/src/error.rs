@@ -86,6 +86,18 @@ pub enum ModelError {
         /// What the reader accepts.
         expected: String,
     },
+    /// A weight holds NaN or an infinity (the model's outputs would be too).
+    #[error("{path}: weight `{key}` holds a non-finite value ({value}) at flat index {index}")]
+    NonFiniteWeight {
+        /// The file.
+        path: PathBuf,
+        /// Checkpoint key.
+        key: String,
+        /// Flat index of the first non-finite value.
+        index: usize,
+        /// The value.
+        value: f32,
+    },
     /// A checkpoint holds a weight the model does not have (another config).
     #[error("{path}: weight `{key}` is not part of this model (a checkpoint of another config?)")]
     UnexpectedWeight {

@@ -129,6 +129,14 @@ impl Checkpoint {
                 });
             }
         };
+        if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(ModelError::NonFiniteWeight {
+                path: path.clone(),
+                key: key.into(),
+                index,
+                value,
+            });
+        }
         Ok((values, t.shape().to_vec(), path.clone()))
     }
 

@@ -213,6 +213,25 @@ fn malformed_checkpoints_are_typed_errors() {
     assert!(
         matches!(load_llama(&d, &device), Err(ModelError::WeightDtype { key, .. }) if key == "model.norm.weight")
     );
+    // A NaN weight: refused at load, naming the tensor and the index.
+    let bytes = rewrite(|n, t| {
+        let mut data = t.data().to_vec();
+        if n == "model.norm.weight" {
+            match t.dtype() {
+                safetensors::Dtype::F32 => data[8..12].copy_from_slice(&f32::NAN.to_le_bytes()),
+                safetensors::Dtype::F16 => data[4..6].copy_from_slice(&0x7e00u16.to_le_bytes()),
+                _ => data[4..6].copy_from_slice(&0x7fc0u16.to_le_bytes()),
+            }
+        }
+        Some((n.to_owned(), t.dtype(), t.shape().to_vec(), data))
+    });
+    let d = with_weights("nan", &bytes);
+    let err = load_llama(&d, &device).map(|_| ()).expect_err("nan weight");
+    assert!(
+        matches!(&err, ModelError::NonFiniteWeight { key, index: 2, value, .. } if key == "model.norm.weight" && value.is_nan()),
+        "{err}"
+    );
+    assert!(err.to_string().contains("model.norm.weight"), "{err}");
     // Shape mismatch: a transposed q_proj.
     let bytes = rewrite(|n, t| {
         let mut s = t.shape().to_vec();
