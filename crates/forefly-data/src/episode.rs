@@ -339,6 +339,20 @@ pub fn read_dataset(dir: &Path) -> Result<Vec<EpisodeData>> {
     read_manifest(dir)?
         .episodes
         .iter()
-        .map(|id| read_episode(&dir.join("episodes").join(id)))
+        .map(|id| {
+            let folder = dir.join("episodes").join(id);
+            let ep = read_episode(&folder)?;
+            if ep.meta.id != *id {
+                return Err(field(
+                    &folder.join("episode.json"),
+                    "id",
+                    format!(
+                        "{:?}, but the manifest names this folder {id:?}",
+                        ep.meta.id
+                    ),
+                ));
+            }
+            Ok(ep)
+        })
         .collect()
 }

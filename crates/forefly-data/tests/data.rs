@@ -72,6 +72,16 @@ fn episodes_and_datasets_round_trip() {
     );
 }
 
+#[test]
+fn an_episode_whose_id_differs_from_its_folder_is_refused() {
+    let dir = temp("id-mismatch");
+    write_episode(&dir.join("episodes/ep-2"), &episode(2, 2, 2)).expect("write");
+    write_manifest(&dir, &["ep-2".to_owned()]).expect("manifest");
+    expect_field(read_dataset(&dir).expect_err("id differs"), "id");
+    let data = forefly_data::Dataset::open(&dir).expect("open");
+    expect_field(data.read(0).expect_err("id differs"), "id");
+}
+
 fn expect_field(err: DataError, want: &str) {
     match err {
         DataError::Field { field, .. } => assert_eq!(field, want),
