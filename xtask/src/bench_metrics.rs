@@ -2,7 +2,6 @@
 //! NE/SR/OSR/SPL per split group and Full/Easy/Hard, optionally as JSON, and
 //! how the episodes ended (success, stopped far, collided, timed out).
 
-use std::fs::File;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
@@ -36,7 +35,8 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             out.display()
         );
     }
-    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let (file, _) = forefly_metrics::open_regular(path)
+        .with_context(|| format!("opening {}", path.display()))?;
     let episodes =
         read_episodes(BufReader::new(file)).with_context(|| format!("in {}", path.display()))?;
     if episodes.is_empty() {

@@ -15,6 +15,22 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 pub(crate) use trajectory_file::{AnchorArgs, read_positions};
 
+/// Smallest and largest side of a picture (`plot --size`, `render
+/// --map-size`), pixels: the largest is a 192 MiB RGB buffer.
+pub(crate) const PICTURE_SIDE: std::ops::RangeInclusive<u32> = 64..=8192;
+
+/// Refuses a picture side outside [`PICTURE_SIDE`] given by `flag`.
+pub(crate) fn check_picture_side(flag: &str, side: u32) -> Result<()> {
+    if !PICTURE_SIDE.contains(&side) {
+        bail!(
+            "{flag} {side} is out of range: a picture side is {} to {} pixels",
+            PICTURE_SIDE.start(),
+            PICTURE_SIDE.end()
+        );
+    }
+    Ok(())
+}
+
 /// A progress bar of `len` steps titled `what`.
 pub(crate) fn progress(len: usize, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(len as u64);

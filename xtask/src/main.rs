@@ -23,6 +23,7 @@ mod plot;
 mod render;
 mod train;
 mod train_tokenizer;
+mod validate;
 
 use clap::{Parser, Subcommand};
 
@@ -60,6 +61,8 @@ enum Command {
     Train(train::Args),
     /// Trains the built-in instruction tokenizer (byte-level BPE) on the world's instructions.
     TrainTokenizer(train_tokenizer::Args),
+    /// Checks a dataset folder (gen-data or TravelUAV) as the loaders read it: every problem with file, field and index.
+    Validate(validate::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -77,6 +80,7 @@ fn main() -> std::process::ExitCode {
         Command::Train(a) => train::run(&a),
         Command::Plot(a) => plot::run(&a),
         Command::Ablate(a) => ablate::run(&a),
+        Command::Validate(a) => validate::run(&a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,6 +1,7 @@
 //! `cargo xtask memory-trace --input F`: the recent and route memory indices
 //! after every step of Algorithm 1, with the frame index itself as payload.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -29,19 +30,26 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         local_tokens: 0,
         anchors: args.anchor.config()?,
     })?;
-    let mut steps = Vec::with_capacity(positions.len());
+    // Written as it goes: the route memory of a long trajectory makes the
+    // output quadratic in its length, far larger than anything held here.
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    out.write_all(b"{\"steps\":[")?;
     let mut max_retained = 0;
     for (t, p) in positions.iter().enumerate() {
         mem.push(*p, FrameTokens::new(t, Vec::new()))?;
         max_retained = max_retained.max(mem.retained_frames());
         let recent: Vec<usize> = mem.recent().map(|(_, f)| f.global).collect();
         let route: Vec<usize> = mem.route().map(|(_, g)| *g).collect();
-        steps.push(json!({"t": t, "recent": recent, "route": route}));
+        if t > 0 {
+            out.write_all(b",")?;
+        }
+        serde_json::to_writer(&mut out, &json!({"t": t, "recent": recent, "route": route}))?;
     }
+    out.write_all(b"]}\n")?;
+    out.flush()?;
     eprintln!(
         "{} steps; at most {max_retained} frames retained",
         positions.len()
     );
-    println!("{}", json!({ "steps": steps }));
     Ok(())
 }

@@ -15,6 +15,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::chart::draw_city;
+use crate::cli::check_picture_side;
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -31,11 +32,6 @@ pub(crate) struct Args {
     #[arg(long, default_value_t = 640)]
     size: u32,
 }
-
-/// Smallest and largest `--size`, pixels (the largest is a 192 MiB RGB
-/// buffer).
-const MIN_SIZE: u32 = 64;
-const MAX_SIZE: u32 = 8192;
 
 /// The file name (without `.png`) of an episode id: the id itself where it
 /// is made of ASCII letters, digits, `-` and `_`; otherwise those kept, the
@@ -108,16 +104,11 @@ fn draw(
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
-    let file = std::fs::File::open(&args.episodes)
+    let (file, _) = forefly_metrics::open_regular(&args.episodes)
         .with_context(|| format!("opening {}", args.episodes.display()))?;
     let episodes = read_episodes(std::io::BufReader::new(file))
         .with_context(|| format!("reading {}", args.episodes.display()))?;
-    if !(MIN_SIZE..=MAX_SIZE).contains(&args.size) {
-        bail!(
-            "--size {} is out of range: an image side is {MIN_SIZE} to {MAX_SIZE} pixels",
-            args.size
-        );
-    }
+    check_picture_side("--size", args.size)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let protocol = Protocol::default();

@@ -16,7 +16,7 @@ use plotters::prelude::*;
 use serde_json::json;
 
 use crate::chart::{Area, draw_city};
-use crate::cli::parse_splits;
+use crate::cli::{check_picture_side, parse_splits};
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -41,6 +41,7 @@ pub(crate) struct Args {
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
+    check_picture_side("--map-size", args.map_size)?;
     let split = *parse_splits(&args.split)?.first().context("one split")?;
     let (world, spec) = WorldCache::default().episode(split, Purpose::Eval, args.episode)?;
     std::fs::create_dir_all(&args.out)

@@ -47,9 +47,11 @@ pub(crate) fn training_instructions(n: usize) -> Result<Vec<String>> {
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
-    if args.vocab < 257 + 1 {
+    // The largest vocabulary a model config accepts (docs/limits.md).
+    const MAX_VOCAB: usize = 1 << 21;
+    if !(257 + 1..=MAX_VOCAB).contains(&args.vocab) {
         anyhow::bail!(
-            "--vocab {} is below 258 (<pad> + 256 bytes + 1 merge)",
+            "--vocab {} is out of range: 258 (<pad> + 256 bytes + 1 merge) to {MAX_VOCAB}",
             args.vocab
         );
     }

@@ -165,21 +165,24 @@ impl EpisodeMeta {
                 ));
             }
         }
-        if self.width == 0 || self.height == 0 || self.width > 4096 || self.height > 4096 {
+        let max = crate::MAX_IMAGE_SIDE;
+        if self.width == 0 || self.height == 0 || self.width > max || self.height > max {
             return Err(field(
                 path,
                 "width/height",
-                format!("{}x{} is not in 1..=4096", self.width, self.height),
+                format!("{}x{} is not in 1..={max}", self.width, self.height),
             ));
         }
         Ok(split)
     }
 }
 
-/// Reads a JSON file, mapping parse errors to [`DataError::Json`].
+/// Reads a JSON file (a regular file of at most
+/// [`forefly_metrics::MAX_JSON_BYTES`], no repeated keys), mapping parse
+/// errors to [`DataError::Json`].
 pub(crate) fn read_json(path: &Path) -> Result<Value> {
-    let text = std::fs::read_to_string(path).map_err(io(path))?;
-    serde_json::from_str(&text).map_err(|e| DataError::Json {
+    let text = forefly_metrics::read_regular_text(path).map_err(io(path))?;
+    forefly_metrics::parse_json_strict(&text).map_err(|e| DataError::Json {
         path: path.to_path_buf(),
         message: e.to_string(),
     })
@@ -217,7 +220,7 @@ pub fn read_episode(dir: &Path) -> Result<EpisodeData> {
     })?;
     meta.validate(&meta_path)?;
     let frames_path = dir.join("frames.safetensors");
-    let bytes = std::fs::read(&frames_path).map_err(io(&frames_path))?;
+    let bytes = forefly_metrics::read_regular_binary(&frames_path).map_err(io(&frames_path))?;
     let frames = Frames::from_safetensors(&frames_path, &bytes)?;
     frames.check(&frames_path, &meta)?;
     Ok(EpisodeData { meta, frames })

@@ -31,5 +31,5 @@ pub use error::{DataError, Result};
 pub use frames::{DEPTH_RANGE_M, Frames, depth_byte};
 pub use samples::{ActionLabel, Sample, SampleConfig, action_label, build_samples};
 pub use traveluav::{
-    CAMERA_FOLDERS, decode_png_rgb, ned_quaternion_yaw, ned_to_zup, read_traveluav,
+    CAMERA_FOLDERS, MAX_IMAGE_SIDE, decode_png_rgb, ned_quaternion_yaw, ned_to_zup, read_traveluav,
 };

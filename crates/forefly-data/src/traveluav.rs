@@ -93,16 +93,29 @@ fn sorted_pngs(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// Decodes a PNG to 8-bit RGB (grey and alpha are converted).
+/// The widest or tallest image decoded, pixels (as `episode.json`'s
+/// `width` and `height`).
+pub const MAX_IMAGE_SIDE: usize = 4096;
+
+/// Decodes a PNG to 8-bit RGB (grey and alpha are converted); a side over
+/// [`MAX_IMAGE_SIDE`] is refused from the header, before decoding.
 pub fn decode_png_rgb(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
     let bad = |reason: String| DataError::Image {
         path: path.to_path_buf(),
         reason,
     };
-    let file = std::fs::File::open(path).map_err(io(path))?;
+    let (file, _) = forefly_metrics::open_regular(path).map_err(io(path))?;
     let mut dec = png::Decoder::new(std::io::BufReader::new(file));
     dec.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = dec.read_info().map_err(|e| bad(e.to_string()))?;
+    // The header's size is checked before the pixel buffer is allocated: a
+    // 60-byte file may declare 1e6 x 1e6 pixels.
+    let (w, h) = (reader.info().width, reader.info().height);
+    if w as usize > MAX_IMAGE_SIDE || h as usize > MAX_IMAGE_SIDE {
+        return Err(bad(format!(
+            "{w}x{h} pixels exceed the bound of {MAX_IMAGE_SIDE} per side (docs/limits.md)"
+        )));
+    }
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| bad("image too large".into()))?;

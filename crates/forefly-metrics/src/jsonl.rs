@@ -104,7 +104,7 @@ fn kind(v: &Value) -> &'static str {
 
 /// Parses one line (1-based number `line`, for errors).
 pub fn parse_episode(text: &str, line: usize) -> Result<Episode> {
-    let value: Value = serde_json::from_str(text).map_err(|e| MetricsError::Json {
+    let value: Value = crate::parse_json_strict(text).map_err(|e| MetricsError::Json {
         line,
         message: e.to_string(),
     })?;
@@ -140,11 +140,12 @@ pub fn parse_episode(text: &str, line: usize) -> Result<Episode> {
 }
 
 /// Reads every episode of a JSONL stream, with the 1-based line number of
-/// each; stops at the first bad line or repeated id.
+/// each; stops at the first bad line, repeated id, or line longer than
+/// [`MAX_JSON_BYTES`](crate::MAX_JSON_BYTES).
 pub fn read_episodes(reader: impl BufRead) -> Result<Vec<(usize, Episode)>> {
     let mut out = Vec::new();
     let mut seen: HashMap<String, usize> = HashMap::new();
-    for (i, text) in reader.lines().enumerate() {
+    for (i, text) in crate::bounded_lines(reader, crate::MAX_JSON_BYTES).enumerate() {
         let line = i + 1;
         let text = text.map_err(|e| MetricsError::Io {
             line,

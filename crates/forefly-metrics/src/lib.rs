@@ -58,6 +58,7 @@
 mod atomic;
 mod episode;
 mod error;
+mod files;
 mod jsonl;
 mod metric;
 mod protocol;
@@ -67,6 +68,10 @@ mod table;
 pub use atomic::write_atomic;
 pub use episode::{Episode, Split, path_length_m};
 pub use error::{MetricsError, Result};
+pub use files::{
+    MAX_BINARY_BYTES, MAX_JSON_BYTES, bounded_lines, memory_budget, open_regular,
+    parse_json_strict, read_regular, read_regular_binary, read_regular_text, unknown_key,
+};
 pub use jsonl::{episode_to_json, parse_episode, read_episodes, write_episodes};
 pub use metric::{
     EndRate, EpisodeMetric, NavigationError, OracleSuccessRate, Spl, SuccessRate, outcome_metrics,

@@ -39,12 +39,6 @@ pub fn save_weights<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()> {
 /// Loads `path` into `module`, returning it; on any mismatch the partly
 /// loaded module is dropped and the error names the first offending key.
 pub fn load_weights<M: ModuleSnapshot>(mut module: M, path: &Path) -> Result<M> {
-    if !path.is_file() {
-        return Err(ModelError::Io {
-            path: path.to_path_buf(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
-        });
-    }
     check_header(&module, path)?;
     let mut store = SafetensorsStore::from_file(path)
         .with_from_adapter(PyTorchToBurnAdapter)
@@ -85,8 +79,7 @@ fn check_header<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()> {
         path: path.to_path_buf(),
         source,
     };
-    let mut file = std::fs::File::open(path).map_err(io)?;
-    let size = file.metadata().map_err(io)?.len();
+    let (mut file, size) = forefly_metrics::open_regular(path).map_err(io)?;
     let mut len = [0u8; 8];
     file.read_exact(&mut len)
         .map_err(|_| bad(format!("{size} bytes: too short for a header")))?;
@@ -166,17 +159,37 @@ pub fn save_checkpoint(dir: &Path, config: &ForeFlyConfig, model: &ForeFly) -> R
 /// Reads a checkpoint folder written by [`save_checkpoint`].
 pub fn load_checkpoint(dir: &Path, device: &Device) -> Result<(ForeFlyConfig, ForeFly)> {
     let path = dir.join(CONFIG_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io {
-        path: path.clone(),
-        source,
-    })?;
-    let config: ForeFlyConfig = serde_json::from_str(&text).map_err(|e| ModelError::Json {
-        path: path.clone(),
-        message: e.to_string(),
-    })?;
+    let config = read_config(&path)?;
     let model = config.init(device).map_err(|e| e.in_file(&path))?;
     let model = load_weights(model, &dir.join(WEIGHTS_FILE))?;
     Ok((config, model))
+}
+
+/// Reads a [`ForeFlyConfig`] as [`save_checkpoint`] writes it, strictly: a
+/// repeated or unknown key (a misspelt field would silently take its
+/// default) is an error naming it, and every dimension is checked against
+/// its bound and this machine's memory (docs/limits.md).
+pub fn read_config(path: &Path) -> Result<ForeFlyConfig> {
+    let json = |message: String| ModelError::Json {
+        path: path.to_path_buf(),
+        message,
+    };
+    let text = forefly_metrics::read_regular_text(path).map_err(|source| ModelError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let value = forefly_metrics::parse_json_strict(&text).map_err(|e| json(e.to_string()))?;
+    let reference = serde_json::to_value(ForeFlyConfig::tiny()).map_err(|e| json(e.to_string()))?;
+    if let Some(key) = forefly_metrics::unknown_key(&value, &reference) {
+        return Err(ModelError::ConfigField {
+            path: path.to_path_buf(),
+            field: key,
+            reason: "unknown field (misspelt?); the fields are those of ForeFlyConfig".into(),
+        });
+    }
+    let config: ForeFlyConfig = serde_json::from_value(value).map_err(|e| json(e.to_string()))?;
+    config.check_size(1).map_err(|e| e.in_file(path))?;
+    Ok(config)
 }
 
 /// [`forefly_metrics::write_atomic`], its error naming `path`.

@@ -132,6 +132,20 @@ pub enum ModelError {
         /// `max_position_embeddings`.
         max: usize,
     },
+    /// A configuration or file would take more memory than this process
+    /// may allocate ([`forefly_metrics::memory_budget`]), or a dimension
+    /// exceeds its bound (docs/limits.md); refused before allocating.
+    #[error("{what}: needs about {bytes} bytes, more than {budget} bytes {bound}")]
+    TooLarge {
+        /// What was to be built or read (`model config`, a file, ...).
+        what: String,
+        /// The estimated size, bytes.
+        bytes: u128,
+        /// The bound it exceeds, bytes.
+        budget: u128,
+        /// Which bound: this machine's memory, or a fixed limit.
+        bound: &'static str,
+    },
     /// The requested device cannot be used here.
     #[error("device {name}: {reason}")]
     Device {

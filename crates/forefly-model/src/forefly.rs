@@ -98,8 +98,78 @@ impl ForeFlyConfig {
         }
     }
 
-    /// Builds the network.
+    /// Checks every dimension against its bound (docs/limits.md) and that
+    /// the network fits in this process's memory `copies` times (1 to
+    /// build it; training holds the weights, their gradients and two Adam
+    /// moments, 4), before anything is allocated.
+    pub fn check_size(&self, copies: u32) -> crate::Result<()> {
+        self.llm.check().map_err(|e| match e {
+            crate::ModelError::InvalidConfig { field, reason } => {
+                crate::ModelError::InvalidConfig {
+                    field: format!("llm.{field}"),
+                    reason,
+                }
+            }
+            other => other,
+        })?;
+        let v = &self.visual;
+        for (field, value) in [
+            ("trajectory_points", self.trajectory_points),
+            ("n_foresight", self.n_foresight),
+            ("n_action_queries", self.n_action_queries),
+            ("guidance_dims", self.guidance_dims),
+            ("visual.channels", v.channels),
+            ("visual.image_size", v.image_size),
+            ("visual.d_vit", v.d_vit),
+            ("visual.n_layers", v.n_layers),
+            ("visual.n_heads", v.n_heads),
+            ("visual.n_views", v.n_views),
+        ] {
+            crate::budget::check_dimension(field, value)?;
+        }
+        let bytes = self
+            .parameter_bytes()
+            .saturating_mul(u128::from(copies.max(1)));
+        crate::budget::check_fits("model config", bytes)
+    }
+
+    /// Bytes of the f32 parameters (and RoPE tables) of the network:
+    /// the LLM, the visual encoder, and the heads and queries (saturating).
+    pub fn parameter_bytes(&self) -> u128 {
+        let u = |x: usize| x as u128;
+        let v = &self.visual;
+        let (dv, d) = (u(v.d_vit), u(self.llm.d_model));
+        let grid = u(v.image_size / v.patch_size.max(1));
+        // Patch embedding, positions, 12 d^2 per ViT layer (attention 4 d^2,
+        // MLP 8 d^2), projection, view embeddings.
+        let visual = u(v.channels)
+            .saturating_mul(u(v.patch_size).saturating_pow(2))
+            .saturating_add(grid.saturating_pow(2).saturating_add(2))
+            .saturating_mul(dv)
+            .saturating_add(
+                dv.saturating_pow(2)
+                    .saturating_mul(12)
+                    .saturating_mul(u(v.n_layers)),
+            )
+            .saturating_add(dv.saturating_mul(d))
+            .saturating_add(u(v.n_views).saturating_mul(d));
+        // Trajectory encoder, queries, guidance, g and the head: a few
+        // d x d matrices and d-wide rows.
+        let rows = u(self.trajectory_points)
+            .saturating_add(u(self.n_foresight).saturating_mul(2))
+            .saturating_add(u(self.n_action_queries))
+            .saturating_add(u(self.guidance_dims));
+        let heads = rows
+            .saturating_mul(d)
+            .saturating_add(d.saturating_pow(2).saturating_mul(8));
+        self.llm
+            .parameter_bytes()
+            .saturating_add(crate::budget::f32_bytes(visual.saturating_add(heads)))
+    }
+
+    /// Builds the network (after [`ForeFlyConfig::check_size`] with 1).
     pub fn init(&self, device: &Device) -> crate::Result<ForeFly> {
+        self.check_size(1)?;
         let d = self.llm.d_model;
         if self.visual.d_model != d {
             return Err(crate::ModelError::InvalidConfig {

@@ -30,21 +30,24 @@ struct Checkpoint {
 impl Checkpoint {
     fn open(dir: &Path) -> Result<Self> {
         let read = |p: &Path| {
-            std::fs::read(p).map_err(|source| ModelError::Io {
+            forefly_metrics::read_regular_binary(p).map_err(|source| ModelError::Io {
                 path: p.into(),
                 source,
             })
         };
         let index_path = dir.join("model.safetensors.index.json");
         let shards: Vec<PathBuf> = if index_path.exists() {
-            let text = std::fs::read_to_string(&index_path).map_err(|source| ModelError::Io {
-                path: index_path.clone(),
-                source,
+            let text = forefly_metrics::read_regular_text(&index_path).map_err(|source| {
+                ModelError::Io {
+                    path: index_path.clone(),
+                    source,
+                }
             })?;
-            let v: Value = serde_json::from_str(&text).map_err(|e| ModelError::Json {
-                path: index_path.clone(),
-                message: e.to_string(),
-            })?;
+            let v: Value =
+                forefly_metrics::parse_json_strict(&text).map_err(|e| ModelError::Json {
+                    path: index_path.clone(),
+                    message: e.to_string(),
+                })?;
             let map = v
                 .get("weight_map")
                 .and_then(Value::as_object)
@@ -188,6 +191,11 @@ fn set_linear(l: &mut Linear, w: Tensor<2>) {
 pub fn load_llama(dir: &Path, device: &Device) -> Result<(LlamaConfig, Llama)> {
     let config_path = dir.join("config.json");
     let cfg = LlamaConfig::from_hf_json(&config_path)?;
+    // The model and its files are both in memory while it loads.
+    crate::budget::check_fits(
+        &config_path.display().to_string(),
+        cfg.parameter_bytes().saturating_mul(2),
+    )?;
     let ckpt = Checkpoint::open(dir)?;
     let mut model = cfg.init(device).map_err(|e| e.in_file(&config_path))?;
     let (d, ff, v) = (cfg.d_model, cfg.d_ff, cfg.vocab_size);

@@ -10,6 +10,7 @@
 //! safetensors checkpoints (single file or sharded), proven against
 //! transformers' logits on committed tiny checkpoints.
 
+mod budget;
 mod checkpoint;
 mod device;
 mod error;
@@ -28,7 +29,8 @@ mod trajectory;
 mod visual;
 
 pub use checkpoint::{
-    CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, load_weights, save_checkpoint, save_weights,
+    CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, load_weights, read_config, save_checkpoint,
+    save_weights,
 };
 pub use device::DeviceChoice;
 pub use error::{ModelError, Result};

@@ -136,9 +136,11 @@ pub struct Llama {
 }
 
 impl LlamaConfig {
-    /// A randomly initialised model (checks the config first).
+    /// A randomly initialised model (checks the config, and that its
+    /// weights fit in this process's memory, first).
     pub fn init(&self, device: &Device) -> Result<Llama> {
         self.check()?;
+        crate::budget::check_fits("Llama config", self.parameter_bytes())?;
         let lin = |i, o| LinearConfig::new(i, o).with_bias(false).init(device);
         let norm = || {
             RmsNormConfig::new(self.d_model)

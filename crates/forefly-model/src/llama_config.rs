@@ -66,6 +66,7 @@ impl LlamaConfig {
             if v == 0 {
                 return Err(bad(field, "must be > 0".into()));
             }
+            crate::budget::check_dimension(field, v)?;
         }
         if !self.n_heads.is_multiple_of(self.n_kv_heads) {
             return Err(bad(
@@ -88,6 +89,32 @@ impl LlamaConfig {
         Ok(())
     }
 
+    /// Bytes of the f32 weights and RoPE tables this configuration
+    /// allocates (saturating: never overflows, whatever the fields).
+    pub fn parameter_bytes(&self) -> u128 {
+        let u = |x: usize| x as u128;
+        let (d, v, ff) = (u(self.d_model), u(self.vocab_size), u(self.d_ff));
+        let q = u(self.n_heads).saturating_mul(u(self.head_dim));
+        let kv = u(self.n_kv_heads).saturating_mul(u(self.head_dim));
+        let per_layer = d
+            .saturating_mul(q.saturating_mul(2).saturating_add(kv.saturating_mul(2)))
+            .saturating_add(d.saturating_mul(ff).saturating_mul(3))
+            .saturating_add(d.saturating_mul(2));
+        let embeddings = v
+            .saturating_mul(d)
+            .saturating_mul(if self.tie_word_embeddings { 1 } else { 2 });
+        let rope = u(self.max_seq_len)
+            .saturating_mul(u(self.head_dim))
+            .saturating_mul(2);
+        crate::budget::f32_bytes(
+            per_layer
+                .saturating_mul(u(self.n_layers))
+                .saturating_add(embeddings)
+                .saturating_add(rope)
+                .saturating_add(d),
+        )
+    }
+
     /// Parses a Hugging Face `config.json`: `hidden_size`, `intermediate_size`,
     /// `num_hidden_layers`, `num_attention_heads`, `num_key_value_heads`
     /// (default: MHA), `head_dim` (default `hidden_size / heads`), `rms_norm_eps`,
@@ -95,11 +122,11 @@ impl LlamaConfig {
     /// `max_position_embeddings`, `tie_word_embeddings`. Rope scaling other than
     /// the default is refused rather than silently ignored.
     pub fn from_hf_json(path: &Path) -> Res<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        let text = forefly_metrics::read_regular_text(path).map_err(|source| ModelError::Io {
             path: path.into(),
             source,
         })?;
-        let v: Value = serde_json::from_str(&text).map_err(|e| ModelError::Json {
+        let v: Value = forefly_metrics::parse_json_strict(&text).map_err(|e| ModelError::Json {
             path: path.into(),
             message: e.to_string(),
         })?;
@@ -150,18 +177,45 @@ impl LlamaConfig {
             n_kv_heads,
             d_ff: uint("intermediate_size")?,
             head_dim,
-            rms_norm_eps: v
-                .get("rms_norm_eps")
-                .and_then(Value::as_f64)
-                .unwrap_or(1e-6),
+            rms_norm_eps: match v.get("rms_norm_eps").filter(|x| !x.is_null()) {
+                Some(x) => x
+                    .as_f64()
+                    .ok_or_else(|| field("rms_norm_eps", "not a number"))?,
+                None => 1e-6,
+            },
             rope_theta,
             max_seq_len: opt_uint("max_position_embeddings")?.unwrap_or(2048),
-            tie_word_embeddings: v
-                .get("tie_word_embeddings")
-                .and_then(Value::as_bool)
-                .unwrap_or(false),
+            // `"yes"` is not `true`: a value of another type is an error,
+            // not the default.
+            tie_word_embeddings: match v.get("tie_word_embeddings").filter(|x| !x.is_null()) {
+                Some(x) => x
+                    .as_bool()
+                    .ok_or_else(|| field("tie_word_embeddings", "not true or false"))?,
+                None => false,
+            },
         };
-        cfg.check().map_err(|e| e.in_file(path))?;
+        cfg.check().map_err(|e| match e {
+            // Named as the file names it.
+            ModelError::InvalidConfig { field, reason } => ModelError::ConfigField {
+                path: path.into(),
+                field: hf_name(&field).into(),
+                reason,
+            },
+            other => other,
+        })?;
         Ok(cfg)
+    }
+}
+
+/// The Hugging Face `config.json` key of a [`LlamaConfig`] field.
+fn hf_name(field: &str) -> &str {
+    match field {
+        "d_model" => "hidden_size",
+        "n_layers" => "num_hidden_layers",
+        "n_heads" => "num_attention_heads",
+        "n_kv_heads" => "num_key_value_heads",
+        "d_ff" => "intermediate_size",
+        "max_seq_len" => "max_position_embeddings",
+        other => other,
     }
 }

@@ -31,11 +31,11 @@ pub struct InstructionTokenizer {
 impl InstructionTokenizer {
     /// Reads a `tokenizer.json` (Hugging Face format) that defines `<pad>`.
     pub fn from_file(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
+        let bytes = forefly_metrics::read_regular_text(path).map_err(|source| ModelError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::from_bytes(&bytes, path)
+        Self::from_bytes(bytes.as_bytes(), path)
     }
 
     /// The tokenizer trained on the built-in world's instructions.

@@ -117,7 +117,7 @@ pub fn latest_checkpoint(root: &Path) -> Result<Option<PathBuf>> {
     if !pointer.is_file() {
         return Ok(None);
     }
-    let name = std::fs::read_to_string(&pointer).map_err(|source| TrainError::Io {
+    let name = forefly_metrics::read_regular_text(&pointer).map_err(|source| TrainError::Io {
         path: pointer.clone(),
         source,
     })?;
@@ -141,11 +141,12 @@ pub fn latest_checkpoint(root: &Path) -> Result<Option<PathBuf>> {
 /// Where the checkpoint folder `dir` stands (its `progress.json`).
 pub fn read_progress(dir: &Path) -> Result<Progress> {
     let path = dir.join(PROGRESS_FILE);
-    let text = std::fs::read_to_string(&path).map_err(|source| TrainError::Io {
+    let text = forefly_metrics::read_regular_text(&path).map_err(|source| TrainError::Io {
         path: path.clone(),
         source,
     })?;
-    serde_json::from_str(&text).map_err(|e| bad(&path, e.to_string()))
+    let value = forefly_metrics::parse_json_strict(&text).map_err(|e| bad(&path, e.to_string()))?;
+    serde_json::from_value(value).map_err(|e| bad(&path, e.to_string()))
 }
 
 /// Reads the checkpoint folder `dir`: the model is built from its
@@ -158,16 +159,13 @@ pub fn load_train_checkpoint(
 ) -> Result<Resumed> {
     let progress = read_progress(dir)?;
     let config_path = dir.join(forefly_model::CONFIG_FILE);
-    let text = std::fs::read_to_string(&config_path).map_err(|source| TrainError::Io {
-        path: config_path.clone(),
-        source,
-    })?;
-    let config: ForeFlyConfig =
-        serde_json::from_str(&text).map_err(|e| bad(&config_path, e.to_string()))?;
+    let config: ForeFlyConfig = forefly_model::read_config(&config_path)?;
+    // Training holds the weights, their gradients and two Adam moments.
+    config.check_size(4).map_err(|e| e.in_file(&config_path))?;
     let mut model = config.init(device).map_err(|e| e.in_file(&config_path))?;
     let pack = dir.join(MODEL_PACK);
     if !pack.is_file() {
-        return Err(bad(&pack, "missing".into()));
+        return Err(bad(&pack, "missing, or not a regular file".into()));
     }
     let mut store = BurnpackStore::from_file(&pack)
         .auto_extension(false)

@@ -161,10 +161,11 @@ impl Demo {
     /// Reads what [`save`](Self::save) wrote, rebuilding the samples with `cfg`.
     pub fn load(stem: &Path, encoder: &str, d: usize, cfg: &SampleConfig) -> Result<Self> {
         let path = stem.with_extension("json");
-        let bytes = std::fs::read(&path).map_err(|source| TrainError::Io {
-            path: path.clone(),
-            source,
-        })?;
+        let bytes =
+            forefly_metrics::read_regular_binary(&path).map_err(|source| TrainError::Io {
+                path: path.clone(),
+                source,
+            })?;
         let r: DemoRecord = serde_json::from_slice(&bytes).map_err(|e| TrainError::Cache {
             path: path.clone(),
             reason: e.to_string(),

@@ -148,10 +148,11 @@ impl EpisodeFeatures {
     /// Reads features written by [`save`](Self::save) for the encoder
     /// `encoder` with width `d`.
     pub fn load(path: &Path, encoder: &str, d: usize) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let bytes =
+            forefly_metrics::read_regular_binary(path).map_err(|source| TrainError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
         let bad = |reason: String| TrainError::Cache {
             path: path.to_path_buf(),
             reason,

@@ -87,7 +87,7 @@ fn fnv(bytes: &[u8]) -> u64 {
 fn encoder_id(path: &Path) -> Result<String> {
     Ok(format!(
         "{:016x}",
-        fnv(&std::fs::read(path).map_err(io(path))?)
+        fnv(&forefly_metrics::read_regular_binary(path).map_err(io(path))?)
     ))
 }
 

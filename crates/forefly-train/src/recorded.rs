@@ -95,7 +95,7 @@ impl DataRecord {
         if !path.is_file() {
             return Ok(None);
         }
-        let bytes = std::fs::read(&path).map_err(io(&path))?;
+        let bytes = forefly_metrics::read_regular_binary(&path).map_err(io(&path))?;
         serde_json::from_slice(&bytes)
             .map(Some)
             .map_err(|e| TrainError::Json {

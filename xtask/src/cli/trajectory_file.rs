@@ -34,13 +34,13 @@ impl AnchorArgs {
 }
 
 pub(crate) fn read_positions(path: &Path) -> Result<Vec<Point3<f64>>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = forefly_metrics::read_regular_text(path)
+        .with_context(|| format!("reading {}", path.display()))?;
     parse_positions(&text).with_context(|| format!("in {}", path.display()))
 }
 
 pub(crate) fn parse_positions(text: &str) -> Result<Vec<Point3<f64>>> {
-    let v: Value = serde_json::from_str(text).context("invalid JSON")?;
+    let v: Value = forefly_metrics::parse_json_strict(text).context("invalid JSON")?;
     let Some(list) = v.get("positions") else {
         bail!("missing field `positions` (expected {{\"positions\": [[x, y, z], ...]}})");
     };
@@ -85,6 +85,10 @@ mod tests {
             (r#"{"positions": []}"#, "empty"),
             (r#"{"points": []}"#, "missing field `positions`"),
             ("[1,", "invalid JSON"),
+            (
+                r#"{"positions": [[0, 0, 0]], "positions": [[1, 1, 1]]}"#,
+                "duplicate key `positions`",
+            ),
         ] {
             let err = format!("{:#}", parse_positions(text).expect_err("must fail"));
             assert!(err.contains(needle), "{err:?} lacks {needle:?}");
