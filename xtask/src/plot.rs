@@ -109,6 +109,12 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     let episodes = read_episodes(std::io::BufReader::new(file))
         .with_context(|| format!("reading {}", args.episodes.display()))?;
     check_picture_side("--size", args.size)?;
+    if args.out.exists() && !args.out.is_dir() {
+        bail!(
+            "--out {} is a file: plot writes one PNG per episode into a folder",
+            args.out.display()
+        );
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let protocol = Protocol::default();

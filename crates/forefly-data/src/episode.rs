@@ -14,7 +14,7 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use crate::error::{DataError, Result, field, io};
+use crate::error::{DataError, Result, create, field, io};
 use crate::frames::Frames;
 
 /// The format tag of `episode.json`.
@@ -196,7 +196,7 @@ pub fn write_episode(dir: &Path, episode: &EpisodeData) -> Result<()> {
     episode
         .frames
         .check(&dir.join("frames.safetensors"), &episode.meta)?;
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    std::fs::create_dir_all(dir).map_err(create(dir))?;
     let text = serde_json::to_string_pretty(&episode.meta).map_err(|e| DataError::Json {
         path: meta_path.clone(),
         message: e.to_string(),
@@ -298,7 +298,7 @@ pub const DATASET_FORMAT: &str = "forefly-dataset/1";
 
 /// Writes `manifest.json` for the given episode ids.
 pub fn write_manifest(dir: &Path, ids: &[String]) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    std::fs::create_dir_all(dir).map_err(create(dir))?;
     let m = Manifest {
         format: DATASET_FORMAT.into(),
         episodes: ids.to_vec(),

@@ -114,6 +114,16 @@ pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Dat
     }
 }
 
+/// The error of creating the folder `path` (never [`DataError::Missing`]:
+/// the folder is what was to be made, e.g. under a read-only `/proc`).
+pub(crate) fn create(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> DataError {
+    let path = path.into();
+    move |e| DataError::Io {
+        path,
+        source: std::io::Error::new(e.kind(), format!("cannot create this folder: {e}")),
+    }
+}
+
 pub(crate) fn field(
     path: &std::path::Path,
     field: impl Into<String>,

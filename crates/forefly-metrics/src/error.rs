@@ -23,6 +23,14 @@ pub enum MetricsError {
         /// The value found.
         value: f64,
     },
+    /// A distance derived from finite coordinates overflows f64.
+    #[error("episode {episode:?}: the {quantity} overflows (coordinates too far apart)")]
+    Overflow {
+        /// Episode id.
+        episode: String,
+        /// `gt_path length`, `path length`, `navigation error`, ...
+        quantity: &'static str,
+    },
     /// A protocol parameter is outside its domain.
     #[error("invalid protocol: {field} = {value}: {reason}")]
     InvalidProtocol {

@@ -125,6 +125,21 @@ impl Protocol {
         };
         let gt_length_m = path_length_m(&episode.gt_path);
         let path_length_m = path_length_m(&episode.path);
+        // Finite coordinates can still be too far apart for f64 (1e308 and
+        // -1e308): an infinite length or error is refused, not reported.
+        for (quantity, value) in [
+            ("gt_path length", gt_length_m),
+            ("path length", path_length_m),
+            ("navigation error", dist(last, gt_last)),
+            ("distance to the target", dist(last, &episode.target)),
+        ] {
+            if !value.is_finite() {
+                return Err(MetricsError::Overflow {
+                    episode: episode.id.clone(),
+                    quantity,
+                });
+            }
+        }
         let success = episode.stopped && !episode.collided && dist(last, &episode.target) <= r;
         let oracle_success = episode.path.iter().any(|p| dist(p, &episode.target) <= r);
         let reference = (gt_length_m - r).max(0.0);

@@ -159,7 +159,8 @@ pub enum ModelError {
 impl ModelError {
     /// The error of a configuration read from `path`: an
     /// [`InvalidConfig`](ModelError::InvalidConfig) becomes a
-    /// [`ConfigField`](ModelError::ConfigField) naming that file; any other
+    /// [`ConfigField`](ModelError::ConfigField) naming that file, a
+    /// [`TooLarge`](ModelError::TooLarge) names it in `what`; any other
     /// error is returned unchanged.
     pub fn in_file(self, path: &Path) -> Self {
         match self {
@@ -167,6 +168,17 @@ impl ModelError {
                 path: path.into(),
                 field,
                 reason,
+            },
+            Self::TooLarge {
+                what,
+                bytes,
+                budget,
+                bound,
+            } => Self::TooLarge {
+                what: format!("{}: {what}", path.display()),
+                bytes,
+                budget,
+                bound,
             },
             other => other,
         }
