@@ -27,6 +27,11 @@ mod validate;
 
 use clap::{Parser, Subcommand};
 
+/// The unit tests fuzz the trajectory parser with the allocation bound checked.
+#[cfg(test)]
+#[global_allocator]
+static ALLOC: forefly_testkit::fuzz::PeakAlloc = forefly_testkit::fuzz::PeakAlloc;
+
 #[derive(Parser)]
 #[command(name = "cargo xtask", about = "forefly-rs commands", version)]
 struct Cli {

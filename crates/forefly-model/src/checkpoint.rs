@@ -65,10 +65,12 @@ pub fn load_weights<M: ModuleSnapshot>(mut module: M, path: &Path) -> Result<M> 
     Ok(module)
 }
 
-/// Checks `path` against `module` from the header alone (bounded by the
-/// file's size, so a hostile length allocates nothing): every tensor present,
-/// F32 (burn-store would cast F64 or F16 silently), with the module's shape
-/// in the file's PyTorch layout, and nothing else in the file.
+/// Checks `path` against `module` before burn-store reads it: from the
+/// header (bounded by the file's size, so a hostile length allocates
+/// nothing) every tensor present, F32 (burn-store would cast F64 or F16
+/// silently), with the module's shape in the file's PyTorch layout and
+/// offsets that hold it, nothing else in the file; then, streaming the
+/// data, every value finite.
 fn check_header<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()> {
     use std::io::Read;
     let bad = |message: String| ModelError::Safetensors {
@@ -95,6 +97,7 @@ fn check_header<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()> {
         serde_json::from_slice(&header).map_err(|e| bad(format!("header: {e}")))?;
     json.remove("__metadata__");
     let expected = module.collect(None, Some(Box::new(BurnToPyTorchAdapter)), false);
+    let mut spans: Vec<(u64, u64, String)> = Vec::with_capacity(expected.len());
     for t in &expected {
         let info = json
             .remove(&t.name)
@@ -132,12 +135,85 @@ fn check_header<M: ModuleSnapshot>(module: &M, path: &Path) -> Result<()> {
                 got,
             });
         }
+        let offsets: Vec<u64> = info
+            .get("data_offsets")
+            .and_then(|s| s.as_array())
+            .map(|a| a.iter().filter_map(serde_json::Value::as_u64).collect())
+            .unwrap_or_default();
+        let want = 4 * got.iter().product::<usize>() as u64;
+        match offsets[..] {
+            [start, end] if end >= start && end - start == want => {
+                spans.push((start, end, t.name.clone()));
+            }
+            _ => {
+                return Err(bad(format!(
+                    "`{}`: data_offsets {offsets:?} do not hold {want} bytes",
+                    t.name
+                )));
+            }
+        }
     }
     if let Some(key) = json.keys().next() {
         return Err(ModelError::UnexpectedWeight {
             key: key.clone(),
             path: path.to_path_buf(),
         });
+    }
+    check_finite(file, size - 8 - n, spans, path)
+}
+
+/// Streams the data section of `file` (positioned at its start, `len`
+/// bytes long) and refuses the first NaN or infinity, naming its tensor:
+/// a checkpoint that would make every output NaN is an error at load.
+fn check_finite(
+    file: std::fs::File,
+    len: u64,
+    mut spans: Vec<(u64, u64, String)>,
+    path: &Path,
+) -> Result<()> {
+    use std::io::Read;
+    spans.sort();
+    let mut reader = std::io::BufReader::with_capacity(1 << 16, file);
+    let mut at = 0u64;
+    let mut buf = vec![0u8; 1 << 16];
+    for (start, end, key) in spans {
+        if start < at || end > len {
+            return Err(ModelError::Safetensors {
+                path: path.to_path_buf(),
+                message: format!("`{key}`: data_offsets [{start}, {end}] overlap or pass the end"),
+            });
+        }
+        std::io::copy(&mut (&mut reader).take(start - at), &mut std::io::sink()).map_err(
+            |source| ModelError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+        )?;
+        let mut index = 0usize;
+        let mut left = end - start;
+        while left > 0 {
+            let chunk = left.min(buf.len() as u64) as usize;
+            reader
+                .read_exact(&mut buf[..chunk])
+                .map_err(|source| ModelError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+            for b in buf[..chunk].chunks_exact(4) {
+                let value = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                if !value.is_finite() {
+                    return Err(ModelError::NonFiniteWeight {
+                        path: path.to_path_buf(),
+                        key,
+                        index,
+                        value,
+                    });
+                }
+                index += 1;
+            }
+            left -= chunk as u64;
+        }
+        at = end;
     }
     Ok(())
 }

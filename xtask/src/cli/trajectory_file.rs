@@ -94,4 +94,28 @@ mod tests {
             assert!(err.contains(needle), "{err:?} lacks {needle:?}");
         }
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config {
+            cases: forefly_testkit::fuzz::CASES,
+            failure_persistence: None,
+            ..proptest::test_runner::Config::default()
+        })]
+
+        /// Arbitrary bytes and mutations of the shipped example never panic
+        /// or allocate past the bound; what parses is finite and non-empty.
+        #[test]
+        fn fuzzed_trajectory_files(bytes in forefly_testkit::fuzz::hostile(
+            include_bytes!("../../../datasets/examples/city_flight.json").to_vec()
+        )) {
+            use forefly_testkit::fuzz::{ALLOCATION_BOUND, largest_allocation};
+            let text = String::from_utf8_lossy(&bytes);
+            let (parsed, peak) = largest_allocation(|| parse_positions(&text));
+            proptest::prop_assert!(peak <= ALLOCATION_BOUND, "{peak} bytes");
+            if let Ok(p) = parsed {
+                proptest::prop_assert!(!p.is_empty());
+                proptest::prop_assert!(p.iter().all(|q| q.coords.iter().all(|c| c.is_finite())));
+            }
+        }
+    }
 }
