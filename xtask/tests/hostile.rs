@@ -174,7 +174,8 @@ fn checkpoint_with(name: &str, edit: impl FnOnce(&mut Value)) -> PathBuf {
 #[test]
 fn hostile_checkpoint_configs_are_typed_errors() {
     let paper = serde_json::to_value(forefly_model::ForeFlyConfig::paper()).expect("json");
-    let cases: Vec<(&str, Box<dyn FnOnce(&mut Value)>, &str)> = vec![
+    type Edit = Box<dyn FnOnce(&mut Value)>;
+    let cases: Vec<(&str, Edit, &str)> = vec![
         (
             "layers",
             Box::new(|v| v["llm"]["n_layers"] = json!(1_000_000_000u64)),
@@ -317,6 +318,24 @@ fn sizes_and_special_files_are_bounded() {
         &["not a regular file"],
     );
     refused(&["anchors", "--input", s(&pipe)], &["not a regular file"]);
+    // 65 MiB (sparse) files: a trajectory past the document bound is refused
+    // from its length; an episode line past it after reading the bound.
+    let big = scratch("big").join("big.json");
+    std::fs::File::create(&big)
+        .and_then(|f| f.set_len(65 << 20))
+        .expect("sparse file");
+    refused(
+        &["anchors", "--input", s(&big)],
+        &["big.json", "exceed the bound of 67108864 bytes"],
+    );
+    refused(
+        &["bench-metrics", "--episodes", s(&big)],
+        &[
+            "big.json",
+            "line 1",
+            "longer than the bound of 67108864 bytes",
+        ],
+    );
     let dup = scratch("dup").join("dup.json");
     std::fs::write(
         &dup,

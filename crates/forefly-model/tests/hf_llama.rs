@@ -107,10 +107,11 @@ fn config_json_is_parsed_in_both_layouts() {
     assert!(
         matches!(LlamaConfig::from_hf_json(&dir.join("config.json")), Err(ModelError::ConfigField { field, .. }) if field == "rope_scaling")
     );
-    // Relations between fields are checked too, and name the file.
+    // Relations between fields are checked too, and name the file and
+    // the key as the file spells it.
     std::fs::write(dir.join("config.json"), r#"{"vocab_size": 10, "hidden_size": 8, "intermediate_size": 16, "num_hidden_layers": 1, "num_attention_heads": 2, "num_key_value_heads": 3}"#).expect("write");
     assert!(
-        matches!(LlamaConfig::from_hf_json(&dir.join("config.json")), Err(ModelError::ConfigField { path, field, .. }) if field == "n_kv_heads" && path == dir.join("config.json"))
+        matches!(LlamaConfig::from_hf_json(&dir.join("config.json")), Err(ModelError::ConfigField { path, field, .. }) if field == "num_key_value_heads" && path == dir.join("config.json"))
     );
 }
 
