@@ -11,6 +11,7 @@ are inputs, as in the Rust benchmark. A train step is forward + L_W + L_A +
 backward + AdamW, like the Rust one.
 
 Prints one JSON object: {"preset", "batch", "threads", "forward_per_s",
+"forward_cores", "train_cores" (CPU time over wall time),
 "train_steps_per_s", "torch"}.
 """
 
@@ -166,14 +167,15 @@ def batch(c, b, instr=24, k=16, recent=4 * 17, route=6):
 
 
 def rate(fn, seconds):
+    """Calls per second, and the process's CPU time over wall time."""
     fn()  # warm-up
-    n, start = 0, time.perf_counter()
+    n, start, cpu = 0, time.perf_counter(), time.process_time()
     while True:
         fn()
         n += 1
         el = time.perf_counter() - start
         if el >= seconds and n >= 3:
-            return n / el
+            return n / el, (time.process_time() - cpu) / el
 
 
 def main():
@@ -208,8 +210,8 @@ def main():
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
 
-    fwd = rate(forward, a.seconds)
-    train = rate(step, a.seconds)
+    fwd, fwd_cores = rate(forward, a.seconds)
+    train, train_cores = rate(step, a.seconds)
     print(
         json.dumps(
             dict(
@@ -218,6 +220,8 @@ def main():
                 threads=a.threads,
                 forward_per_s=fwd,
                 train_steps_per_s=train,
+                forward_cores=fwd_cores,
+                train_cores=train_cores,
                 torch=torch.__version__,
             )
         )

@@ -9,11 +9,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
-use burn::optim::{AdamWConfig, GradientsParams};
+use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams};
 use burn::tensor::{Device, Distribution, Int, Tensor, TensorData};
 use forefly_losses::{LossBatch, Objective};
-use forefly_model::{DeviceChoice, ForeFlyConfig, ForeFlyInput, Preset};
+use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, ForeFlyInput, Preset};
 
 #[derive(clap::Args, Debug)]
 #[command(allow_negative_numbers = true)]
@@ -36,12 +37,39 @@ pub(crate) struct Args {
     /// Threads PyTorch may use (the CI machine has 2 cores).
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Replicas for burn: each batch split in this many equal parts, each
+    /// run on its own thread by a fork of the model, the gradients summed
+    /// (burn's `GradientsAccumulator`) before one optimizer step.
+    #[arg(long, default_value_t = 1)]
+    replicas: usize,
 }
 
-/// Calls `f` once, then as often as fits in `seconds` (at least 3 times);
-/// calls per second.
-fn rate(seconds: f64, mut f: impl FnMut()) -> f64 {
+/// CPU seconds this process has used (user + system), from
+/// `/proc/self/stat` (clock ticks of 1/100 s, Linux's fixed `USER_HZ`);
+/// `None` elsewhere.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are
+    // the 14th and 15th fields of the line.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    Some(ticks as f64 / 100.0)
+}
+
+/// A throughput and the cores it kept busy.
+#[derive(Debug, Clone, Copy)]
+struct Rate {
+    /// Calls per second.
+    per_s: f64,
+    /// Process CPU time over wall time while measuring (`NaN` if unknown).
+    cores: f64,
+}
+
+/// Calls `f` once, then as often as fits in `seconds` (at least 3 times).
+fn rate(seconds: f64, mut f: impl FnMut()) -> Rate {
     f();
+    let cpu0 = cpu_seconds();
     let start = Instant::now();
     let mut n = 0u32;
     loop {
@@ -49,7 +77,14 @@ fn rate(seconds: f64, mut f: impl FnMut()) -> f64 {
         n += 1;
         let el = start.elapsed().as_secs_f64();
         if el >= seconds && n >= 3 {
-            return f64::from(n) / el;
+            let cores = match (cpu0, cpu_seconds()) {
+                (Some(a), Some(b)) => (b - a) / el,
+                _ => f64::NAN,
+            };
+            return Rate {
+                per_s: f64::from(n) / el,
+                cores,
+            };
         }
     }
 }
@@ -98,59 +133,117 @@ fn input(cfg: &ForeFlyConfig, b: usize, device: &Device) -> ForeFlyInput {
     }
 }
 
-/// Forward passes per second and train steps per second on `device`.
-fn measure(cfg: &ForeFlyConfig, choice: DeviceChoice, args: &Args) -> Result<(f64, f64)> {
+/// One replica's share of a batch: inputs and targets.
+struct Chunk {
+    x: ForeFlyInput,
+    target_p: Tensor<3>,
+    target_c: Tensor<3>,
+    target_dir: Tensor<2>,
+    target_mag: Tensor<1>,
+}
+
+impl Chunk {
+    fn new(cfg: &ForeFlyConfig, b: usize, device: &Device) -> Self {
+        let (n, d) = (cfg.n_foresight, cfg.llm.d_model);
+        let normal =
+            |dims: [usize; 3]| Tensor::<3>::random(dims, Distribution::Normal(0.0, 1.0), device);
+        let dir = Tensor::<2>::random([b, 3], Distribution::Normal(0.0, 1.0), device);
+        Self {
+            x: input(cfg, b, device),
+            target_p: normal([b, n, d]),
+            target_c: normal([b, n, d]),
+            target_dir: dir.clone() / dir.square().sum_dim(1).sqrt(),
+            target_mag: Tensor::<1>::random([b], Distribution::Uniform(0.0, 1.0), device),
+        }
+    }
+
+    /// Forward, `weight * (L_W + L_A)`, backward: the gradients of `model`.
+    fn grads(&self, model: &ForeFly, weight: f32) -> GradientsParams {
+        let out = model.forward(self.x.clone());
+        let b = self.target_mag.dims()[0];
+        let batch = LossBatch {
+            z_proximal: out.z_proximal,
+            target_proximal: self.target_p.clone(),
+            z_route: out.z_route,
+            target_route: self.target_c.clone(),
+            has_targets: Tensor::ones([b], &self.target_mag.device()),
+            direction: out.action.direction,
+            target_direction: self.target_dir.clone(),
+            magnitude: out.action.magnitude,
+            target_magnitude: self.target_mag.clone(),
+        };
+        let (loss, _) = Objective::paper().forward(&batch);
+        GradientsParams::from_grads((loss * weight).backward(), model)
+    }
+}
+
+/// Forward passes and train steps per second on `device`, `args.replicas`
+/// threads sharing each batch.
+fn measure(cfg: &ForeFlyConfig, choice: DeviceChoice, args: &Args) -> Result<(Rate, Rate)> {
     let device = choice.device()?;
     device.seed(0);
-    let b = args.batch;
+    let r = args.replicas.max(1);
+    if !args.batch.is_multiple_of(r) {
+        bail!("--batch {} is not a multiple of --replicas {r}", args.batch);
+    }
+    let b = args.batch / r;
     let model = cfg.init(&device)?;
-    let x = input(cfg, b, &device);
+    let xs: Vec<ForeFlyInput> = (0..r).map(|_| input(cfg, b, &device)).collect();
     let forward = rate(args.seconds, || {
-        let out = model.forward(x.clone());
-        let _: f32 = out.action.magnitude.sum().into_scalar();
+        std::thread::scope(|scope| {
+            for x in &xs {
+                let m = model.clone();
+                scope.spawn(move || {
+                    let out = m.forward(x.clone());
+                    let _: f32 = out.action.magnitude.sum().into_scalar();
+                });
+            }
+        });
     });
 
     let ad = device.autodiff();
-    let mut model = cfg.init(&ad)?;
-    let x = input(cfg, b, &ad);
-    let (n, d) = (cfg.n_foresight, cfg.llm.d_model);
-    let normal = |dims: [usize; 3]| Tensor::<3>::random(dims, Distribution::Normal(0.0, 1.0), &ad);
-    let target_p = normal([b, n, d]);
-    let target_c = normal([b, n, d]);
-    let dir = Tensor::<2>::random([b, 3], Distribution::Normal(0.0, 1.0), &ad);
-    let target_dir = dir.clone() / dir.square().sum_dim(1).sqrt();
-    let target_mag = Tensor::<1>::random([b], Distribution::Uniform(0.0, 1.0), &ad);
-    let objective = Objective::paper();
+    let model = cfg.init(&ad)?;
+    let chunks: Vec<Chunk> = (0..r).map(|_| Chunk::new(cfg, b, &ad)).collect();
     let mut optim = AdamWConfig::new()
         .with_weight_decay(0.01)
         .with_grad_clipping(Some(GradientClippingConfig::Norm(1.0)))
         .init();
+    let weight = 1.0 / r as f32;
     let mut slot = Some(model);
     let train = rate(args.seconds, || {
         let m = slot.take().expect("model is put back after every step");
-        let out = m.forward(x.clone());
-        let batch = LossBatch {
-            z_proximal: out.z_proximal,
-            target_proximal: target_p.clone(),
-            z_route: out.z_route,
-            target_route: target_c.clone(),
-            has_targets: Tensor::ones([b], &ad),
-            direction: out.action.direction,
-            target_direction: target_dir.clone(),
-            magnitude: out.action.magnitude,
-            target_magnitude: target_mag.clone(),
+        let grads = if r == 1 {
+            chunks[0].grads(&m, 1.0)
+        } else {
+            // Each replica is a fork (its own autodiff leaves, so the
+            // graphs share no node and run unlocked side by side).
+            let parts: Vec<GradientsParams> = std::thread::scope(|scope| {
+                let handles: Vec<_> = chunks
+                    .iter()
+                    .map(|c| {
+                        let replica = m.clone().fork(&ad);
+                        scope.spawn(move || c.grads(&replica, weight))
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| h.join().expect("a replica panicked"))
+                    .collect()
+            });
+            let mut acc = GradientsAccumulator::<ForeFly>::new();
+            for g in parts {
+                acc.accumulate(&m, g);
+            }
+            acc.grads()
         };
-        let (loss, _) = objective.forward(&batch);
-        let grads = GradientsParams::from_grads(loss.backward(), &m);
         slot = Some(optim.step(1e-4, m, grads));
     });
-    model = slot.context("model lost")?;
-    drop(model);
+    drop(slot.context("model lost")?);
     Ok((forward, train))
 }
 
 /// The PyTorch figures, or why there are none.
-fn torch(args: &Args, preset: &str) -> std::result::Result<(f64, f64, String), String> {
+fn torch(args: &Args, preset: &str) -> std::result::Result<(Rate, Rate, String), String> {
     if args.python == "none" {
         return Err("skipped (--python none)".into());
     }
@@ -171,8 +264,19 @@ fn torch(args: &Args, preset: &str) -> std::result::Result<(f64, f64, String), S
     let v: serde_json::Value =
         serde_json::from_slice(&out.stdout).map_err(|e| format!("bad output: {e}"))?;
     let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+    let cores = |k: &str| num(k).unwrap_or(f64::NAN);
     match (num("forward_per_s"), num("train_steps_per_s")) {
-        (Some(f), Some(t)) => Ok((f, t, v["torch"].as_str().unwrap_or("?").to_string())),
+        (Some(f), Some(t)) => Ok((
+            Rate {
+                per_s: f,
+                cores: cores("forward_cores"),
+            },
+            Rate {
+                per_s: t,
+                cores: cores("train_cores"),
+            },
+            v["torch"].as_str().unwrap_or("?").to_string(),
+        )),
         _ => Err("output lacks forward_per_s / train_steps_per_s".into()),
     }
 }
@@ -184,9 +288,9 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         .map(|s| s.trim().parse().with_context(|| format!("--devices {s}")))
         .collect::<Result<_>>()?;
     println!(
-        "| preset | backend | forward batches/s | train steps/s | forward vs PyTorch | train vs PyTorch |"
+        "| preset | backend | forward batches/s | train steps/s | forward vs PyTorch | train vs PyTorch | cores busy (forward / train) |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---:|---:|---:|---:|---:|");
     let mut notes = Vec::new();
     for name in args.presets.split(',').map(str::trim) {
         let cfg = preset(name)?;
@@ -195,8 +299,8 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         match &reference {
             Ok((f, t, version)) => {
                 println!(
-                    "| {name} | PyTorch {version} CPU, {} threads | {f:.2} | {t:.2} | 1.00 | 1.00 |",
-                    args.threads
+                    "| {name} | PyTorch {version} CPU, {} threads | {:.2} | {:.2} | 1.00 | 1.00 | {:.2} / {:.2} |",
+                    args.threads, f.per_s, t.per_s, f.cores, t.cores
                 );
             }
             Err(why) => notes.push(format!("{name}: PyTorch {why}")),
@@ -206,17 +310,27 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             let (f, t) = measure(&cfg, choice, args)?;
             let ratio =
                 |x: f64, r: Option<f64>| r.map_or("-".to_string(), |r| format!("{:.2}", x / r));
+            let replicas = match args.replicas {
+                0 | 1 => String::new(),
+                n => format!(", {n} replicas"),
+            };
             println!(
-                "| {name} | {choice} | {f:.2} | {t:.2} | {} | {} |",
-                ratio(f, reference.as_ref().ok().map(|r| r.0)),
-                ratio(t, reference.as_ref().ok().map(|r| r.1)),
+                "| {name} | {choice}{replicas} | {:.2} | {:.2} | {} | {} | {:.2} / {:.2} |",
+                f.per_s,
+                t.per_s,
+                ratio(f.per_s, reference.as_ref().ok().map(|r| r.0.per_s)),
+                ratio(t.per_s, reference.as_ref().ok().map(|r| r.1.per_s)),
+                f.cores,
+                t.cores,
             );
         }
     }
     println!();
     println!(
-        "batch {}, {} s per figure, same run",
-        args.batch, args.seconds
+        "batch {} ({} per replica), {} s per figure, same run; cores busy = process CPU time / wall time",
+        args.batch,
+        args.batch / args.replicas.max(1),
+        args.seconds
     );
     for n in notes {
         println!("{n}");

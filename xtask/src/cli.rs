@@ -195,6 +195,10 @@ pub(crate) struct RunArgs {
     /// Threads rendering demonstrations.
     #[arg(long, default_value_t = 2)]
     pub(crate) threads: usize,
+    /// Data-parallel replicas of each training step, one thread each
+    /// (2: both cores of a 2-core CPU; 1: the single-thread arithmetic).
+    #[arg(long, default_value_t = 2)]
+    pub(crate) replicas: usize,
     /// Skip the closed-loop evaluation.
     #[arg(long)]
     pub(crate) no_eval: bool,
@@ -265,6 +269,7 @@ impl RunArgs {
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
             threads: self.threads,
+            replicas: self.replicas,
             evaluate: !self.no_eval,
             guidance: self.guidance,
             depth,

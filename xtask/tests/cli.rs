@@ -1,9 +1,12 @@
 //! The commands as a user runs them: stdout carries only the result, errors
 //! name the file and the field or line.
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+use common::{refused, s};
 use forefly_testkit::{reference, trajectories};
 use serde_json::{Value, json};
 
@@ -125,18 +128,18 @@ fn episode_positions_past_their_stream_are_refused() {
     // evaluation episodes. Refused before anything is written.
     let dir = std::env::temp_dir().join(format!("forefly-gen-seed-{}", std::process::id()));
     for (seed, episodes) in [("10", "1"), ("9", "100001"), ("18446744073709551615", "1")] {
-        let out = xtask(&[
-            "gen-data",
-            "--out",
-            dir.to_str().expect("utf-8"),
-            "--seed",
-            seed,
-            "--episodes",
-            episodes,
-        ]);
-        assert_eq!(out.status.code(), Some(1), "{seed}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("--seed") && err.contains("1000000"), "{err}");
+        refused(
+            &[
+                "gen-data",
+                "--out",
+                s(&dir),
+                "--seed",
+                seed,
+                "--episodes",
+                episodes,
+            ],
+            &["--seed", "1000000"],
+        );
         assert!(!dir.exists(), "nothing written for seed {seed}");
     }
     // A non-empty --out is refused; --force replaces the dataset there,
@@ -165,12 +168,17 @@ fn episode_positions_past_their_stream_are_refused() {
     let stale = dir.join("episodes").join("stale-episode");
     std::fs::create_dir_all(&stale).expect("stale");
     std::fs::write(dir.join("notes.txt"), "mine").expect("notes");
-    let again = generate(false);
-    assert_eq!(again.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&again.stderr);
-    assert!(
-        err.contains("not empty") && err.contains("--force"),
-        "{err}"
+    refused(
+        &[
+            "gen-data",
+            "--out",
+            s(&dir),
+            "--episodes",
+            "1",
+            "--size",
+            "16",
+        ],
+        &["not empty", "--force"],
     );
     assert!(stale.exists(), "nothing removed without --force");
     let forced = generate(true);
@@ -184,18 +192,15 @@ fn episode_positions_past_their_stream_are_refused() {
     std::fs::remove_dir_all(&dir).expect("clean up");
 
     // An evaluation position that would wrap around into the training stream.
-    let out = xtask(&[
-        "render",
-        "--episode",
-        "18446744073709551615",
-        "--out",
-        dir.to_str().expect("utf-8"),
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("out of range") && err.contains("18446744073709551615"),
-        "{err}"
+    refused(
+        &[
+            "render",
+            "--episode",
+            "18446744073709551615",
+            "--out",
+            s(&dir),
+        ],
+        &["out of range", "18446744073709551615"],
     );
     assert!(!dir.exists());
 }
@@ -233,34 +238,24 @@ fn bench_metrics_and_plot_refuse_what_would_lose_data() {
     );
     let before = std::fs::read(&copy).expect("copy");
     let p = copy.to_str().expect("utf-8");
-    let out = xtask(&["bench-metrics", "--episodes", p, "--json", p]);
-    assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("overwrite"));
+    refused(
+        &["bench-metrics", "--episodes", p, "--json", p],
+        &["overwrite"],
+    );
     assert_eq!(std::fs::read(&copy).expect("kept"), before);
     // An empty file: an error, not a table of dashes.
     let empty = temp_file("empty.jsonl", "\n\n");
-    let out = xtask(&[
-        "bench-metrics",
-        "--episodes",
-        empty.to_str().expect("utf-8"),
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    assert!(out.stdout.is_empty());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no episodes"));
+    refused(
+        &["bench-metrics", "--episodes", s(&empty)],
+        &["no episodes"],
+    );
 
     // plot: a side that would overflow, and ids that map to one file name.
     let dir = std::env::temp_dir().join(format!("forefly-plot-ids-{}", std::process::id()));
-    let out = xtask(&[
-        "plot",
-        "--episodes",
-        p,
-        "--out",
-        dir.to_str().expect("utf-8"),
-        "--size",
-        "40000",
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--size 40000"));
+    refused(
+        &["plot", "--episodes", p, "--out", s(&dir), "--size", "40000"],
+        &["--size 40000"],
+    );
     let good = std::fs::read_to_string("../datasets/examples/episodes.jsonl").expect("example");
     let first: Value = serde_json::from_str(good.lines().next().expect("a line")).expect("json");
     let lines: Vec<String> = ["a/b", "a_b", "a?b"]
@@ -295,18 +290,18 @@ fn bench_metrics_and_plot_refuse_what_would_lose_data() {
     assert!(names.contains(&"a_b.png".to_string()), "{names:?}");
     // The same id twice is refused, naming the line.
     let twice = temp_file("twice.jsonl", &format!("{}\n{}", lines[1], lines[1]));
-    let out = xtask(&[
-        "plot",
-        "--episodes",
-        twice.to_str().expect("utf-8"),
-        "--out",
-        dir.to_str().expect("utf-8"),
-        "--size",
-        "64",
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("line 2") && err.contains("duplicate"), "{err}");
+    refused(
+        &[
+            "plot",
+            "--episodes",
+            s(&twice),
+            "--out",
+            s(&dir),
+            "--size",
+            "64",
+        ],
+        &["line 2", "duplicate"],
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -392,14 +387,15 @@ fn render_writes_views_and_the_map() {
 
 #[test]
 fn llm_logits_without_tokens_is_an_error() {
-    let out = xtask(&[
-        "llm-logits",
-        "--model",
-        "../crates/forefly-model/tests/fixtures/llama-tiny",
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    assert!(out.stdout.is_empty(), "no empty logits printed");
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--tokens"));
+    // Exit 1 and nothing on stdout: no empty logits printed.
+    refused(
+        &[
+            "llm-logits",
+            "--model",
+            "../crates/forefly-model/tests/fixtures/llama-tiny",
+        ],
+        &["--tokens"],
+    );
 }
 
 #[test]
@@ -437,22 +433,20 @@ fn llm_logits_prints_transformers_logits() {
             assert!((a - b).abs() < 1e-4, "{a} vs {b}");
         }
     }
-    let out = xtask(&["llm-logits", "--model", &model, "--tokens", "1,999"]);
-    assert!(
-        !out.status.success()
-            && String::from_utf8_lossy(&out.stderr).contains("outside the vocabulary")
+    refused(
+        &["llm-logits", "--model", &model, "--tokens", "1,999"],
+        &["outside the vocabulary"],
     );
-    let out = xtask(&[
-        "llm-logits",
-        "--model",
-        &model,
-        "--tokens",
-        "1",
-        "--device",
-        "tpu",
-    ]);
-    assert!(
-        !out.status.success()
-            && String::from_utf8_lossy(&out.stderr).contains("expected flex, ndarray or wgpu")
+    refused(
+        &[
+            "llm-logits",
+            "--model",
+            &model,
+            "--tokens",
+            "1",
+            "--device",
+            "tpu",
+        ],
+        &["expected flex, ndarray or wgpu"],
     );
 }

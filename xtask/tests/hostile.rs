@@ -3,96 +3,12 @@
 //! and exit 1 (or a correct result), never a panic (101), an abort (134),
 //! a hang, or exit 0 with a wrong result.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
 
+use common::{copy_tree, fifo, limited, refused, s, scratch};
 use serde_json::{Value, json};
-
-/// What a run under the limit gave.
-struct Run {
-    code: Option<i32>,
-    stderr: String,
-    stdout: String,
-}
-
-/// `xtask args` under `ulimit -v 4000000`, killed after 120 s; stdout to
-/// a file so a large result costs the test nothing.
-fn limited(args: &[&str]) -> Run {
-    let dir = scratch("runs");
-    let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let (out_path, err_path) = (dir.join(format!("{n}.out")), dir.join(format!("{n}.err")));
-    let mut child = Command::new("sh")
-        .arg("-c")
-        .arg("ulimit -v 4000000 && exec \"$@\"")
-        .arg("sh")
-        .arg(env!("CARGO_BIN_EXE_xtask"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdin(Stdio::null())
-        .stdout(std::fs::File::create(&out_path).expect("stdout file"))
-        .stderr(std::fs::File::create(&err_path).expect("stderr file"))
-        .spawn()
-        .expect("sh runs");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("wait") {
-            break s;
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            panic!("{args:?} hung (killed after 120 s)");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let read = |p: &Path| {
-        let bytes = std::fs::read(p).expect("read output");
-        // Only the head of a large stdout is of interest.
-        String::from_utf8_lossy(&bytes[..bytes.len().min(1 << 16)]).into_owned()
-    };
-    Run {
-        code: status.code(),
-        stderr: read(&err_path),
-        stdout: read(&out_path),
-    }
-}
-
-static RUNS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir()
-        .join(format!("forefly-hostile-{}", std::process::id()))
-        .join(name);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
-
-/// Asserts a typed error: exit 1, nothing on stdout, every needle in stderr.
-fn refused(args: &[&str], needles: &[&str]) {
-    let r = limited(args);
-    assert_eq!(
-        r.code,
-        Some(1),
-        "{args:?}: expected exit 1, stderr: {}",
-        r.stderr
-    );
-    assert!(!r.stderr.contains("panicked"), "{args:?}: {}", r.stderr);
-    for n in needles {
-        assert!(r.stderr.contains(n), "{args:?}: {:?} lacks {n:?}", r.stderr);
-    }
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
-
-fn fifo(path: &Path) {
-    let ok = Command::new("mkfifo")
-        .arg(path)
-        .status()
-        .expect("mkfifo runs");
-    assert!(ok.success());
-}
 
 const LLAMA: &str = "../crates/forefly-model/tests/fixtures/llama-tiny";
 
@@ -295,18 +211,7 @@ fn sizes_and_special_files_are_bounded() {
         ],
         &["--vocab 100000000 is out of range"],
     );
-    refused(
-        &[
-            "plot",
-            "--episodes",
-            "../datasets/examples/episodes.jsonl",
-            "--size",
-            "40000",
-            "--out",
-            s(&scratch("plot")),
-        ],
-        &["--size 40000"],
-    );
+    // plot --size 40000: tests/cli.rs.
     refused(
         &["bench-metrics", "--episodes", "/dev/zero"],
         &["/dev/zero", "not a regular file"],
@@ -417,19 +322,6 @@ fn png_header(w: u32, h: u32) -> Vec<u8> {
     ));
     png.extend(chunk(b"IEND", &[]));
     png
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).expect("dir");
-    for e in std::fs::read_dir(from).expect("list") {
-        let e = e.expect("entry");
-        let target = to.join(e.file_name());
-        if e.file_type().expect("type").is_dir() {
-            copy_tree(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), &target).expect("copy");
-        }
-    }
 }
 
 #[test]

@@ -15,5 +15,5 @@ mod world;
 
 pub use action::ActionLoss;
 pub use batch::LossBatch;
-pub use term::{LossTerm, Objective, TermValue};
+pub use term::{BatchCounts, LossTerm, Objective, TermValue};
 pub use world::{WorldLoss, horizon_loss};

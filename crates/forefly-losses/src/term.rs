@@ -13,6 +13,14 @@ pub trait LossTerm: Send + Sync {
     /// # Shapes
     /// - output: `[1]`
     fn forward(&self, batch: &LossBatch) -> Tensor<1>;
+
+    /// How many of a batch's samples this term is a mean over, given the
+    /// batch's `counts`: all of them unless the term averages over fewer
+    /// (samples with latent targets, say). [`Objective::forward_part`]
+    /// weights a part of a batch by it.
+    fn counted(&self, counts: BatchCounts) -> usize {
+        counts.samples
+    }
 }
 
 /// The value of one term, for logging.
@@ -24,6 +32,15 @@ pub struct TermValue {
     pub weight: f64,
     /// Its unweighted value, `[1]`.
     pub value: Tensor<1>,
+}
+
+/// Sample counts of a batch, or of the part of one that a replica takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BatchCounts {
+    /// Samples.
+    pub samples: usize,
+    /// Samples with latent targets (`has_targets` = 1).
+    pub with_targets: usize,
 }
 
 /// A weighted sum of terms: `L = Σ_k w_k L_k`.
@@ -59,6 +76,43 @@ impl Objective {
         let mut total: Option<Tensor<1>> = None;
         for (weight, term) in &self.terms {
             let value = term.forward(batch);
+            let weighted = value.clone().mul_scalar(*weight);
+            total = Some(match total {
+                Some(t) => t + weighted,
+                None => weighted,
+            });
+            values.push(TermValue {
+                name: term.name(),
+                weight: *weight,
+                value,
+            });
+        }
+        let total = total.unwrap_or_else(|| Tensor::zeros([1], &batch.magnitude.device()));
+        (total, values)
+    }
+}
+
+impl Objective {
+    /// The objective of `part` of a batch whose whole has `whole` counts,
+    /// so that the parts' results add up to [`Objective::forward`] of the
+    /// whole batch: each term (a mean over its [`LossTerm::counted`]
+    /// samples) is scaled by its part's share `counted(part) /
+    /// counted(whole)`. The term values returned are those scaled shares,
+    /// which add up across parts to the whole batch's values. Data-parallel
+    /// replicas each call this on their part and sum the gradients.
+    pub fn forward_part(
+        &self,
+        batch: &LossBatch,
+        part: BatchCounts,
+        whole: BatchCounts,
+    ) -> (Tensor<1>, Vec<TermValue>) {
+        let mut values = Vec::with_capacity(self.terms.len());
+        let mut total: Option<Tensor<1>> = None;
+        for (weight, term) in &self.terms {
+            // A part with none of the term's samples has value 0 (the terms
+            // clamp their denominators), so its share 0 is exact too.
+            let share = term.counted(part) as f64 / term.counted(whole).max(1) as f64;
+            let value = term.forward(batch).mul_scalar(share);
             let weighted = value.clone().mul_scalar(*weight);
             total = Some(match total {
                 Some(t) => t + weighted,

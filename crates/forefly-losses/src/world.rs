@@ -36,6 +36,11 @@ impl LossTerm for WorldLoss {
         "world"
     }
 
+    /// A mean over the samples with latent targets.
+    fn counted(&self, counts: crate::BatchCounts) -> usize {
+        counts.with_targets
+    }
+
     fn forward(&self, b: &LossBatch) -> Tensor<1> {
         horizon_loss(
             b.z_proximal.clone(),

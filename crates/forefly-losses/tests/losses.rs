@@ -75,3 +75,52 @@ fn targets_are_detached_and_predictions_get_gradient() {
         "no gradient reaches the target"
     );
 }
+
+/// Sample `i` of [`batch`] alone.
+fn sample(b: &LossBatch, i: usize) -> LossBatch {
+    let r = i..i + 1;
+    LossBatch {
+        z_proximal: b.z_proximal.clone().slice([r.clone()]),
+        target_proximal: b.target_proximal.clone().slice([r.clone()]),
+        z_route: b.z_route.clone().slice([r.clone()]),
+        target_route: b.target_route.clone().slice([r.clone()]),
+        has_targets: b.has_targets.clone().slice([r.clone()]),
+        direction: b.direction.clone().slice([r.clone()]),
+        target_direction: b.target_direction.clone().slice([r.clone()]),
+        magnitude: b.magnitude.clone().slice([r.clone()]),
+        target_magnitude: b.target_magnitude.clone().slice([r]),
+    }
+}
+
+#[test]
+fn parts_of_a_batch_add_up_to_the_whole() {
+    use forefly_losses::BatchCounts;
+    let d = Device::flex();
+    let b = batch(&d);
+    let whole = BatchCounts {
+        samples: 2,
+        with_targets: 1,
+    };
+    let objective = Objective::new().with(0.5, WorldLoss).with(2.0, ActionLoss);
+    let (total, terms) = objective.forward(&b);
+    // Sample 0 has targets, sample 1 is terminal (its world share is 0).
+    let parts = [(0, 1), (1, 0)].map(|(i, with_targets)| {
+        objective.forward_part(
+            &sample(&b, i),
+            BatchCounts {
+                samples: 1,
+                with_targets,
+            },
+            whole,
+        )
+    });
+    let sum: f32 = parts.iter().map(|(t, _)| scalar(t.clone())).sum();
+    assert_eq!(sum, scalar(total));
+    for (k, term) in terms.iter().enumerate() {
+        let parts: f32 = parts.iter().map(|(_, v)| scalar(v[k].value.clone())).sum();
+        assert_eq!(parts, scalar(term.value.clone()), "{}", term.name);
+    }
+    // The whole batch as its own part is the batch.
+    let (same, _) = objective.forward_part(&b, whole, whole);
+    assert_eq!(scalar(same), scalar(objective.forward(&b).0));
+}

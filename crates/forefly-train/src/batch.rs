@@ -57,6 +57,24 @@ pub struct TrainBatch {
     pub magnitude: Tensor<1>,
 }
 
+impl TrainBatch {
+    /// Runs `model` on the inputs; its outputs beside the targets.
+    pub(crate) fn forward(self, model: &forefly_model::ForeFly) -> forefly_losses::LossBatch {
+        let out = model.forward(self.input);
+        forefly_losses::LossBatch {
+            z_proximal: out.z_proximal,
+            target_proximal: self.target_proximal,
+            z_route: out.z_route,
+            target_route: self.target_route,
+            has_targets: self.has_targets,
+            direction: out.action.direction,
+            target_direction: self.direction,
+            magnitude: out.action.magnitude,
+            target_magnitude: self.magnitude,
+        }
+    }
+}
+
 /// Limits of a batch's variable-length parts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BatchShape {

@@ -10,7 +10,7 @@ use forefly_data::{
 use forefly_metrics::Split;
 use forefly_sim::{CameraConfig, EpisodeSpec, PlannerConfig, Purpose, Renderer, World, WorldCache};
 
-use crate::error::{Result, TrainError};
+use crate::error::Result;
 use crate::observer::Observer;
 
 /// Which demonstrations to render.
@@ -121,42 +121,21 @@ pub fn render_demonstrations<T: Send>(
         .flat_map(|&s| (0..set.per_split).map(move |k| (s, set.first + k)))
         .collect();
     observer.task("gen-data", jobs.len(), 0);
-    let threads = set.threads.clamp(1, 16);
-    let results: Vec<Result<Vec<(usize, T)>>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..threads)
-            .map(|w| {
-                let (jobs, renderer, keep) = (&jobs, &renderer, &keep);
-                scope.spawn(move || -> Result<Vec<(usize, T)>> {
-                    let mut worlds = WorldCache::new(PlannerConfig::default());
-                    let mut done = Vec::new();
-                    for (j, &(split, k)) in
-                        jobs.iter().enumerate().filter(|(j, _)| j % threads == w)
-                    {
-                        let (world, spec) = worlds.episode(split, set.purpose, k)?;
-                        let ep = demonstration(&world, &spec, renderer);
-                        done.push((j, keep(&spec, ep)?));
-                        observer.advance(None);
-                    }
-                    Ok(done)
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().unwrap_or(Err(TrainError::WorkerPanicked {
-                    what: "demonstration rendering",
-                }))
-            })
-            .collect()
-    });
+    let out = crate::striped::striped_map(
+        &jobs,
+        set.threads,
+        "demonstration rendering",
+        || WorldCache::new(PlannerConfig::default()),
+        |worlds, &(split, k)| {
+            let (world, spec) = worlds.episode(split, set.purpose, k)?;
+            let ep = demonstration(&world, &spec, &renderer);
+            let kept = keep(&spec, ep)?;
+            observer.advance(None);
+            Ok(kept)
+        },
+    );
     observer.task_done();
-    let mut out: Vec<(usize, T)> = Vec::with_capacity(jobs.len());
-    for r in results {
-        out.extend(r?);
-    }
-    out.sort_by_key(|(j, _)| *j);
-    Ok(out.into_iter().map(|(_, t)| t).collect())
+    out
 }
 
 /// Renders `set` into the dataset folder `out` (`episodes/<id>/` and

@@ -52,6 +52,7 @@ mod run_config;
 mod run_log;
 mod schedule;
 mod stage;
+mod striped;
 
 pub use agent::{FlightConfig, Rollout, corrected_demo, fly};
 pub use baseline::Baseline;

@@ -5,7 +5,7 @@
 
 use burn::tensor::Device;
 use forefly_data::Sample;
-use forefly_losses::{LossBatch, Objective};
+use forefly_losses::Objective;
 use forefly_model::ForeFly;
 use forefly_sim::UavConfig;
 use serde::{Deserialize, Serialize};
@@ -120,20 +120,10 @@ pub fn open_loop(
             .iter()
             .filter(|(_, s)| s.proximal_target.is_some())
             .count();
-        let out = model.forward(batch.input);
-        let dir = host(out.action.direction.clone())?;
-        let mag = host(out.action.magnitude.clone())?;
-        let (_, terms) = objective.forward(&LossBatch {
-            z_proximal: out.z_proximal,
-            target_proximal: batch.target_proximal,
-            z_route: out.z_route,
-            target_route: batch.target_route,
-            has_targets: batch.has_targets,
-            direction: out.action.direction,
-            target_direction: batch.direction,
-            magnitude: out.action.magnitude,
-            target_magnitude: batch.magnitude,
-        });
+        let outputs = batch.forward(model);
+        let dir = host(outputs.direction.clone())?;
+        let mag = host(outputs.magnitude.clone())?;
+        let (_, terms) = objective.forward(&outputs);
         for t in terms {
             let v = f64::from(host(t.value)?.first().copied().unwrap_or(f32::NAN));
             match t.name {

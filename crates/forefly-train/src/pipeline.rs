@@ -57,7 +57,14 @@ pub struct Run<'a> {
 
 /// The stage settings of a phase: `epochs` over `samples`, warm-up +
 /// cosine to `peak`.
-fn stage_config(batch: usize, peak: f64, samples: usize, epochs: f64, seed: u64) -> StageConfig {
+fn stage_config(
+    batch: usize,
+    peak: f64,
+    samples: usize,
+    epochs: f64,
+    seed: u64,
+    replicas: usize,
+) -> StageConfig {
     let total = ((epochs * samples as f64) / batch.max(1) as f64)
         .ceil()
         .max(1.0) as usize;
@@ -72,6 +79,7 @@ fn stage_config(batch: usize, peak: f64, samples: usize, epochs: f64, seed: u64)
         grad_clip: 1.0,
         weight_decay: 0.01,
         seed,
+        replicas,
     }
 }
 
@@ -189,6 +197,7 @@ impl Run<'_> {
                 set.len(),
                 epochs,
                 config.seed ^ ((phase.index() as u64) << 8),
+                config.replicas,
             );
             let (mut m, mut optim, first) = match resume.take() {
                 Some((dir, _)) => {

@@ -19,9 +19,7 @@ use serde_json::json;
 use crate::demo::Demo;
 use crate::demonstrations::{DemonstrationSet, render_demonstrations};
 use crate::error::{Result, TrainError, io};
-use crate::perturbed::{
-    PERTURB_CORRELATION, PerturbConfig, PerturbedFlight, perturbed_flight, perturbed_id,
-};
+use crate::perturbed::{PERTURB_CORRELATION, PerturbConfig, perturbed_flight, perturbed_id};
 use crate::phase::Phase;
 use crate::pipeline::Run;
 use crate::pretrain::{PretrainConfig, pretrain_encoder};
@@ -34,9 +32,6 @@ use crate::run_log::RunLog;
 pub const ENCODER_FILE: &str = "encoder.safetensors";
 /// The feature cache folder in a run folder.
 pub const FEATURES_DIR: &str = "features";
-
-/// Perturbed flights, each with the index of its episode.
-type Numbered = Vec<(usize, Option<PerturbedFlight>)>;
 
 /// Demonstrations with cached features and the frozen pretrained encoder.
 #[derive(Debug, Clone)]
@@ -165,40 +160,23 @@ impl Run<'_> {
             seed: config.seed,
         };
         let size = model.visual.image_size;
-        let threads = config.threads.clamp(1, 16);
         obs.task("perturbed flights", n, 0);
-        let flown: Vec<Result<Numbered>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = (0..threads)
-                .map(|w| {
-                    scope.spawn(move || {
-                        let mut done = Vec::new();
-                        for (k, spec) in specs.iter().enumerate().filter(|(k, _)| k % threads == w)
-                        {
-                            done.push((k, perturbed_flight(spec, size, &cfg)?));
-                            obs.advance(None);
-                        }
-                        Ok(done)
-                    })
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| {
-                    h.join().unwrap_or(Err(TrainError::WorkerPanicked {
-                        what: "perturbed flights",
-                    }))
-                })
-                .collect()
-        });
+        let flights = crate::striped::striped_map(
+            specs,
+            config.threads,
+            "perturbed flights",
+            || (),
+            |(), spec| {
+                let flight = perturbed_flight(spec, size, &cfg)?;
+                obs.advance(None);
+                Ok(flight)
+            },
+        );
         obs.task_done();
-        let mut flights = Vec::with_capacity(n);
-        for r in flown {
-            flights.extend(r?);
-        }
-        flights.sort_by_key(|(k, _)| *k);
+        let flights = flights?;
         let plain = prep.encoder.valid();
         let mut demos = Vec::with_capacity(n);
-        for flight in flights.into_iter().filter_map(|(_, f)| f) {
+        for flight in flights.into_iter().flatten() {
             let demo = flight.demo(&prep.tokenizer, &plain, &self.devices.plain)?;
             demo.save(&feat_dir.join(&demo.id), &prep.encoder_id)?;
             demos.push(demo);

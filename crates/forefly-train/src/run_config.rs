@@ -10,7 +10,7 @@ use crate::guidance::GUIDANCE_DIMS;
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
 /// the tiny preset on 200 demonstrations and their 200 perturbed flights,
-/// about 11 minutes on 2 CPU cores.
+/// 16-19 minutes on 2 CPU cores.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
@@ -61,6 +61,11 @@ pub struct RunConfig {
     pub checkpoint_every: usize,
     /// Threads rendering demonstrations.
     pub threads: usize,
+    /// Data-parallel replicas of each training step on the device (each a
+    /// thread taking an equal part of the batch; the same step up to float
+    /// rounding, see [`crate::StageConfig::replicas`]). 2: both cores of a
+    /// 2-core CPU busy.
+    pub replicas: usize,
     /// Evaluate closed loop after training.
     pub evaluate: bool,
     /// Give the model TravelUAV's navigation aids as a guidance token
@@ -105,6 +110,7 @@ impl Default for RunConfig {
             seed: 0,
             checkpoint_every: 100,
             threads: 2,
+            replicas: 2,
             evaluate: true,
             guidance: true,
             depth: true,
@@ -146,6 +152,13 @@ impl RunConfig {
         };
         if self.episodes == 0 {
             return bad("episodes", "0".into(), "at least one demonstration");
+        }
+        if !(1..=16).contains(&self.replicas) {
+            return bad(
+                "replicas",
+                self.replicas.to_string(),
+                "1 to 16 replicas of a training step",
+            );
         }
         if self.batch == 0 {
             return bad("batch", "0".into(), "at least one sample per step");

@@ -5,11 +5,12 @@
 //! the uninterrupted run saw. A NaN or infinite loss stops the stage with an
 //! error before the step is applied.
 
+use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
 use forefly_data::Sample;
-use forefly_losses::{LossBatch, Objective};
+use forefly_losses::{BatchCounts, Objective, TermValue};
 use forefly_model::ForeFly;
 use forefly_sim::Rng;
 
@@ -162,6 +163,14 @@ pub struct StageConfig {
     pub weight_decay: f32,
     /// Seed of the batch order.
     pub seed: u64,
+    /// Data-parallel replicas on this device: each batch is split into
+    /// this many contiguous parts, each part run (forward, loss, backward)
+    /// on its own thread by a fork of the model, and the gradients summed
+    /// before one optimizer step. The parts' losses are weighted so their
+    /// sum is the whole batch's ([`Objective::forward_part`]): the same
+    /// step as one replica up to float rounding. 1: one thread, exactly
+    /// the single-replica arithmetic.
+    pub replicas: usize,
 }
 
 impl StageConfig {
@@ -215,30 +224,22 @@ pub fn run_stage(
             .iter()
             .map(|&(e, k)| (set.episodes[e], &set.samples[e][k]))
             .collect();
-        let b = make_batch(&items, &model.trajectory, shape, device);
-        let out = model.forward(b.input);
-        let batch = LossBatch {
-            z_proximal: out.z_proximal,
-            target_proximal: b.target_proximal,
-            z_route: out.z_route,
-            target_route: b.target_route,
-            has_targets: b.has_targets,
-            direction: out.action.direction,
-            target_direction: b.direction,
-            magnitude: out.action.magnitude,
-            target_magnitude: b.magnitude,
+        let (value, terms, grads) = if cfg.replicas <= 1 || items.len() < 2 {
+            let b = make_batch(&items, &model.trajectory, shape, device);
+            let (loss, terms) = objective.forward(&b.forward(&model));
+            let (value, terms) = read_loss(&loss, terms);
+            (
+                value,
+                terms,
+                GradientsParams::from_grads(loss.backward(), &model),
+            )
+        } else {
+            replicated_step(&model, &items, objective, shape, cfg.replicas, device)?
         };
-        let (loss, terms) = objective.forward(&batch);
-        let value: f64 = loss.clone().into_scalar::<f32>().into();
-        let terms: Vec<(String, f64)> = terms
-            .into_iter()
-            .map(|t| (t.name.to_string(), f64::from(t.value.into_scalar::<f32>())))
-            .collect();
         if !value.is_finite() {
             return Err(TrainError::NonFiniteLoss { step, terms });
         }
         let lr = cfg.schedule.lr(step);
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
         model = optim.step(lr, model, grads);
         after(
             &model,
@@ -252,4 +253,81 @@ pub fn run_stage(
         )?;
     }
     Ok(model)
+}
+
+/// A step's loss, its terms by name, and the gradients.
+type StepResult = (f64, Vec<(String, f64)>, GradientsParams);
+
+/// The counts of `items` the loss terms average over.
+fn counts(items: &[(EpisodeView<'_>, &Sample)]) -> BatchCounts {
+    BatchCounts {
+        samples: items.len(),
+        with_targets: items.iter().filter(|(_, s)| !s.is_terminal()).count(),
+    }
+}
+
+/// The loss and its terms on the host.
+fn read_loss(loss: &burn::tensor::Tensor<1>, terms: Vec<TermValue>) -> (f64, Vec<(String, f64)>) {
+    let value: f64 = loss.clone().into_scalar::<f32>().into();
+    let terms = terms
+        .into_iter()
+        .map(|t| (t.name.to_string(), f64::from(t.value.into_scalar::<f32>())))
+        .collect();
+    (value, terms)
+}
+
+/// One step's loss, terms and gradients with the batch `items` split over
+/// `replicas` threads ([`StageConfig::replicas`]). Each replica is a fork of
+/// `model` (its own autodiff leaves: the replicas' graphs share no node, so
+/// burn runs them side by side), and burn's [`GradientsAccumulator`] sums
+/// their gradients in part order, so the result does not depend on which
+/// thread finishes first.
+fn replicated_step(
+    model: &ForeFly,
+    items: &[(EpisodeView<'_>, &Sample)],
+    objective: &Objective,
+    shape: BatchShape,
+    replicas: usize,
+    device: &Device,
+) -> Result<StepResult> {
+    let whole = counts(items);
+    let per = items.len().div_ceil(replicas.min(items.len()));
+    let parts: Vec<StepResult> = std::thread::scope(|scope| {
+        let handles: Vec<_> = items
+            .chunks(per)
+            .map(|part| {
+                let replica = model.clone().fork(device);
+                scope.spawn(move || {
+                    let b = make_batch(part, &replica.trajectory, shape, device);
+                    let (loss, terms) =
+                        objective.forward_part(&b.forward(&replica), counts(part), whole);
+                    let (value, terms) = read_loss(&loss, terms);
+                    let grads = GradientsParams::from_grads(loss.backward(), &replica);
+                    (value, terms, grads)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().map_err(|_| TrainError::WorkerPanicked {
+                    what: "a training replica",
+                })
+            })
+            .collect::<Result<_>>()
+    })?;
+    let mut value = 0.0;
+    let mut terms: Vec<(String, f64)> = Vec::new();
+    let mut acc = GradientsAccumulator::<ForeFly>::new();
+    for (v, t, g) in parts {
+        value += v;
+        for (k, (name, x)) in t.into_iter().enumerate() {
+            match terms.get_mut(k) {
+                Some(slot) => slot.1 += x,
+                None => terms.push((name, x)),
+            }
+        }
+        acc.accumulate(model, g);
+    }
+    Ok((value, terms, acc.grads()))
 }

@@ -35,6 +35,7 @@ fn stage() -> StageConfig {
         grad_clip: 1.0,
         weight_decay: 0.01,
         seed: 5,
+        replicas: 1,
     }
 }
 

@@ -32,6 +32,7 @@ fn stage(total: usize) -> StageConfig {
         grad_clip: 1.0,
         weight_decay: 0.0,
         seed: 11,
+        replicas: 1,
     }
 }
 
@@ -46,12 +47,13 @@ fn tiny(device: &burn::tensor::Device) -> ForeFly {
         .expect("valid")
 }
 
-/// The losses of a 40-step stage from `model`, run in one go or stopped
-/// after `split_at` steps and continued.
+/// The losses of a 40-step stage from `model` with `replicas`, run in one
+/// go or stopped after `split_at` steps and continued.
 fn losses(
     features: &EpisodeFeatures,
     model: ForeFly,
     split_at: Option<usize>,
+    replicas: usize,
 ) -> Result<Vec<f64>, TrainError> {
     let device = device();
     let poses = flight();
@@ -67,7 +69,10 @@ fn losses(
         features,
     };
     let set = TrainSet::new(vec![ep], vec![samples]);
-    let sc = stage(40);
+    let sc = StageConfig {
+        replicas,
+        ..stage(40)
+    };
     let objective = Objective::paper();
     let mut optim = sc.optimizer();
     let mut out = Vec::new();
@@ -111,7 +116,7 @@ fn a_stage_fits_a_small_set_and_a_continued_run_repeats_it() {
     // One initial model for both runs (the device's seeded generator is
     // shared with tests running in parallel).
     let model = tiny(&device());
-    let all = losses(&features, model.clone(), None).expect("train");
+    let all = losses(&features, model.clone(), None, 1).expect("train");
     assert_eq!(all.len(), 40);
     let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
     let (first, last) = (mean(&all[..5]), mean(&all[35..]));
@@ -119,8 +124,30 @@ fn a_stage_fits_a_small_set_and_a_continued_run_repeats_it() {
     // Stopping after step 17 and going on with the same model and optimizer
     // state gives the same 40 losses, bit for bit: batches are a function of
     // (seed, step) and nothing else carries over.
-    let split = losses(&features, model, Some(17)).expect("train");
+    let split = losses(&features, model, Some(17), 1).expect("train");
     assert_eq!(all, split);
+}
+
+#[test]
+fn replicas_repeat_the_single_replica_losses() {
+    let features = smooth_features(flight().len(), 32);
+    let model = tiny(&device());
+    let one = losses(&features, model.clone(), None, 1).expect("train");
+    // Batch 8 over 2 replicas (4 + 4) and over 3 (3 + 3 + 2: the parts are
+    // weighted by their share of each term's samples).
+    for replicas in [2, 3] {
+        let many = losses(&features, model.clone(), None, replicas).expect("train");
+        for (k, (a, b)) in one.iter().zip(&many).take(20).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-5 * a.abs().max(1.0),
+                "{replicas} replicas, step {k}: {a} vs {b}"
+            );
+        }
+        // The sum is in part order: the same losses, bit for bit, however
+        // the threads are scheduled, and after a resume.
+        let again = losses(&features, model.clone(), Some(13), replicas).expect("train");
+        assert_eq!(many, again, "{replicas} replicas");
+    }
 }
 
 #[test]
@@ -132,7 +159,7 @@ fn a_non_finite_loss_stops_the_stage() {
         values[t * 5 * 17 * 32 + 3] = f32::NAN; // every frame's front global token
     }
     let bad = EpisodeFeatures::from_values(steps, 32, values).expect("valid");
-    match losses(&bad, tiny(&device()), None) {
+    match losses(&bad, tiny(&device()), None, 1) {
         Err(TrainError::NonFiniteLoss { step, terms }) => {
             assert_eq!(step, 0);
             assert!(!terms.is_empty());

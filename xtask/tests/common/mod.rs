@@ -1,0 +1,107 @@
+//! What the command tests share: running `xtask` as a user would, under
+//! a 4 GB address-space limit and a deadline, and scratch files.
+
+// Each test binary uses part of this.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// What a run under the limit gave.
+pub(crate) struct Run {
+    pub(crate) code: Option<i32>,
+    pub(crate) stderr: String,
+    pub(crate) stdout: String,
+}
+
+/// `xtask args` under `ulimit -v 4000000`, killed after 120 s; stdout to
+/// a file so a large result costs the test nothing.
+pub(crate) fn limited(args: &[&str]) -> Run {
+    let dir = scratch("runs");
+    let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let (out_path, err_path) = (dir.join(format!("{n}.out")), dir.join(format!("{n}.err")));
+    let mut child = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 4000000 && exec \"$@\"")
+        .arg("sh")
+        .arg(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out_path).expect("stdout file"))
+        .stderr(std::fs::File::create(&err_path).expect("stderr file"))
+        .spawn()
+        .expect("sh runs");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("{args:?} hung (killed after 120 s)");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let read = |p: &Path| {
+        let bytes = std::fs::read(p).expect("read output");
+        // Only the head of a large stdout is of interest.
+        String::from_utf8_lossy(&bytes[..bytes.len().min(1 << 16)]).into_owned()
+    };
+    Run {
+        code: status.code(),
+        stderr: read(&err_path),
+        stdout: read(&out_path),
+    }
+}
+
+static RUNS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+pub(crate) fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir()
+        .join(format!("forefly-xtask-tests-{}", std::process::id()))
+        .join(name);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// Asserts a typed error: exit 1, nothing on stdout, every needle in stderr.
+pub(crate) fn refused(args: &[&str], needles: &[&str]) {
+    let r = limited(args);
+    assert_eq!(
+        r.code,
+        Some(1),
+        "{args:?}: expected exit 1, stderr: {}",
+        r.stderr
+    );
+    assert!(!r.stderr.contains("panicked"), "{args:?}: {}", r.stderr);
+    for n in needles {
+        assert!(r.stderr.contains(n), "{args:?}: {:?} lacks {n:?}", r.stderr);
+    }
+}
+
+pub(crate) fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+pub(crate) fn fifo(path: &Path) {
+    let ok = Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .expect("mkfifo runs");
+    assert!(ok.success());
+}
+
+pub(crate) fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).expect("dir");
+    for e in std::fs::read_dir(from).expect("list") {
+        let e = e.expect("entry");
+        let target = to.join(e.file_name());
+        if e.file_type().expect("type").is_dir() {
+            copy_tree(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), &target).expect("copy");
+        }
+    }
+}
