@@ -7,7 +7,8 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use common::{copy_tree, fifo, limited, refused, s, scratch};
+use common::{fifo, limited, refused, s, scratch};
+use forefly_testkit::files::copy_tree;
 use serde_json::{Value, json};
 
 const LLAMA: &str = "../crates/forefly-model/tests/fixtures/llama-tiny";

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use forefly_data::{decode_png_rgb, read_episode, read_traveluav, write_episode};
 use forefly_metrics::Split;
+use forefly_testkit::files::copy_tree;
 use forefly_testkit::fuzz::{ALLOCATION_BOUND, CASES, PeakAlloc, hostile, largest_allocation};
 use proptest::prelude::*;
 
@@ -16,19 +17,6 @@ static ALLOC: PeakAlloc = PeakAlloc;
 fn fixture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../datasets/traveluav-fixture/ModularPark/traj_0001")
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).expect("dir");
-    for e in std::fs::read_dir(from).expect("list") {
-        let e = e.expect("entry");
-        let target = to.join(e.file_name());
-        if e.file_type().expect("type").is_dir() {
-            copy_tree(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), &target).expect("copy");
-        }
-    }
 }
 
 /// A scratch copy of the TravelUAV fixture, one per test.

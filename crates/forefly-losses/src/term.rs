@@ -72,27 +72,9 @@ impl Objective {
     /// # Shapes
     /// - total: `[1]`
     pub fn forward(&self, batch: &LossBatch) -> (Tensor<1>, Vec<TermValue>) {
-        let mut values = Vec::with_capacity(self.terms.len());
-        let mut total: Option<Tensor<1>> = None;
-        for (weight, term) in &self.terms {
-            let value = term.forward(batch);
-            let weighted = value.clone().mul_scalar(*weight);
-            total = Some(match total {
-                Some(t) => t + weighted,
-                None => weighted,
-            });
-            values.push(TermValue {
-                name: term.name(),
-                weight: *weight,
-                value,
-            });
-        }
-        let total = total.unwrap_or_else(|| Tensor::zeros([1], &batch.magnitude.device()));
-        (total, values)
+        self.compose(batch, |_| None)
     }
-}
 
-impl Objective {
     /// The objective of `part` of a batch whose whole has `whole` counts,
     /// so that the parts' results add up to [`Objective::forward`] of the
     /// whole batch: each term (a mean over its [`LossTerm::counted`]
@@ -106,13 +88,28 @@ impl Objective {
         part: BatchCounts,
         whole: BatchCounts,
     ) -> (Tensor<1>, Vec<TermValue>) {
+        // A part with none of the term's samples has value 0 (the terms
+        // clamp their denominators), so its share 0 is exact too.
+        self.compose(batch, |term| {
+            Some(term.counted(part) as f64 / term.counted(whole).max(1) as f64)
+        })
+    }
+
+    /// `Σ_k w_k s_k L_k` with each term's value scaled by `scale(term)`
+    /// (`None`: unscaled, no extra op), and the scaled values.
+    fn compose(
+        &self,
+        batch: &LossBatch,
+        scale: impl Fn(&dyn LossTerm) -> Option<f64>,
+    ) -> (Tensor<1>, Vec<TermValue>) {
         let mut values = Vec::with_capacity(self.terms.len());
         let mut total: Option<Tensor<1>> = None;
         for (weight, term) in &self.terms {
-            // A part with none of the term's samples has value 0 (the terms
-            // clamp their denominators), so its share 0 is exact too.
-            let share = term.counted(part) as f64 / term.counted(whole).max(1) as f64;
-            let value = term.forward(batch).mul_scalar(share);
+            let value = term.forward(batch);
+            let value = match scale(term.as_ref()) {
+                Some(s) => value.mul_scalar(s),
+                None => value,
+            };
             let weighted = value.clone().mul_scalar(*weight);
             total = Some(match total {
                 Some(t) => t + weighted,
