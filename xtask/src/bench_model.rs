@@ -9,12 +9,13 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams};
 use burn::tensor::{Device, Distribution, Int, Tensor, TensorData};
 use forefly_losses::{LossBatch, Objective};
 use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, ForeFlyInput, Preset};
+
+use crate::cli::cpu_seconds;
 
 #[derive(clap::Args, Debug)]
 #[command(allow_negative_numbers = true)]
@@ -42,19 +43,6 @@ pub(crate) struct Args {
     /// (burn's `GradientsAccumulator`) before one optimizer step.
     #[arg(long, default_value_t = 1)]
     replicas: usize,
-}
-
-/// CPU seconds this process has used (user + system), from
-/// `/proc/self/stat` (clock ticks of 1/100 s, Linux's fixed `USER_HZ`);
-/// `None` elsewhere.
-fn cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are
-    // the 14th and 15th fields of the line.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
-    Some(ticks as f64 / 100.0)
 }
 
 /// A throughput and the cores it kept busy.
@@ -215,13 +203,13 @@ fn measure(cfg: &ForeFlyConfig, choice: DeviceChoice, args: &Args) -> Result<(Ra
         let grads = if r == 1 {
             chunks[0].grads(&m, 1.0)
         } else {
-            // Each replica is a fork (its own autodiff leaves, so the
-            // graphs share no node and run unlocked side by side).
+            // Each replica has its own autodiff leaves (so the graphs share
+            // no node and run unlocked side by side).
             let parts: Vec<GradientsParams> = std::thread::scope(|scope| {
                 let handles: Vec<_> = chunks
                     .iter()
                     .map(|c| {
-                        let replica = m.clone().fork(&ad);
+                        let replica = forefly_train::replica(&m);
                         scope.spawn(move || c.grads(&replica, weight))
                     })
                     .collect();

@@ -149,6 +149,11 @@ pub(crate) struct RunArgs {
     /// previous one: first heading, corners, glide start) is drawn per epoch.
     #[arg(long, default_value_t = 4)]
     pub(crate) turn_repeat: usize,
+    /// Weight of an extra direction term (1 - cos between the predicted and
+    /// the labelled direction) added to the paper's L_W + L_A; 0: the
+    /// paper's objective.
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) direction_weight: f64,
     /// Training episodes the expert also flies with a slowly drifting yaw
     /// added to its actions, every visited state labelled with its clean
     /// action from there (DART: the way back from the drift a learned policy
@@ -258,6 +263,7 @@ impl RunArgs {
             lr: self.lr,
             stop_repeat: self.stop_repeat,
             turn_repeat: self.turn_repeat,
+            direction_weight: self.direction_weight,
             perturbed_episodes: self.perturbed_episodes,
             perturb_deg: self.perturb_deg,
             pretrain_steps: self.pretrain_steps,
@@ -291,4 +297,17 @@ pub(crate) fn mean_std(v: &[f64]) -> String {
         0.0
     };
     format!("{mean:.2} ± {:.2}", var.sqrt())
+}
+
+/// CPU seconds this process has used (user + system), from
+/// `/proc/self/stat` (clock ticks of 1/100 s, Linux's fixed `USER_HZ`);
+/// `None` elsewhere.
+pub(crate) fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are
+    // the 14th and 15th fields of the line.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    Some(ticks as f64 / 100.0)
 }

@@ -10,8 +10,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use forefly_data::Dataset;
-use forefly_metrics::{Evaluation, Protocol, outcome_metrics, write_episodes};
+use forefly_metrics::{Evaluation, Protocol, Split, outcome_metrics, write_episodes};
 use forefly_model::InstructionTokenizer;
+use forefly_sim::{PlannerConfig, Purpose, WorldCache};
 use forefly_train::{
     Baseline, DataRecord, EvalSet, OpenLoop, evaluate_baseline, evaluate_model, evaluate_recorded,
     report,
@@ -39,6 +40,14 @@ pub(crate) struct Args {
     /// Episodes per split.
     #[arg(long, default_value_t = 20)]
     episodes: usize,
+    /// Fly training-split episodes instead of evaluation ones: the
+    /// `--episodes` that follow the first N of the training stream (a run
+    /// trains on its first `--episodes` and holds out the next
+    /// `--holdout-episodes`; give N at or past their sum for episodes it
+    /// never saw). These are the episodes to tune on; the evaluation
+    /// episodes are for final tables.
+    #[arg(long)]
+    training_after: Option<usize>,
     /// Seed of the random policy.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -63,16 +72,33 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     if let Some(data) = &args.data {
         return open_loop(args, data);
     }
-    let set = EvalSet {
-        splits: parse_splits(&args.split)?,
-        per_split: args.episodes,
-    };
     let protocol = Protocol {
         success_radius_m: args.radius,
         ..Protocol::default()
     };
     protocol.validate()?;
-    let specs = set.specs()?;
+    let specs = match args.training_after {
+        None => EvalSet {
+            splits: parse_splits(&args.split)?,
+            per_split: args.episodes,
+        }
+        .specs()?,
+        Some(after) => {
+            if args.split != "all" && args.split != "seen" {
+                bail!("--training-after flies the training split (seen); leave --split out");
+            }
+            let mut worlds = WorldCache::new(PlannerConfig::default());
+            let end = after.checked_add(args.episodes).with_context(|| {
+                format!(
+                    "--training-after {after} + --episodes {} overflows",
+                    args.episodes
+                )
+            })?;
+            (after..end)
+                .map(|k| Ok(worlds.episode(Split::Seen, Purpose::Train, k)?.1))
+                .collect::<Result<Vec<_>>>()?
+        }
+    };
     let bars = Bars::default();
     let started = std::time::Instant::now();
     let episodes = match &args.checkpoint {

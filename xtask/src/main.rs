@@ -13,6 +13,7 @@ mod ablate;
 mod anchors;
 mod bench_metrics;
 mod bench_model;
+mod bench_step;
 mod chart;
 mod cli;
 mod eval;
@@ -49,6 +50,8 @@ enum Command {
     BenchMetrics(bench_metrics::Args),
     /// Forward and train-step throughput of the model presets vs PyTorch CPU.
     BenchModel(bench_model::Args),
+    /// Wall time of one closed-loop step (world, five views, ψ, model) of one episode.
+    BenchStep(bench_step::Args),
     /// Closed-loop evaluation of a trained ForeFly checkpoint, or of a
     /// baseline policy, in the built-in world.
     Eval(eval::Args),
@@ -77,6 +80,7 @@ fn main() -> std::process::ExitCode {
         Command::MemoryTrace(a) => memory_trace::run(&a),
         Command::BenchMetrics(a) => bench_metrics::run(&a),
         Command::BenchModel(a) => bench_model::run(&a),
+        Command::BenchStep(a) => bench_step::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
         Command::GenData(a) => gen_data::run(&a),

@@ -359,6 +359,65 @@ fn eval_writes_bench_metrics_episodes_that_recompute_the_table() {
 }
 
 #[test]
+fn eval_flies_held_out_training_episodes_on_request() {
+    let o = xtask(&[
+        "eval",
+        "--policy",
+        "expert",
+        "--training-after",
+        "250",
+        "--episodes",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.contains("| seen | 2 | 0.00 | 100.00 | 100.00 |"),
+        "{table}"
+    );
+    refused(
+        &["eval", "--training-after", "0", "--split", "unseen_map"],
+        &["--training-after", "training split"],
+    );
+    // Past the training stream's million episodes: the position is named.
+    refused(
+        &[
+            "eval",
+            "--policy",
+            "expert",
+            "--training-after",
+            "999999",
+            "--episodes",
+            "2",
+        ],
+        &["1000000"],
+    );
+    refused(
+        &[
+            "eval",
+            "--training-after",
+            "18446744073709551615",
+            "--episodes",
+            "1",
+        ],
+        &["--training-after", "overflows"],
+    );
+}
+
+#[test]
+fn bench_step_times_a_closed_loop_step() {
+    let o = xtask(&["bench-step", "--episodes", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("| default tiny, fresh weights | flex | 1 | 1 |")
+            && out.contains("ms a step against the target of 10 ms on one core"),
+        "{out}"
+    );
+    refused(&["bench-step", "--threads", "0"], &["--threads"]);
+}
+
+#[test]
 fn render_writes_views_and_the_map() {
     let dir = std::env::temp_dir().join(format!("forefly-render-{}", std::process::id()));
     let o = xtask(&[

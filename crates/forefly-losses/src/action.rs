@@ -27,3 +27,27 @@ impl LossTerm for ActionLoss {
         (cos.neg().add_scalar(1.0) + l1).mean()
     }
 }
+
+/// The direction part of `L_A` alone, `E[1 − d̂ᵀ d]`: added to
+/// [`crate::Objective::paper`] with a weight, it rebalances `L_A` towards
+/// direction. `L_A`'s L1 magnitude term is in metres and outweighs its cosine
+/// term several times once the steps' lengths are learnt, while a heading a
+/// few degrees off is what takes a flight out of its street.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DirectionLoss;
+
+impl LossTerm for DirectionLoss {
+    fn name(&self) -> &'static str {
+        "direction"
+    }
+
+    fn forward(&self, b: &LossBatch) -> Tensor<1> {
+        let [n, _] = b.direction.dims();
+        (b.direction.clone() * b.target_direction.clone())
+            .sum_dim(1)
+            .reshape([n])
+            .neg()
+            .add_scalar(1.0)
+            .mean()
+    }
+}

@@ -13,7 +13,7 @@ mod batch;
 mod term;
 mod world;
 
-pub use action::ActionLoss;
+pub use action::{ActionLoss, DirectionLoss};
 pub use batch::LossBatch;
 pub use term::{BatchCounts, LossTerm, Objective, TermValue};
 pub use world::{WorldLoss, horizon_loss};

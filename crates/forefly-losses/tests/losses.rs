@@ -1,7 +1,7 @@
 //! Exact values, detached targets, terminal samples and composition.
 
 use burn::tensor::{Device, Tensor, TensorData};
-use forefly_losses::{ActionLoss, LossBatch, LossTerm, Objective, WorldLoss};
+use forefly_losses::{ActionLoss, DirectionLoss, LossBatch, LossTerm, Objective, WorldLoss};
 
 fn t3(v: Vec<f32>, s: [usize; 3], d: &Device) -> Tensor<3> {
     Tensor::from_data(TensorData::new(v, s), d)
@@ -54,6 +54,20 @@ fn exact_values() {
         .with(2.0, ActionLoss)
         .forward(&b);
     assert_eq!(scalar(total), 0.5 * 5.25 + 2.0 * 1.75);
+}
+
+#[test]
+fn the_direction_term_is_the_cosine_part_of_the_action_loss() {
+    let d = Device::flex();
+    let b = batch(&d);
+    // Sample 0: 1 - 0 = 1; sample 1: 1 - 1 = 0; mean 0.5.
+    assert_eq!(scalar(DirectionLoss.forward(&b)), 0.5);
+    let (total, terms) = Objective::paper().with(4.0, DirectionLoss).forward(&b);
+    assert_eq!(scalar(total), 5.25 + 1.75 + 4.0 * 0.5);
+    assert_eq!(
+        terms.iter().map(|t| t.name).collect::<Vec<_>>(),
+        ["world", "action", "direction"]
+    );
 }
 
 #[test]

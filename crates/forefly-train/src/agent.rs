@@ -5,6 +5,8 @@
 //! holds ([`make_batch`] on the states so far), so training and flying cannot
 //! drift apart. The visited states are kept, for DAgger and for plots.
 
+use std::time::Instant;
+
 use burn::tensor::Device;
 use forefly_data::{ActionLabel, PoseRecord, Sample, SampleConfig};
 use forefly_memory::{DualMemory, FrameTokens};
@@ -90,6 +92,30 @@ impl FlightConfig {
     }
 }
 
+/// Where the wall time of closed-loop flights went, summed over their
+/// steps (seconds).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FlightTimes {
+    /// Batched steps taken (one forward of the model each).
+    pub steps: usize,
+    /// The world: resets and steps (kinematics, collision checks, the five
+    /// views rendered with depth) and reading each observation into the
+    /// episode's memory.
+    pub world_s: f64,
+    /// `ψ` over the current views of every running episode.
+    pub encode_s: f64,
+    /// The samples, the batch, the model's forward and the read-back of its
+    /// actions.
+    pub policy_s: f64,
+}
+
+impl FlightTimes {
+    /// All three parts.
+    pub fn total_s(&self) -> f64 {
+        self.world_s + self.encode_s + self.policy_s
+    }
+}
+
 /// Flies `model` (on the plain `device`) on every episode of `specs`, at
 /// most `config.lockstep` at a time; `on_done` is called after each finished
 /// episode. Results are in the order of `specs`.
@@ -99,8 +125,21 @@ pub fn fly(
     specs: &[EpisodeSpec],
     config: &FlightConfig,
     device: &Device,
-    mut on_done: impl FnMut(&Rollout),
+    on_done: impl FnMut(&Rollout),
 ) -> Result<Vec<Rollout>> {
+    fly_timed(model, tokenizer, specs, config, device, on_done).map(|(r, _)| r)
+}
+
+/// [`fly`], also saying where its time went.
+pub fn fly_timed(
+    model: &ForeFly,
+    tokenizer: &InstructionTokenizer,
+    specs: &[EpisodeSpec],
+    config: &FlightConfig,
+    device: &Device,
+    mut on_done: impl FnMut(&Rollout),
+) -> Result<(Vec<Rollout>, FlightTimes)> {
+    let mut times = FlightTimes::default();
     let FlightConfig {
         env,
         shape,
@@ -124,6 +163,7 @@ pub fn fly(
             let Some((index, spec)) = queue.next() else {
                 break;
             };
+            let clock = Instant::now();
             let mut e = SimEnv::new(env)?;
             let obs = e.reset(spec)?;
             let mut r = Running {
@@ -139,12 +179,14 @@ pub fn fly(
                 depth: Vec::new(),
             };
             r.observe(&obs)?;
+            times.world_s += clock.elapsed().as_secs_f64();
             running.push(r);
         }
         if running.is_empty() {
             break;
         }
         // One forward of ψ over the current views of every running episode.
+        let clock = Instant::now();
         let n = running.len();
         let bytes: Vec<u8> = running
             .iter()
@@ -159,6 +201,8 @@ pub fn fly(
         for (r, f) in running.iter_mut().zip(values.chunks_exact(per)) {
             r.push_features(f)?;
         }
+        times.encode_s += clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
         let samples: Vec<Sample> = running.iter().map(Running::sample).collect();
         let items = running
             .iter()
@@ -180,6 +224,9 @@ pub fn fly(
             })
             .collect();
         drop(items);
+        times.policy_s += clock.elapsed().as_secs_f64();
+        times.steps += 1;
+        let clock = Instant::now();
         for (j, mut r) in running.drain(..).enumerate() {
             let a = Action {
                 direction: Vector3::from(body[j]),
@@ -206,9 +253,10 @@ pub fn fly(
             on_done(&done);
             out[r.index] = Some(done);
         }
+        times.world_s += clock.elapsed().as_secs_f64();
         running = still;
     }
-    Ok(out.into_iter().flatten().collect())
+    Ok((out.into_iter().flatten().collect(), times))
 }
 
 fn missing_features(id: &str) -> TrainError {

@@ -54,7 +54,7 @@ mod schedule;
 mod stage;
 mod striped;
 
-pub use agent::{FlightConfig, Rollout, corrected_demo, fly};
+pub use agent::{FlightConfig, FlightTimes, Rollout, corrected_demo, fly, fly_timed};
 pub use baseline::Baseline;
 pub use batch::{BatchShape, EpisodeView, TrainBatch, make_batch};
 pub use bearing::BearingPolicy;
@@ -84,4 +84,4 @@ pub use run::{LOG_FILE, RESULTS_FILE, RunOutcome, train_and_evaluate};
 pub use run_config::RunConfig;
 pub use run_log::RunLog;
 pub use schedule::Schedule;
-pub use stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
+pub use stage::{Stage, StageConfig, StepLog, TrainSet, replica, run_stage};

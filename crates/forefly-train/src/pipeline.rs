@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use burn::module::Module;
 use forefly_data::SampleConfig;
-use forefly_losses::Objective;
+use forefly_losses::{DirectionLoss, Objective};
 use forefly_model::{ForeFly, ForeFlyConfig, HeadVariant, save_checkpoint};
 use serde_json::json;
 
@@ -131,7 +131,11 @@ impl Run<'_> {
                 p.step
             ));
         }
-        let objective = Objective::paper();
+        let objective = if config.direction_weight > 0.0 {
+            Objective::paper().with(config.direction_weight, DirectionLoss)
+        } else {
+            Objective::paper()
+        };
         let sample_cfg = SampleConfig::default();
         let d = model.llm.d_model;
         let mut extra: Vec<Demo> = Vec::new();

@@ -36,6 +36,10 @@ pub struct RunConfig {
     /// Times each turn state is drawn per epoch
     /// ([`crate::TrainSet::with_turns_repeated`]; 1: once).
     pub turn_repeat: usize,
+    /// Weight of an extra direction term `1 − d̂ᵀd`
+    /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`;
+    /// 0: the paper's objective.
+    pub direction_weight: f64,
     /// Training episodes the expert also flies with noise injected
     /// ([`crate::Prepared::perturbed`], DART): their states, off the route,
     /// are labelled with the expert's way back. 0: none.
@@ -99,6 +103,7 @@ impl Default for RunConfig {
             lr: 1e-3,
             stop_repeat: 8,
             turn_repeat: 4,
+            direction_weight: 0.0,
             perturbed_episodes: 200,
             perturb_deg: 20.0,
             pretrain_steps: 300,
@@ -185,6 +190,13 @@ impl RunConfig {
                 "a finite distance > 0",
             );
         }
+        if !(self.direction_weight.is_finite() && self.direction_weight >= 0.0) {
+            return bad(
+                "direction_weight",
+                self.direction_weight.to_string(),
+                "a finite weight >= 0",
+            );
+        }
         if !(self.perturb_deg.is_finite() && self.perturb_deg >= 0.0) {
             return bad(
                 "perturb_deg",
@@ -239,5 +251,13 @@ mod tests {
                 .to_string()
                 .contains("batch")
         );
+        for w in [-1.0, f64::INFINITY] {
+            let c = RunConfig {
+                direction_weight: w,
+                ..RunConfig::default()
+            };
+            let e = c.validate().expect_err("bad weight");
+            assert!(e.to_string().contains("direction_weight"), "{e}");
+        }
     }
 }

@@ -276,6 +276,19 @@ fn read_loss(loss: &burn::tensor::Tensor<1>, terms: Vec<TermValue>) -> (f64, Vec
     (value, terms)
 }
 
+/// A copy of `model` with its own autodiff leaves (the same parameter ids
+/// and values, gradients required where `model` requires them), for a
+/// data-parallel replica: the replicas' graphs share no node, so burn runs
+/// them side by side. Built as `valid().train()`, not `fork`: burn 0.22's
+/// `fork` moves each parameter with an autodiff `to_device` before
+/// detaching it, and those never-backwarded nodes stay in burn-autodiff's
+/// global graph registry, which every `backward` then sweeps
+/// (`GraphCleaner::cleanup_orphaned_entries`): a long run's steps got
+/// slower and slower (docs/perf.md).
+pub fn replica(model: &ForeFly) -> ForeFly {
+    model.valid().train()
+}
+
 /// One step's loss, terms and gradients with the batch `items` split over
 /// `replicas` threads ([`StageConfig::replicas`]). Each replica is a fork of
 /// `model` (its own autodiff leaves: the replicas' graphs share no node, so
@@ -296,7 +309,7 @@ fn replicated_step(
         let handles: Vec<_> = items
             .chunks(per)
             .map(|part| {
-                let replica = model.clone().fork(device);
+                let replica = replica(model);
                 scope.spawn(move || {
                     let b = make_batch(part, &replica.trajectory, shape, device);
                     let (loss, terms) =

@@ -1,6 +1,7 @@
 //! Flying the model closed loop and DAgger's labels: a tiny random model
 //! flies real episodes of the built-in world (every state it acted in has
-//! its features, the record matches its states), and states on the expert's
+//! its features, the record matches its states, the step count of its
+//! timings is its forwards'), and states on the expert's
 //! own route are labelled with the demonstration's labels.
 
 use forefly_data::{PoseRecord, SampleConfig, action_label};
@@ -9,7 +10,7 @@ use forefly_model::{DeviceChoice, ForeFlyConfig, InstructionTokenizer};
 use forefly_sim::{EnvConfig, PlannerConfig, Purpose, SimEnv, World, find_episode};
 use forefly_train::{
     BatchShape, EpisodeFeatures, FlightConfig, GUIDANCE_DIMS, GuidanceConfig, Rollout,
-    corrected_demo, fly,
+    corrected_demo, fly_timed,
 };
 
 const SHAPE: BatchShape = BatchShape {
@@ -43,7 +44,7 @@ fn a_tiny_model_flies_episodes_in_lockstep() {
         ..EnvConfig::default()
     };
     let mut seen = 0;
-    let out = fly(
+    let (out, times) = fly_timed(
         &model,
         &tokenizer,
         &specs,
@@ -58,6 +59,14 @@ fn a_tiny_model_flies_episodes_in_lockstep() {
     )
     .expect("fly");
     assert_eq!((out.len(), seen), (2, 2));
+    // Both episodes start together: one batched forward per state of the longer one.
+    let longest = out.iter().map(|r| r.poses.len()).max().expect("two");
+    assert_eq!(times.steps, longest);
+    assert!(times.world_s > 0.0 && times.encode_s > 0.0 && times.policy_s > 0.0);
+    assert_eq!(
+        times.total_s(),
+        times.world_s + times.encode_s + times.policy_s
+    );
     for (r, s) in out.iter().zip(&specs) {
         assert_eq!(r.spec.id, s.id);
         assert_eq!(r.episode.id, s.id);
