@@ -39,7 +39,7 @@ pub(crate) struct Args {
     #[arg(long, default_value_t = 2)]
     threads: usize,
     /// Replicas for burn: each batch split in this many equal parts, each
-    /// run on its own thread by a fork of the model, the gradients summed
+    /// run on its own thread by a replica of the model, the gradients summed
     /// (burn's `GradientsAccumulator`) before one optimizer step.
     #[arg(long, default_value_t = 1)]
     replicas: usize,

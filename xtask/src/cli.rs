@@ -151,7 +151,8 @@ pub(crate) struct RunArgs {
     pub(crate) turn_repeat: usize,
     /// Weight of an extra direction term (1 - cos between the predicted and
     /// the labelled direction) added to the paper's L_W + L_A; 0: the
-    /// paper's objective.
+    /// paper's objective (the default: over three seeds 4 scored the same
+    /// on held-out training episodes, docs/results.md).
     #[arg(long, default_value_t = 0.0)]
     pub(crate) direction_weight: f64,
     /// Training episodes the expert also flies with a slowly drifting yaw

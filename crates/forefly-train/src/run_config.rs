@@ -10,7 +10,7 @@ use crate::guidance::GUIDANCE_DIMS;
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
 /// the tiny preset on 200 demonstrations and their 200 perturbed flights,
-/// 16-19 minutes on 2 CPU cores.
+/// about 10 minutes on 2 CPU cores.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
@@ -37,8 +37,11 @@ pub struct RunConfig {
     /// ([`crate::TrainSet::with_turns_repeated`]; 1: once).
     pub turn_repeat: usize,
     /// Weight of an extra direction term `1 − d̂ᵀd`
-    /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`;
-    /// 0: the paper's objective.
+    /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`
+    /// (4: a 10-degree error then costs 0.08 instead of 0.015, the order of
+    /// the 0.13 m that `L_A`'s L1 charges for a trained model's magnitude
+    /// error); 0, the default: the paper's objective (over three seeds, 4
+    /// scored the same on held-out training episodes, docs/results.md).
     pub direction_weight: f64,
     /// Training episodes the expert also flies with noise injected
     /// ([`crate::Prepared::perturbed`], DART): their states, off the route,

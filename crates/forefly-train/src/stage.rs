@@ -165,7 +165,7 @@ pub struct StageConfig {
     pub seed: u64,
     /// Data-parallel replicas on this device: each batch is split into
     /// this many contiguous parts, each part run (forward, loss, backward)
-    /// on its own thread by a fork of the model, and the gradients summed
+    /// on its own thread by a replica of the model ([`replica`]), and the gradients summed
     /// before one optimizer step. The parts' losses are weighted so their
     /// sum is the whole batch's ([`Objective::forward_part`]): the same
     /// step as one replica up to float rounding. 1: one thread, exactly
@@ -290,9 +290,8 @@ pub fn replica(model: &ForeFly) -> ForeFly {
 }
 
 /// One step's loss, terms and gradients with the batch `items` split over
-/// `replicas` threads ([`StageConfig::replicas`]). Each replica is a fork of
-/// `model` (its own autodiff leaves: the replicas' graphs share no node, so
-/// burn runs them side by side), and burn's [`GradientsAccumulator`] sums
+/// `replicas` threads ([`StageConfig::replicas`]). Each replica is a
+/// [`replica`] of `model`, and burn's [`GradientsAccumulator`] sums
 /// their gradients in part order, so the result does not depend on which
 /// thread finishes first.
 fn replicated_step(

@@ -213,3 +213,45 @@ fn repeated_stops_and_turns_are_drawn_that_many_times_per_epoch() {
         assert_eq!(drawn.iter().filter(|&&(_, j)| j == k).count(), 1, "{k}");
     }
 }
+
+/// Every float parameter's id, whether it requires a gradient, and its values.
+#[derive(Default)]
+struct Params(Vec<(burn::module::ParamId, bool, Vec<f32>)>);
+
+impl burn::module::ModuleVisitor for Params {
+    fn visit_float<const D: usize>(
+        &mut self,
+        param: &burn::module::Param<burn::tensor::Tensor<D>>,
+    ) {
+        let t = param.val();
+        let values = t
+            .clone()
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .expect("f32");
+        self.0.push((param.id, t.is_require_grad(), values));
+    }
+}
+
+fn params(model: &ForeFly) -> Params {
+    use burn::module::Module;
+    let mut p = Params::default();
+    model.visit(&mut p);
+    p
+}
+
+#[test]
+fn a_replica_has_the_models_ids_values_and_frozen_parts() {
+    let model = tiny(&device());
+    let (a, b) = (params(&model), params(&forefly_train::replica(&model)));
+    assert_eq!(a.0.len(), b.0.len());
+    assert!(a.0 == b.0, "ids, gradient flags or values differ");
+    // The frozen visual encoder stays frozen, the rest trains.
+    let frozen = a.0.iter().filter(|(_, g, _)| !g).count();
+    assert!(
+        frozen > 0 && frozen < a.0.len(),
+        "{frozen} of {}",
+        a.0.len()
+    );
+}
