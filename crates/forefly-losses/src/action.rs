@@ -9,6 +9,19 @@ use burn::tensor::Tensor;
 use crate::batch::LossBatch;
 use crate::term::LossTerm;
 
+/// `1 − d̂ᵀd` per sample, the direction part of `L_A`.
+///
+/// # Shapes
+/// - output: `[N]`
+fn cosine_gap(b: &LossBatch) -> Tensor<1> {
+    let [n, _] = b.direction.dims();
+    (b.direction.clone() * b.target_direction.clone())
+        .sum_dim(1)
+        .reshape([n])
+        .neg()
+        .add_scalar(1.0)
+}
+
 /// `L_A`: cosine term on the direction plus L1 on the magnitude.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ActionLoss;
@@ -19,12 +32,8 @@ impl LossTerm for ActionLoss {
     }
 
     fn forward(&self, b: &LossBatch) -> Tensor<1> {
-        let [n, _] = b.direction.dims();
-        let cos = (b.direction.clone() * b.target_direction.clone())
-            .sum_dim(1)
-            .reshape([n]);
         let l1 = (b.magnitude.clone() - b.target_magnitude.clone()).abs();
-        (cos.neg().add_scalar(1.0) + l1).mean()
+        (cosine_gap(b) + l1).mean()
     }
 }
 
@@ -42,12 +51,6 @@ impl LossTerm for DirectionLoss {
     }
 
     fn forward(&self, b: &LossBatch) -> Tensor<1> {
-        let [n, _] = b.direction.dims();
-        (b.direction.clone() * b.target_direction.clone())
-            .sum_dim(1)
-            .reshape([n])
-            .neg()
-            .add_scalar(1.0)
-            .mean()
+        cosine_gap(b).mean()
     }
 }
