@@ -20,7 +20,7 @@ use forefly_model::{ForeFlyConfig, HeadVariant};
 use forefly_train::{EvalSet, Run, RunConfig, RunLog, evaluate_model, write_policy_episodes};
 use serde_json::json;
 
-use crate::cli::{Bars, devices, mean_std};
+use crate::cli::{Bars, mean_std};
 
 #[derive(clap::Args, Debug)]
 #[command(allow_negative_numbers = true)]
@@ -145,7 +145,7 @@ fn run_seed(
         ..t.config()?
     };
     let base = config.model_config();
-    let dev = devices(&t.device)?;
+    let dev = t.devices()?;
     let out = t
         .out
         .clone()

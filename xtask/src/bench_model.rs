@@ -9,11 +9,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
-use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams};
+use burn::optim::{AdamWConfig, GradientsParams};
 use burn::tensor::{Device, Distribution, Int, Tensor, TensorData};
 use forefly_losses::{LossBatch, Objective};
-use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, ForeFlyInput, Preset};
+use forefly_model::{DeviceChoice, DeviceSpec, ForeFly, ForeFlyConfig, ForeFlyInput, Preset};
 
 use crate::cli::cpu_seconds;
 
@@ -43,9 +44,16 @@ pub(crate) struct Args {
     /// (burn's `GradientsAccumulator`) before one optimizer step.
     #[arg(long, default_value_t = 1)]
     replicas: usize,
+    /// Devices the replicas run on instead of each of --devices in turn
+    /// (replica k on the k-th, cycling; the first is the main device, where
+    /// the gradients are summed): `flex,ndarray` measures the gradient
+    /// gather between two distinct devices.
+    #[arg(long, value_delimiter = ',')]
+    spread: Vec<DeviceSpec>,
 }
 
-/// A throughput and the cores it kept busy.
+/// A throughput, the cores it kept busy and, for train steps with replicas,
+/// the time of the gradient gather.
 #[derive(Debug, Clone, Copy)]
 struct Rate {
     /// Calls per second.
@@ -165,22 +173,34 @@ impl Chunk {
     }
 }
 
-/// Forward passes and train steps per second on `device`, `args.replicas`
-/// threads sharing each batch.
-fn measure(cfg: &ForeFlyConfig, choice: DeviceChoice, args: &Args) -> Result<(Rate, Rate)> {
-    let device = choice.device()?;
+/// Forward passes and train steps per second with `args.replicas` threads
+/// sharing each batch, replica `k` on `spread[k % len]` (the first is the
+/// main device), and the mean replica scatter and gradient gather per step,
+/// milliseconds (`NaN` with one replica).
+fn measure(
+    cfg: &ForeFlyConfig,
+    spread: &[DeviceSpec],
+    args: &Args,
+) -> Result<(Rate, Rate, [f64; 2])> {
+    let plain: Vec<Device> = spread
+        .iter()
+        .map(|s| s.device())
+        .collect::<Result<_, _>>()?;
+    let device = plain.first().context("no device")?.clone();
     device.seed(0);
     let r = args.replicas.max(1);
     if !args.batch.is_multiple_of(r) {
         bail!("--batch {} is not a multiple of --replicas {r}", args.batch);
     }
     let b = args.batch / r;
+    let on = |k: usize| &plain[k % plain.len()];
     let model = cfg.init(&device)?;
-    let xs: Vec<ForeFlyInput> = (0..r).map(|_| input(cfg, b, &device)).collect();
+    let xs: Vec<(ForeFlyInput, ForeFly)> = (0..r)
+        .map(|k| (input(cfg, b, on(k)), model.clone().to_device(on(k))))
+        .collect();
     let forward = rate(args.seconds, || {
         std::thread::scope(|scope| {
-            for x in &xs {
-                let m = model.clone();
+            for (x, m) in &xs {
                 scope.spawn(move || {
                     let out = m.forward(x.clone());
                     let _: f32 = out.action.magnitude.sum().into_scalar();
@@ -189,45 +209,53 @@ fn measure(cfg: &ForeFlyConfig, choice: DeviceChoice, args: &Args) -> Result<(Ra
         });
     });
 
-    let ad = device.autodiff();
-    let model = cfg.init(&ad)?;
-    let chunks: Vec<Chunk> = (0..r).map(|_| Chunk::new(cfg, b, &ad)).collect();
+    let ad: Vec<Device> = plain.iter().map(|d| d.clone().autodiff()).collect();
+    let model = cfg.init(&ad[0])?;
+    let chunks: Vec<Chunk> = (0..r)
+        .map(|k| Chunk::new(cfg, b, &ad[k % ad.len()]))
+        .collect();
     let mut optim = AdamWConfig::new()
         .with_weight_decay(0.01)
         .with_grad_clipping(Some(GradientClippingConfig::Norm(1.0)))
         .init();
     let weight = 1.0 / r as f32;
     let mut slot = Some(model);
+    let (mut scatter_s, mut gather_s, mut steps) = (0.0, 0.0, 0u32);
+    let mut failed = None;
     let train = rate(args.seconds, || {
         let m = slot.take().expect("model is put back after every step");
         let grads = if r == 1 {
             chunks[0].grads(&m, 1.0)
         } else {
-            // Each replica has its own autodiff leaves (so the graphs share
-            // no node and run unlocked side by side).
-            let parts: Vec<GradientsParams> = std::thread::scope(|scope| {
-                let handles: Vec<_> = chunks
-                    .iter()
-                    .map(|c| {
-                        let replica = forefly_train::replica(&m);
-                        scope.spawn(move || c.grads(&replica, weight))
-                    })
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| h.join().expect("a replica panicked"))
-                    .collect()
-            });
-            let mut acc = GradientsAccumulator::<ForeFly>::new();
-            for g in parts {
-                acc.accumulate(&m, g);
+            match forefly_train::parallel_grads(&m, &ad, r, |k, replica, _| {
+                ((), chunks[k].grads(replica, weight))
+            }) {
+                Ok(step) => {
+                    scatter_s += step.scatter_s;
+                    gather_s += step.gather_s;
+                    steps += 1;
+                    step.grads
+                }
+                Err(e) => {
+                    failed.get_or_insert(e);
+                    GradientsParams::new()
+                }
             }
-            acc.grads()
         };
         slot = Some(optim.step(1e-4, m, grads));
     });
+    if let Some(e) = failed {
+        return Err(e.into());
+    }
     drop(slot.context("model lost")?);
-    Ok((forward, train))
+    let ms = |s: f64| {
+        if steps == 0 {
+            f64::NAN
+        } else {
+            1e3 * s / f64::from(steps)
+        }
+    };
+    Ok((forward, train, [ms(scatter_s), ms(gather_s)]))
 }
 
 /// The PyTorch figures, or why there are none.
@@ -270,15 +298,22 @@ fn torch(args: &Args, preset: &str) -> std::result::Result<(Rate, Rate, String),
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
-    let devices: Vec<DeviceChoice> = args
-        .devices
-        .split(',')
-        .map(|s| s.trim().parse().with_context(|| format!("--devices {s}")))
-        .collect::<Result<_>>()?;
+    let rows: Vec<Vec<DeviceSpec>> = if args.spread.is_empty() {
+        args.devices
+            .split(',')
+            .map(|s| {
+                let choice: DeviceChoice =
+                    s.trim().parse().with_context(|| format!("--devices {s}"))?;
+                Ok(vec![choice.into()])
+            })
+            .collect::<Result<_>>()?
+    } else {
+        vec![args.spread.clone()]
+    };
     println!(
-        "| preset | backend | forward batches/s | train steps/s | forward vs PyTorch | train vs PyTorch | cores busy (forward / train) |"
+        "| preset | backend | forward batches/s | train steps/s | forward vs PyTorch | train vs PyTorch | cores busy (forward / train) | replicas / gradients ms per step |"
     );
-    println!("|---|---|---:|---:|---:|---:|---:|");
+    println!("|---|---|---:|---:|---:|---:|---:|---:|");
     let mut notes = Vec::new();
     for name in args.presets.split(',').map(str::trim) {
         let cfg = preset(name)?;
@@ -287,23 +322,30 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         match &reference {
             Ok((f, t, version)) => {
                 println!(
-                    "| {name} | PyTorch {version} CPU, {} threads | {:.2} | {:.2} | 1.00 | 1.00 | {:.2} / {:.2} |",
+                    "| {name} | PyTorch {version} CPU, {} threads | {:.2} | {:.2} | 1.00 | 1.00 | {:.2} / {:.2} | - |",
                     args.threads, f.per_s, t.per_s, f.cores, t.cores
                 );
             }
             Err(why) => notes.push(format!("{name}: PyTorch {why}")),
         }
-        for &choice in &devices {
-            eprintln!("{name}: {choice} ...");
-            let (f, t) = measure(&cfg, choice, args)?;
+        for spread in &rows {
+            let label: Vec<String> = spread.iter().map(ToString::to_string).collect();
+            let label = label.join(",");
+            eprintln!("{name}: {label} ...");
+            let (f, t, [scatter_ms, gather_ms]) = measure(&cfg, spread, args)?;
             let ratio =
                 |x: f64, r: Option<f64>| r.map_or("-".to_string(), |r| format!("{:.2}", x / r));
             let replicas = match args.replicas {
                 0 | 1 => String::new(),
                 n => format!(", {n} replicas"),
             };
+            let gather = if gather_ms.is_nan() {
+                "-".to_string()
+            } else {
+                format!("{scatter_ms:.2} / {gather_ms:.2}")
+            };
             println!(
-                "| {name} | {choice}{replicas} | {:.2} | {:.2} | {} | {} | {:.2} / {:.2} |",
+                "| {name} | {label}{replicas} | {:.2} | {:.2} | {} | {} | {:.2} / {:.2} | {gather} |",
                 f.per_s,
                 t.per_s,
                 ratio(f.per_s, reference.as_ref().ok().map(|r| r.0.per_s)),

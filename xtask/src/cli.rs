@@ -9,7 +9,7 @@ use std::sync::Mutex;
 
 use anyhow::{Result, bail};
 use forefly_metrics::Split;
-use forefly_model::{DeviceChoice, Preset};
+use forefly_model::{DeviceChoice, DeviceSpec, Preset};
 use forefly_train::{Devices, Observer, RunConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -186,6 +186,13 @@ pub(crate) struct RunArgs {
     /// Device: flex, ndarray or wgpu.
     #[arg(long, default_value = "flex")]
     pub(crate) device: String,
+    /// Devices the replicas of a training step run on, comma-separated, one
+    /// replica each unless --replicas says otherwise (`flex,flex`: two
+    /// replicas sharing the CPU; `wgpu:0,wgpu:1`: one per GPU). The first
+    /// is the main device: the model, the optimizer step, the encoder and
+    /// the closed-loop flights live there. Replaces --device.
+    #[arg(long, value_delimiter = ',', conflicts_with = "device")]
+    pub(crate) devices: Vec<DeviceSpec>,
     /// Seed of everything (data stream, initialisation, batch order).
     #[arg(long, default_value_t = 0)]
     pub(crate) seed: u64,
@@ -201,10 +208,12 @@ pub(crate) struct RunArgs {
     /// Threads rendering demonstrations.
     #[arg(long, default_value_t = 2)]
     pub(crate) threads: usize,
-    /// Data-parallel replicas of each training step, one thread each
-    /// (2: both cores of a 2-core CPU; 1: the single-thread arithmetic).
-    #[arg(long, default_value_t = 2)]
-    pub(crate) replicas: usize,
+    /// Data-parallel replicas of each training step, one thread each,
+    /// sharing the --batch (2, the default without --devices: both cores of
+    /// a 2-core CPU; 1: the single-thread arithmetic; with --devices: one
+    /// per device by default, replica k on the k-th device, cycling).
+    #[arg(long)]
+    pub(crate) replicas: Option<usize>,
     /// Skip the closed-loop evaluation.
     #[arg(long)]
     pub(crate) no_eval: bool,
@@ -227,6 +236,15 @@ pub(crate) struct RunArgs {
 }
 
 impl RunArgs {
+    /// The devices of `--devices`, or of `--device` when it is not given.
+    pub(crate) fn devices(&self) -> Result<Devices> {
+        if self.devices.is_empty() {
+            devices(&self.device)
+        } else {
+            Ok(Devices::spread(&self.devices)?)
+        }
+    }
+
     /// The library's configuration of these flags; with --data, the
     /// dataset is opened to fill in what was left to it (the episode count,
     /// whether depth is recorded).
@@ -276,7 +294,10 @@ impl RunArgs {
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
             threads: self.threads,
-            replicas: self.replicas,
+            replicas: self.replicas.unwrap_or(match self.devices.len() {
+                0 => RunConfig::default().replicas,
+                n => n,
+            }),
             evaluate: !self.no_eval,
             guidance: self.guidance,
             depth,

@@ -13,7 +13,7 @@ use forefly_metrics::{Group, Report, Subset, outcome_table, policy_table};
 use forefly_train::{PolicyReport, RunOutcome, TrainError, train_and_evaluate};
 
 use crate::chart::plot_losses;
-use crate::cli::{Bars, RunArgs, devices, mean_std};
+use crate::cli::{Bars, RunArgs, mean_std};
 
 #[derive(clap::Args, Debug)]
 #[command(allow_negative_numbers = true)]
@@ -78,7 +78,7 @@ fn seeds_table(runs: &[RunOutcome]) -> String {
 
 fn run_one(args: &RunArgs) -> Result<RunOutcome> {
     let config = args.config()?;
-    let dev = devices(&args.device)?;
+    let dev = args.devices()?;
     let out = args.out.clone().unwrap_or_else(|| config.default_out());
     eprintln!(
         "run folder {} (resume with: cargo xtask train --resume --out {} ...same options)",

@@ -418,6 +418,26 @@ fn bench_step_times_a_closed_loop_step() {
 }
 
 #[test]
+fn bad_device_lists_are_refused_before_anything_runs() {
+    let out = std::env::temp_dir().join(format!("forefly-devices-{}", std::process::id()));
+    for (devices, needle) in [
+        ("flex:1", "flex has one device"),
+        ("flex,cuda", "expected flex, ndarray or wgpu"),
+        ("wgpu:x", "`x` is not a device index"),
+    ] {
+        let o = xtask(&["train", "--devices", devices, "--out", s(&out)]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{devices}");
+        assert!(!err.contains("panicked"), "{devices}: {err}");
+        assert!(err.contains(needle), "{devices}: {err}");
+        assert!(!out.exists(), "{devices}: a run folder was written");
+    }
+    let o = xtask(&["train", "--devices", "flex", "--device", "ndarray"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot be used with"));
+}
+
+#[test]
 fn render_writes_views_and_the_map() {
     let dir = std::env::temp_dir().join(format!("forefly-render-{}", std::process::id()));
     let o = xtask(&[

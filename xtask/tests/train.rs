@@ -188,12 +188,17 @@ fn train_kill_resume_eval_and_plot() {
 
 /// `cargo xtask train` is `forefly_train::train_and_evaluate` with progress
 /// bars: the example's configuration gives the same ForeFly report both ways.
+/// The CLI names its two replicas' devices (`--devices flex,flex`, the
+/// command of docs/scale.md), the library leaves them to the default (two
+/// replicas on the one flex device): the same run.
 #[test]
 fn the_cli_and_the_library_give_the_same_results() {
     let cli = temp("cli");
     let o = Command::new(env!("CARGO_BIN_EXE_xtask"))
         .args([
             "train",
+            "--devices",
+            "flex,flex",
             "--episodes",
             "8",
             "--epochs",
@@ -236,6 +241,8 @@ fn the_cli_and_the_library_give_the_same_results() {
         assert_eq!(a[key], b[key], "{key}");
     }
     assert_eq!(a["forefly"]["all"]["full"]["n"], 12);
+    assert_eq!(a["run"]["device"], "flex,flex");
+    assert_eq!(b["run"]["device"], "flex");
     for d in [cli, lib] {
         let _ = std::fs::remove_dir_all(d);
     }

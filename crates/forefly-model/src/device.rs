@@ -1,4 +1,5 @@
-//! The one place a backend is chosen: `--device flex|ndarray|wgpu`.
+//! The one place a backend is chosen: `--device flex|ndarray|wgpu`, and
+//! one device of it: `wgpu:1` ([`DeviceSpec`], for `--devices`).
 //!
 //! burn 0.22 picks the backend at run time through `Device`. `flex` (pure
 //! Rust) is the default: it ran a small transformer 1.7x faster than `ndarray`
@@ -59,21 +60,97 @@ impl DeviceChoice {
         match self {
             Self::Flex => Ok(Device::flex()),
             Self::Ndarray => Ok(Device::ndarray()),
-            Self::Wgpu => wgpu_device(),
+            Self::Wgpu => wgpu_device(0),
+        }
+    }
+}
+
+/// One device of a backend: `flex`, `ndarray`, `wgpu` (the first adapter)
+/// or `wgpu:N` (adapter `N` in [`Device::enumerate`]'s order). A CPU backend
+/// has one device, which runs on every core: several replicas on a CPU name
+/// it several times (`flex,flex`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DeviceSpec {
+    /// The backend.
+    pub backend: DeviceChoice,
+    /// Which of its devices (0 for a CPU backend).
+    pub index: usize,
+}
+
+impl FromStr for DeviceSpec {
+    type Err = ModelError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        let (name, index) = match s.trim().split_once(':') {
+            None => (s.trim(), 0),
+            Some((name, index)) => {
+                let index = index.parse().map_err(|_| ModelError::Device {
+                    name: s.into(),
+                    reason: format!("`{index}` is not a device index (expected e.g. wgpu:1)"),
+                })?;
+                (name, index)
+            }
+        };
+        let backend: DeviceChoice = name.parse()?;
+        if index > 0 && backend != DeviceChoice::Wgpu {
+            return Err(ModelError::Device {
+                name: s.into(),
+                reason: format!(
+                    "{backend} has one device, which uses every core; name it again for another replica (e.g. {backend},{backend})"
+                ),
+            });
+        }
+        Ok(Self { backend, index })
+    }
+}
+
+impl fmt::Display for DeviceSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.index {
+            0 => write!(f, "{}", self.backend),
+            i => write!(f, "{}:{i}", self.backend),
+        }
+    }
+}
+
+impl From<DeviceChoice> for DeviceSpec {
+    fn from(backend: DeviceChoice) -> Self {
+        Self { backend, index: 0 }
+    }
+}
+
+impl DeviceSpec {
+    /// The device, or an error when it cannot run here (see
+    /// [`DeviceChoice::device`]; `wgpu:N` also when there are `N` adapters
+    /// or fewer).
+    pub fn device(self) -> Result<Device> {
+        match self.backend {
+            DeviceChoice::Wgpu => wgpu_device(self.index),
+            cpu => cpu.device(),
         }
     }
 }
 
 #[cfg(feature = "wgpu")]
-fn wgpu_device() -> Result<Device> {
+fn wgpu_device(index: usize) -> Result<Device> {
     use burn::tensor::DeviceType;
     // Enumerate first: with no adapter the first tensor operation would panic.
     let found = std::panic::catch_unwind(|| Device::enumerate(DeviceType::Wgpu));
     match found {
-        Ok(devices) => devices.first().cloned().ok_or_else(|| ModelError::Device {
-            name: "wgpu".into(),
-            reason: "no wgpu adapter found on this machine".into(),
-        }),
+        Ok(devices) => devices
+            .get(index)
+            .cloned()
+            .ok_or_else(|| ModelError::Device {
+                name: DeviceSpec {
+                    backend: DeviceChoice::Wgpu,
+                    index,
+                }
+                .to_string(),
+                reason: match devices.len() {
+                    0 => "no wgpu adapter found on this machine".into(),
+                    n => format!("this machine has {n} wgpu adapter(s), numbered from 0"),
+                },
+            }),
         Err(_) => Err(ModelError::Device {
             name: "wgpu".into(),
             reason: "enumerating wgpu adapters failed".into(),
@@ -82,10 +159,59 @@ fn wgpu_device() -> Result<Device> {
 }
 
 #[cfg(not(feature = "wgpu"))]
-fn wgpu_device() -> Result<Device> {
+fn wgpu_device(_index: usize) -> Result<Device> {
     Err(ModelError::Device {
         name: "wgpu".into(),
         reason: "this build has no wgpu backend (rebuild with --features forefly-model/wgpu)"
             .into(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn device_specs_parse_and_print_back() {
+        for (text, backend, index) in [
+            ("flex", DeviceChoice::Flex, 0),
+            ("ndarray", DeviceChoice::Ndarray, 0),
+            ("wgpu", DeviceChoice::Wgpu, 0),
+            ("wgpu:3", DeviceChoice::Wgpu, 3),
+        ] {
+            let spec: DeviceSpec = text.parse().expect(text);
+            assert_eq!(spec, DeviceSpec { backend, index });
+            assert_eq!(spec.to_string(), text);
+        }
+        assert_eq!(
+            "wgpu:0".parse::<DeviceSpec>().expect("wgpu:0").to_string(),
+            "wgpu"
+        );
+    }
+
+    #[test]
+    fn bad_device_specs_name_the_spec_and_the_reason() {
+        for (text, reason) in [
+            ("flex:1", "flex has one device"),
+            ("wgpu:x", "`x` is not a device index"),
+            ("wgpu:-1", "`-1` is not a device index"),
+            ("cuda", "expected flex, ndarray or wgpu"),
+        ] {
+            let err = text.parse::<DeviceSpec>().expect_err(text).to_string();
+            assert!(
+                err.contains(text.split(':').next().unwrap_or(text)),
+                "{err}"
+            );
+            assert!(err.contains(reason), "{text}: {err}");
+        }
+    }
+
+    #[test]
+    fn a_cpu_spec_is_its_backends_device() {
+        let spec: DeviceSpec = "flex".parse().expect("flex");
+        assert_eq!(
+            spec.device().expect("flex"),
+            DeviceChoice::Flex.device().expect("flex")
+        );
+    }
 }

@@ -32,7 +32,7 @@ pub use checkpoint::{
     CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, load_weights, read_config, save_checkpoint,
     save_weights,
 };
-pub use device::DeviceChoice;
+pub use device::{DeviceChoice, DeviceSpec};
 pub use error::{ModelError, Result};
 pub use forefly::{ForeFly, ForeFlyConfig, ForeFlyInput, ForeFlyOutput};
 pub use heads::{ActionHead, ActionHeadConfig, ActionMlp, ActionOutput, HeadVariant};

@@ -59,7 +59,7 @@ pub struct TrainBatch {
 
 impl TrainBatch {
     /// Runs `model` on the inputs; its outputs beside the targets.
-    pub(crate) fn forward(self, model: &forefly_model::ForeFly) -> forefly_losses::LossBatch {
+    pub fn forward(self, model: &forefly_model::ForeFly) -> forefly_losses::LossBatch {
         let out = model.forward(self.input);
         forefly_losses::LossBatch {
             z_proximal: out.z_proximal,

@@ -235,7 +235,7 @@ impl Run<'_> {
                 &stage,
                 &mut optim,
                 first..total,
-                &dev.train,
+                &dev.replica_devices,
                 |m, o, l: &StepLog| {
                     let rate =
                         (l.step + 1 - first) as f64 / clock.elapsed().as_secs_f64().max(1e-9);

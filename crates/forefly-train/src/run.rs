@@ -294,7 +294,7 @@ fn results_json(
             "dagger_episodes": config.dagger_episodes, "dagger_epochs": config.dagger_epochs,
             "dagger_lr": config.dagger_peak_lr(),
             "dagger_max_deviation_m": config.dagger_max_deviation_m,
-            "device": devices.choice.to_string(), "seed": config.seed, "guidance": config.guidance,
+            "device": devices.describe(), "seed": config.seed, "guidance": config.guidance,
             "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         }),
     );

@@ -5,9 +5,8 @@
 //! the uninterrupted run saw. A NaN or infinite loss stops the stage with an
 //! error before the step is applied.
 
-use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
-use burn::optim::{AdamWConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
 use forefly_data::Sample;
 use forefly_losses::{BatchCounts, Objective, TermValue};
@@ -16,6 +15,7 @@ use forefly_sim::Rng;
 
 use crate::batch::{BatchShape, EpisodeView, make_batch};
 use crate::error::{Result, TrainError};
+use crate::parallel::parallel_grads;
 use crate::schedule::Schedule;
 
 /// Every sample of a set of demonstrations.
@@ -163,9 +163,10 @@ pub struct StageConfig {
     pub weight_decay: f32,
     /// Seed of the batch order.
     pub seed: u64,
-    /// Data-parallel replicas on this device: each batch is split into
-    /// this many contiguous parts, each part run (forward, loss, backward)
-    /// on its own thread by a replica of the model ([`replica`]), and the gradients summed
+    /// Data-parallel replicas: each batch is split into this many
+    /// contiguous parts, each part run (forward, loss, backward) on its own
+    /// thread by a replica of the model ([`crate::parallel_grads`]: part `k`
+    /// on the `k`-th of [`run_stage`]'s devices, cycling), and the gradients summed
     /// before one optimizer step. The parts' losses are weighted so their
     /// sum is the whole batch's ([`Objective::forward_part`]): the same
     /// step as one replica up to float rounding. 1: one thread, exactly
@@ -198,7 +199,8 @@ pub struct Stage<'a> {
 }
 
 /// Runs `steps` of a stage (all of it is `0..stage.config.schedule.total`; a resumed
-/// run starts later) on `model`, which lives on the autodiff `device`, calling
+/// run starts later) on `model`, which lives on the first of the autodiff
+/// `devices` (the others: where the replicas run, [`StageConfig::replicas`]), calling
 /// `after` with the model, the optimizer and the log of every step (logging,
 /// checkpoints; an error from it stops the stage).
 pub fn run_stage(
@@ -206,7 +208,7 @@ pub fn run_stage(
     stage: &Stage<'_>,
     optim: &mut ModuleOptimizer,
     steps: std::ops::Range<usize>,
-    device: &Device,
+    devices: &[Device],
     mut after: impl FnMut(&ForeFly, &ModuleOptimizer, &StepLog) -> Result<()>,
 ) -> Result<ForeFly> {
     let Stage {
@@ -218,6 +220,13 @@ pub fn run_stage(
     if set.is_empty() {
         return Err(TrainError::EmptyTrainSet);
     }
+    let Some(device) = devices.first() else {
+        return Err(TrainError::InvalidRun {
+            field: "devices",
+            value: String::new(),
+            reason: "at least one device",
+        });
+    };
     for step in steps {
         let picks = set.batch_indices(cfg.seed, step, cfg.batch.max(1));
         let items: Vec<_> = picks
@@ -234,7 +243,7 @@ pub fn run_stage(
                 GradientsParams::from_grads(loss.backward(), &model),
             )
         } else {
-            replicated_step(&model, &items, objective, shape, cfg.replicas, device)?
+            replicated_step(&model, &items, objective, shape, cfg.replicas, devices)?
         };
         if !value.is_finite() {
             return Err(TrainError::NonFiniteLoss { step, terms });
@@ -276,62 +285,30 @@ fn read_loss(loss: &burn::tensor::Tensor<1>, terms: Vec<TermValue>) -> (f64, Vec
     (value, terms)
 }
 
-/// A copy of `model` with its own autodiff leaves (the same parameter ids
-/// and values, gradients required where `model` requires them), for a
-/// data-parallel replica: the replicas' graphs share no node, so burn runs
-/// them side by side. Built as `valid().train()`, not `fork`: burn 0.22's
-/// `fork` moves each parameter with an autodiff `to_device` before
-/// detaching it, and those never-backwarded nodes stay in burn-autodiff's
-/// global graph registry, which every `backward` then sweeps
-/// (`GraphCleaner::cleanup_orphaned_entries`): a long run's steps got
-/// slower and slower (docs/perf.md).
-pub fn replica(model: &ForeFly) -> ForeFly {
-    model.valid().train()
-}
-
-/// One step's loss, terms and gradients with the batch `items` split over
-/// `replicas` threads ([`StageConfig::replicas`]). Each replica is a
-/// [`replica`] of `model`, and burn's [`GradientsAccumulator`] sums
-/// their gradients in part order, so the result does not depend on which
-/// thread finishes first.
+/// One step's loss, terms and gradients with the batch `items` split into
+/// `replicas` contiguous parts ([`StageConfig::replicas`]), part `k` run by a
+/// replica on `devices[k % devices.len()]` ([`parallel_grads`]).
 fn replicated_step(
     model: &ForeFly,
     items: &[(EpisodeView<'_>, &Sample)],
     objective: &Objective,
     shape: BatchShape,
     replicas: usize,
-    device: &Device,
+    devices: &[Device],
 ) -> Result<StepResult> {
     let whole = counts(items);
     let per = items.len().div_ceil(replicas.min(items.len()));
-    let parts: Vec<StepResult> = std::thread::scope(|scope| {
-        let handles: Vec<_> = items
-            .chunks(per)
-            .map(|part| {
-                let replica = replica(model);
-                scope.spawn(move || {
-                    let b = make_batch(part, &replica.trajectory, shape, device);
-                    let (loss, terms) =
-                        objective.forward_part(&b.forward(&replica), counts(part), whole);
-                    let (value, terms) = read_loss(&loss, terms);
-                    let grads = GradientsParams::from_grads(loss.backward(), &replica);
-                    (value, terms, grads)
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().map_err(|_| TrainError::WorkerPanicked {
-                    what: "a training replica",
-                })
-            })
-            .collect::<Result<_>>()
+    let chunks: Vec<_> = items.chunks(per).collect();
+    let step = parallel_grads(model, devices, chunks.len(), |k, replica, device| {
+        let part = chunks[k];
+        let b = make_batch(part, &replica.trajectory, shape, device);
+        let (loss, terms) = objective.forward_part(&b.forward(replica), counts(part), whole);
+        let read = read_loss(&loss, terms);
+        (read, GradientsParams::from_grads(loss.backward(), replica))
     })?;
     let mut value = 0.0;
     let mut terms: Vec<(String, f64)> = Vec::new();
-    let mut acc = GradientsAccumulator::<ForeFly>::new();
-    for (v, t, g) in parts {
+    for (v, t) in step.parts {
         value += v;
         for (k, (name, x)) in t.into_iter().enumerate() {
             match terms.get_mut(k) {
@@ -339,7 +316,6 @@ fn replicated_step(
                 None => terms.push((name, x)),
             }
         }
-        acc.accumulate(model, g);
     }
-    Ok((value, terms, acc.grads()))
+    Ok((value, terms, step.grads))
 }

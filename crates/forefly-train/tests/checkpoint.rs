@@ -6,21 +6,14 @@
 
 mod common;
 
-use common::{flight, smooth_features};
-use forefly_data::{SampleConfig, build_samples};
+use common::{FlightEpisode, SHAPE, flight, smooth_features};
 use forefly_losses::Objective;
 use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, HeadVariant};
 use forefly_train::{
-    BatchShape, EpisodeView, Phase, Progress, Schedule, Stage, StageConfig, StepLog, TrainError,
-    TrainSet, latest_checkpoint, load_train_checkpoint, run_stage, save_train_checkpoint,
+    Phase, Progress, Schedule, Stage, StageConfig, StepLog, TrainError, TrainSet,
+    latest_checkpoint, load_train_checkpoint, run_stage, save_train_checkpoint,
 };
 
-const SHAPE: BatchShape = BatchShape {
-    recent: 5,
-    max_instruction: 16,
-    pad_id: 0,
-    guidance: None,
-};
 const STEPS: usize = 12;
 
 fn stage() -> StageConfig {
@@ -51,20 +44,9 @@ fn a_run_resumed_from_disk_repeats_the_uninterrupted_losses() {
     let device = DeviceChoice::Flex.device().expect("flex").autodiff();
     let config = ForeFlyConfig::tiny().with_head(HeadVariant::Fgar);
     let model: ForeFly = config.init(&device).expect("valid");
-    let poses = flight();
-    let samples = build_samples("e", &poses, &SampleConfig::default()).expect("samples");
-    let positions: Vec<[f64; 3]> = poses.iter().map(|p| p.position).collect();
-    let yaws: Vec<f64> = poses.iter().map(|p| p.yaw_rad).collect();
-    let features = smooth_features(poses.len(), 32);
-    let tokens = [5u32, 9, 17, 4, 33];
-    let ep = EpisodeView {
-        tokens: &tokens,
-        positions: &positions,
-        yaws: &yaws,
-        target: [100.0, 0.0, 1.0],
-        features: &features,
-    };
-    let set = TrainSet::new(vec![ep], vec![samples]);
+    let episode = FlightEpisode::new();
+    let features = smooth_features(flight().len(), 32);
+    let set = TrainSet::new(vec![episode.view(&features)], vec![episode.samples.clone()]);
     let sc = stage();
     let objective = Objective::paper();
     let root = temp("resume");
@@ -82,7 +64,7 @@ fn a_run_resumed_from_disk_repeats_the_uninterrupted_losses() {
         },
         &mut optim,
         0..STEPS,
-        &device,
+        std::slice::from_ref(&device),
         |m, o, l: &StepLog| {
             all.push(l.loss);
             if (l.step + 1).is_multiple_of(5) {
@@ -119,7 +101,7 @@ fn a_run_resumed_from_disk_repeats_the_uninterrupted_losses() {
         },
         &mut optim,
         5..STEPS,
-        &device,
+        std::slice::from_ref(&device),
         |_, _, l: &StepLog| {
             resumed.push(l.loss);
             Ok(())

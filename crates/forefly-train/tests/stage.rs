@@ -4,20 +4,13 @@
 
 mod common;
 
-use common::{flight, smooth_features};
+use common::{FlightEpisode, SHAPE, flight, smooth_features};
 use forefly_data::{SampleConfig, build_samples};
 use forefly_losses::Objective;
 use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, HeadVariant};
 use forefly_train::{
-    BatchShape, EpisodeFeatures, EpisodeView, Schedule, Stage, StageConfig, StepLog, TrainError,
-    TrainSet, run_stage,
-};
-
-const SHAPE: BatchShape = BatchShape {
-    recent: 5,
-    max_instruction: 16,
-    pad_id: 0,
-    guidance: None,
+    EpisodeFeatures, EpisodeView, Schedule, Stage, StageConfig, StepLog, TrainError, TrainSet,
+    run_stage,
 };
 
 fn stage(total: usize) -> StageConfig {
@@ -56,19 +49,8 @@ fn losses(
     replicas: usize,
 ) -> Result<Vec<f64>, TrainError> {
     let device = device();
-    let poses = flight();
-    let samples = build_samples("e", &poses, &SampleConfig::default()).expect("samples");
-    let positions: Vec<[f64; 3]> = poses.iter().map(|p| p.position).collect();
-    let yaws: Vec<f64> = poses.iter().map(|p| p.yaw_rad).collect();
-    let tokens = [5u32, 9, 17, 4, 33];
-    let ep = EpisodeView {
-        tokens: &tokens,
-        positions: &positions,
-        yaws: &yaws,
-        target: [100.0, 0.0, 1.0],
-        features,
-    };
-    let set = TrainSet::new(vec![ep], vec![samples]);
+    let episode = FlightEpisode::new();
+    let set = TrainSet::new(vec![episode.view(features)], vec![episode.samples.clone()]);
     let sc = StageConfig {
         replicas,
         ..stage(40)
@@ -91,7 +73,7 @@ fn losses(
         },
         &mut optim,
         0..cut,
-        &device,
+        std::slice::from_ref(&device),
         &mut log,
     )?;
     run_stage(
@@ -104,7 +86,7 @@ fn losses(
         },
         &mut optim,
         cut..40,
-        &device,
+        std::slice::from_ref(&device),
         &mut log,
     )?;
     Ok(out)
@@ -214,37 +196,13 @@ fn repeated_stops_and_turns_are_drawn_that_many_times_per_epoch() {
     }
 }
 
-/// Every float parameter's id, whether it requires a gradient, and its values.
-#[derive(Default)]
-struct Params(Vec<(burn::module::ParamId, bool, Vec<f32>)>);
-
-impl burn::module::ModuleVisitor for Params {
-    fn visit_float<const D: usize>(
-        &mut self,
-        param: &burn::module::Param<burn::tensor::Tensor<D>>,
-    ) {
-        let t = param.val();
-        let values = t
-            .clone()
-            .into_data()
-            .convert::<f32>()
-            .try_to_vec::<f32>()
-            .expect("f32");
-        self.0.push((param.id, t.is_require_grad(), values));
-    }
-}
-
-fn params(model: &ForeFly) -> Params {
-    use burn::module::Module;
-    let mut p = Params::default();
-    model.visit(&mut p);
-    p
-}
-
 #[test]
 fn a_replica_has_the_models_ids_values_and_frozen_parts() {
     let model = tiny(&device());
-    let (a, b) = (params(&model), params(&forefly_train::replica(&model)));
+    let (a, b) = (
+        common::params(&model),
+        common::params(&forefly_train::replica(&model)),
+    );
     assert_eq!(a.0.len(), b.0.len());
     assert!(a.0 == b.0, "ids, gradient flags or values differ");
     // The frozen visual encoder stays frozen, the rest trains.

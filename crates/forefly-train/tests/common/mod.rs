@@ -6,7 +6,8 @@ use std::path::Path;
 
 use burn::tensor::{Bool, Tensor};
 use forefly_data::PoseRecord;
-use forefly_train::EpisodeFeatures;
+use forefly_data::{Sample, SampleConfig, build_samples};
+use forefly_train::{BatchShape, EpisodeFeatures, EpisodeView};
 
 /// Token width of [`features`].
 pub const D: usize = 4;
@@ -90,4 +91,71 @@ pub fn tensors(path: &Path) -> Vec<(String, Vec<u8>)> {
     out.sort();
     assert!(!out.is_empty());
     out
+}
+
+/// Every float parameter's id, whether it requires a gradient, and its values.
+#[derive(Default)]
+pub struct Params(pub Vec<(burn::module::ParamId, bool, Vec<f32>)>);
+
+impl burn::module::ModuleVisitor for Params {
+    fn visit_float<const D: usize>(
+        &mut self,
+        param: &burn::module::Param<burn::tensor::Tensor<D>>,
+    ) {
+        let t = param.val();
+        let values = t
+            .clone()
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec::<f32>()
+            .expect("f32");
+        self.0.push((param.id, t.is_require_grad(), values));
+    }
+}
+
+pub fn params(model: &forefly_model::ForeFly) -> Params {
+    use burn::module::Module as _;
+    let mut p = Params::default();
+    model.visit(&mut p);
+    p
+}
+
+/// The batch contract of the stage tests: no guidance, short instructions.
+pub const SHAPE: BatchShape = BatchShape {
+    recent: 5,
+    max_instruction: 16,
+    pad_id: 0,
+    guidance: None,
+};
+
+/// [`flight`] as one training episode: its samples, poses and an
+/// instruction of five tokens, the target 100 m east.
+pub struct FlightEpisode {
+    pub samples: Vec<Sample>,
+    positions: Vec<[f64; 3]>,
+    yaws: Vec<f64>,
+}
+
+const TOKENS: [u32; 5] = [5, 9, 17, 4, 33];
+
+impl FlightEpisode {
+    pub fn new() -> Self {
+        let poses = flight();
+        Self {
+            samples: build_samples("e", &poses, &SampleConfig::default()).expect("samples"),
+            positions: poses.iter().map(|p| p.position).collect(),
+            yaws: poses.iter().map(|p| p.yaw_rad).collect(),
+        }
+    }
+
+    /// The episode with `features` as its frames.
+    pub fn view<'a>(&'a self, features: &'a EpisodeFeatures) -> EpisodeView<'a> {
+        EpisodeView {
+            tokens: &TOKENS,
+            positions: &self.positions,
+            yaws: &self.yaws,
+            target: [100.0, 0.0, 1.0],
+            features,
+        }
+    }
 }

@@ -1,0 +1,226 @@
+//! Data-parallel training over several devices (docs/scale.md): replicas
+//! with half the batch each repeat the losses of one replica with the whole
+//! batch, on one CPU device and on two distinct devices (flex and ndarray,
+//! so the gradients really move between devices before they are summed);
+//! the gradients gathered from the other device are the one-replica
+//! gradients; a spread run stopped and continued repeats itself bit for bit.
+
+mod common;
+
+use burn::module::{Module, ModuleVisitor, Param, ParamId};
+use burn::optim::GradientsParams;
+use burn::tensor::{Device, Tensor};
+use common::{FlightEpisode, SHAPE, flight, smooth_features};
+use forefly_losses::{BatchCounts, Objective};
+use forefly_model::{ForeFly, ForeFlyConfig, HeadVariant};
+use forefly_train::{
+    Devices, EpisodeFeatures, Schedule, Stage, StageConfig, StepLog, TrainSet, make_batch,
+    parallel_grads, replica_on, run_stage,
+};
+
+const STEPS: usize = 20;
+const BATCH: usize = 16;
+
+fn spread(names: &[&str]) -> Vec<Device> {
+    let specs: Vec<_> = names.iter().map(|n| n.parse().expect(n)).collect();
+    Devices::spread(&specs)
+        .expect("cpu devices")
+        .replica_devices
+}
+
+fn tiny(device: &Device) -> ForeFly {
+    ForeFlyConfig::tiny()
+        .with_head(HeadVariant::Mlp)
+        .init(device)
+        .expect("valid")
+}
+
+/// The losses of a `STEPS`-step stage at batch `BATCH` from `model` (on
+/// `devices[0]`) with `replicas` replicas over `devices`, stopped after
+/// `split_at` steps and continued when given.
+fn losses(
+    features: &EpisodeFeatures,
+    model: ForeFly,
+    devices: &[Device],
+    replicas: usize,
+    split_at: Option<usize>,
+) -> Vec<f64> {
+    let episode = FlightEpisode::new();
+    let set = TrainSet::new(vec![episode.view(features)], vec![episode.samples.clone()]);
+    let config = StageConfig {
+        schedule: Schedule {
+            peak: 3e-3,
+            warmup: 3,
+            total: STEPS,
+            min_ratio: 0.1,
+        },
+        batch: BATCH,
+        grad_clip: 1.0,
+        weight_decay: 0.01,
+        seed: 5,
+        replicas,
+    };
+    let objective = Objective::paper();
+    let stage = Stage {
+        set: &set,
+        objective: &objective,
+        config,
+        shape: SHAPE,
+    };
+    let mut optim = config.optimizer();
+    let mut out = Vec::new();
+    let mut log = |_: &ForeFly, _: &burn::optim::ModuleOptimizer, l: &StepLog| {
+        out.push(l.loss);
+        Ok(())
+    };
+    let cut = split_at.unwrap_or(STEPS);
+    let model = run_stage(model, &stage, &mut optim, 0..cut, devices, &mut log).expect("train");
+    run_stage(model, &stage, &mut optim, cut..STEPS, devices, &mut log).expect("train");
+    out
+}
+
+/// Asserts `many` is within `tol` (relative, absolute below 1) of `one` at
+/// every step.
+fn assert_close(one: &[f64], many: &[f64], tol: f64, what: &str) {
+    assert_eq!(one.len(), STEPS);
+    assert_eq!(many.len(), STEPS);
+    let worst = one
+        .iter()
+        .zip(many)
+        .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
+        .fold(0.0, f64::max);
+    eprintln!("{what}: worst relative difference {worst:.2e}");
+    for (k, (a, b)) in one.iter().zip(many).enumerate() {
+        assert!(
+            (a - b).abs() <= tol * a.abs().max(1.0),
+            "{what}, step {k}: {a} vs {b}"
+        );
+    }
+}
+
+#[test]
+fn two_replicas_of_batch_8_repeat_one_replica_of_batch_16() {
+    let features = smooth_features(flight().len(), 32);
+    let flex = spread(&["flex"]);
+    let model = tiny(&flex[0]);
+    let one = losses(&features, model.clone(), &flex, 1, None);
+    let first = one[..5].iter().sum::<f64>() / 5.0;
+    let last = one[STEPS - 5..].iter().sum::<f64>() / 5.0;
+    assert!(last < first, "the stage trains: {first:.4} -> {last:.4}");
+    let two = losses(&features, model, &spread(&["flex", "flex"]), 2, None);
+    assert_close(&one, &two, 1e-5, "flex,flex");
+}
+
+#[test]
+fn replicas_on_two_distinct_devices_repeat_one_replica() {
+    let features = smooth_features(flight().len(), 32);
+    let flex = spread(&["flex"]);
+    let model = tiny(&flex[0]);
+    let one = losses(&features, model.clone(), &flex, 1, None);
+    let devices = spread(&["flex", "ndarray"]);
+    assert_ne!(devices[0], devices[1]);
+    let two = losses(&features, model.clone(), &devices, 2, None);
+    // flex's and ndarray's kernels round differently, and 20 steps of AdamW
+    // amplify that: from six random initialisations the worst step differed
+    // by 1.8e-5 to 6.2e-5. The gather itself is exact to 1e-5 (the test
+    // below compares the gradients of one step).
+    assert_close(&one, &two, 2e-4, "flex,ndarray");
+    // Stopped after 7 steps and continued (the resume of a run: the model
+    // and the optimizer live on the main device only): the same losses.
+    let again = losses(&features, model, &devices, 2, Some(7));
+    assert_eq!(two, again);
+}
+
+#[test]
+fn a_replica_on_another_device_has_the_models_ids_flags_and_values() {
+    let devices = spread(&["flex", "ndarray"]);
+    let model = tiny(&devices[0]);
+    let there = replica_on(&model, &devices[1]);
+    assert_eq!(there.devices(), vec![devices[1].clone()]);
+    let (a, b) = (common::params(&model), common::params(&there));
+    assert_eq!(a.0.len(), b.0.len());
+    assert!(a.0 == b.0, "ids, gradient flags or values differ");
+}
+
+/// Every trained parameter's gradient in `grads`, by parameter, in the
+/// model's order.
+struct Grads<'a>(&'a GradientsParams, Vec<(ParamId, Vec<f32>)>);
+
+impl ModuleVisitor for Grads<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.0.get::<D>(param.id) {
+            let v = g
+                .into_data()
+                .convert::<f32>()
+                .try_to_vec::<f32>()
+                .expect("f32");
+            self.1.push((param.id, v));
+        }
+    }
+}
+
+#[test]
+fn gradients_gathered_from_another_device_are_that_devices_gradients_summed() {
+    let features = smooth_features(flight().len(), 32);
+    let episode = FlightEpisode::new();
+    let view = episode.view(&features);
+    let items: Vec<_> = episode
+        .samples
+        .iter()
+        .take(BATCH)
+        .map(|s| (view, s))
+        .collect();
+    let counts = |part: &[(forefly_train::EpisodeView<'_>, &forefly_data::Sample)]| BatchCounts {
+        samples: part.len(),
+        with_targets: part.iter().filter(|(_, s)| !s.is_terminal()).count(),
+    };
+    let whole = counts(&items);
+    let halves: Vec<_> = items.chunks(BATCH / 2).collect();
+    let objective = Objective::paper();
+    let devices = spread(&["flex", "ndarray"]);
+    let model = tiny(&devices[0]);
+    // The gradients of `parts` (the k-th on `on[k]`) with `model` on `on[0]`.
+    let grads_of = |model: &ForeFly, on: &[Device], parts: &[&[_]]| {
+        let step = parallel_grads(model, on, parts.len(), |k, replica, device| {
+            let b = make_batch(parts[k], &replica.trajectory, SHAPE, device);
+            let out = b.forward(replica);
+            let (loss, _) = objective.forward_part(&out, counts(parts[k]), whole);
+            ((), GradientsParams::from_grads(loss.backward(), replica))
+        })
+        .expect("step");
+        let mut v = Grads(&step.grads, Vec::new());
+        model.visit(&mut v);
+        v.1
+    };
+    // Each half alone on its own device, then both through the gather.
+    let flex_half = grads_of(&model, &devices[..1], &halves[..1]);
+    let there = replica_on(&model, &devices[1]);
+    let ndarray_half = grads_of(&there, &devices[1..], &halves[1..]);
+    let gathered = grads_of(&model, &devices, &halves);
+    assert!(!gathered.is_empty());
+    assert_eq!(
+        gathered.len(),
+        flex_half.len(),
+        "a parameter's gradient is missing"
+    );
+    assert_eq!(gathered.len(), ndarray_half.len());
+    for (((id, g), (id_a, a)), (id_b, b)) in gathered.iter().zip(&flex_half).zip(&ndarray_half) {
+        assert!(id == id_a && id == id_b);
+        for ((g, a), b) in g.iter().zip(a).zip(b) {
+            assert_eq!(*g, a + b, "{id}");
+        }
+    }
+    // The whole batch on one device: the same gradients up to the rounding
+    // of flex's and ndarray's kernels.
+    let one = grads_of(&model, &devices[..1], &[&items[..]]);
+    let scale = one
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|x| x.abs()))
+        .fold(0.0f32, f32::max);
+    assert!(scale > 0.0);
+    for ((id, a), (_, b)) in one.iter().zip(&gathered) {
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 2e-4 * scale, "{id}: {x} vs {y}");
+        }
+    }
+}
