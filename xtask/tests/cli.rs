@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use forefly_testkit::files::Scratch;
 use std::process::{Command, Output};
 
 use common::{refused, s};
@@ -27,10 +27,9 @@ fn stdout_json(out: &Output) -> Value {
     serde_json::from_slice(&out.stdout).expect("stdout is exactly one JSON value")
 }
 
-fn temp_file(name: &str, contents: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("forefly-xtask-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let path = dir.join(name);
+/// A scratch file holding `contents`, removed with its folder on drop.
+fn temp_file(name: &str, contents: &str) -> Scratch {
+    let path = Scratch::dir("xtask-file").within(name);
     std::fs::write(&path, contents).expect("write");
     path
 }
@@ -207,7 +206,7 @@ fn episode_positions_past_their_stream_are_refused() {
 
 #[test]
 fn bench_metrics_prints_the_table_and_writes_json() {
-    let out_json = std::env::temp_dir().join(format!("forefly-report-{}.json", std::process::id()));
+    let out_json = Scratch::dir("report").within("report.json");
     let out = xtask(&[
         "bench-metrics",
         "--episodes",
@@ -307,7 +306,7 @@ fn bench_metrics_and_plot_refuse_what_would_lose_data() {
 
 #[test]
 fn eval_writes_bench_metrics_episodes_that_recompute_the_table() {
-    let out = std::env::temp_dir().join(format!("forefly-eval-{}.jsonl", std::process::id()));
+    let out = Scratch::dir("eval").within("episodes.jsonl");
     let o = xtask(&[
         "eval",
         "--policy",
@@ -419,7 +418,7 @@ fn bench_step_times_a_closed_loop_step() {
 
 #[test]
 fn bad_device_lists_are_refused_before_anything_runs() {
-    let out = std::env::temp_dir().join(format!("forefly-devices-{}", std::process::id()));
+    let out = Scratch::fresh("devices");
     for (devices, needle) in [
         ("flex:1", "flex has one device"),
         ("flex,cuda", "expected flex, ndarray or wgpu"),
@@ -439,7 +438,7 @@ fn bad_device_lists_are_refused_before_anything_runs() {
 
 #[test]
 fn render_writes_views_and_the_map() {
-    let dir = std::env::temp_dir().join(format!("forefly-render-{}", std::process::id()));
+    let dir = Scratch::fresh("render");
     let o = xtask(&[
         "render",
         "--split",

@@ -1,13 +1,12 @@
 //! `cargo xtask train --data` and `cargo xtask eval --data` on the shipped
 //! TravelUAV fixture, as the README gives them.
 
+use forefly_testkit::files::Scratch;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forefly-xdata-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn temp(name: &str) -> Scratch {
+    Scratch::fresh(&format!("xdata-{name}"))
 }
 
 fn fixture() -> PathBuf {

@@ -5,16 +5,16 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use common::{fifo, limited, refused, s, scratch};
-use forefly_testkit::files::copy_tree;
+use forefly_testkit::files::{Scratch, copy_tree};
 use serde_json::{Value, json};
 
 const LLAMA: &str = "../crates/forefly-model/tests/fixtures/llama-tiny";
 
 /// A copy of the tiny Llama fixture with `edit` applied to its config.json.
-fn llama_with(name: &str, edit: impl FnOnce(&mut Value)) -> PathBuf {
+fn llama_with(name: &str, edit: impl FnOnce(&mut Value)) -> Scratch {
     let dir = scratch(&format!("llama-{name}"));
     for f in ["config.json", "model.safetensors"] {
         std::fs::copy(
@@ -80,7 +80,7 @@ fn huge_llama_configs_are_refused_before_allocating() {
 
 /// A checkpoint folder whose config.json is the tiny preset edited by
 /// `edit`, and no weights (the config is refused first).
-fn checkpoint_with(name: &str, edit: impl FnOnce(&mut Value)) -> PathBuf {
+fn checkpoint_with(name: &str, edit: impl FnOnce(&mut Value)) -> Scratch {
     let dir = scratch(&format!("checkpoint-{name}"));
     let mut v = serde_json::to_value(forefly_model::ForeFlyConfig::tiny()).expect("json");
     edit(&mut v);
@@ -178,7 +178,7 @@ fn memory_trace_streams_a_long_random_walk() {
         }
         positions.push(json!(p));
     }
-    let f = scratch("walk").join("walk.json");
+    let f = scratch("walk").within("walk.json");
     std::fs::write(&f, json!({ "positions": positions }).to_string()).expect("write");
     let r = limited(&["memory-trace", "--input", s(&f)]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
@@ -208,7 +208,7 @@ fn sizes_and_special_files_are_bounded() {
             "--vocab",
             "100000000",
             "--out",
-            s(&scratch("tok").join("t.json")),
+            s(&scratch("tok").within("t.json")),
         ],
         &["--vocab 100000000 is out of range"],
     );
@@ -217,7 +217,7 @@ fn sizes_and_special_files_are_bounded() {
         &["bench-metrics", "--episodes", "/dev/zero"],
         &["/dev/zero", "not a regular file"],
     );
-    let pipe = scratch("pipe").join("episodes.jsonl");
+    let pipe = scratch("pipe").within("episodes.jsonl");
     fifo(&pipe);
     refused(
         &["bench-metrics", "--episodes", s(&pipe)],
@@ -226,7 +226,7 @@ fn sizes_and_special_files_are_bounded() {
     refused(&["anchors", "--input", s(&pipe)], &["not a regular file"]);
     // 65 MiB (sparse) files: a trajectory past the document bound is refused
     // from its length; an episode line past it after reading the bound.
-    let big = scratch("big").join("big.json");
+    let big = scratch("big").within("big.json");
     std::fs::File::create(&big)
         .and_then(|f| f.set_len(65 << 20))
         .expect("sparse file");
@@ -242,7 +242,7 @@ fn sizes_and_special_files_are_bounded() {
             "longer than the bound of 67108864 bytes",
         ],
     );
-    let dup = scratch("dup").join("dup.json");
+    let dup = scratch("dup").within("dup.json");
     std::fs::write(
         &dup,
         r#"{"positions": [[0, 0, 0]], "positions": [[1, 1, 1]]}"#,
@@ -256,7 +256,7 @@ fn sizes_and_special_files_are_bounded() {
 
 #[test]
 fn errors_name_the_path() {
-    let file = scratch("plot-out").join("a-file");
+    let file = scratch("plot-out").within("a-file");
     std::fs::write(&file, b"x").expect("write");
     refused(
         &[
@@ -275,7 +275,7 @@ fn errors_name_the_path() {
     .expect("example");
     let mut ep: Value = serde_json::from_str(good.lines().next().expect("line")).expect("json");
     ep["path"] = json!([[0, 0, 0], [1e308, 0, 0], [-1e308, 0, 0]]);
-    let f = scratch("overflow").join("overflow.jsonl");
+    let f = scratch("overflow").within("overflow.jsonl");
     std::fs::write(&f, format!("{ep}\n")).expect("write");
     refused(
         &["bench-metrics", "--episodes", s(&f)],
@@ -365,7 +365,7 @@ fn validate_passes_good_data_and_reports_each_defect() {
     }
 
     // gen-data output passes; then three defects, each reported.
-    let data = scratch("gen").join("data");
+    let data = scratch("gen").within("data");
     let r = limited(&["gen-data", "--out", s(&data), "--episodes", "2"]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     let r = limited(&["validate", "--data", s(&data)]);

@@ -4,14 +4,13 @@
 //! and resumed gives the same losses as the uninterrupted run; then `eval
 //! --checkpoint` and `plot` on what it left.
 
-use std::path::{Path, PathBuf};
+use forefly_testkit::files::Scratch;
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forefly-train-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn temp(name: &str) -> Scratch {
+    Scratch::fresh(&format!("train-{name}"))
 }
 
 const ARGS: &[&str] = &[

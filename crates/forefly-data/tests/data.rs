@@ -1,6 +1,7 @@
 //! Episodes round-trip, TravelUAV fixtures read, bad inputs are typed errors,
 //! and samples never leak targets into inputs.
 
+use forefly_testkit::files::Scratch;
 use std::path::{Path, PathBuf};
 
 use forefly_data::{
@@ -12,11 +13,8 @@ use forefly_metrics::Split;
 use proptest::prelude::*;
 use serde_json::json;
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forefly-data-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
+fn temp(name: &str) -> Scratch {
+    Scratch::dir(&format!("data-{name}"))
 }
 
 fn episode(t: usize, w: usize, h: usize) -> EpisodeData {

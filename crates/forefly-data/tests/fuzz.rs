@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use forefly_data::{decode_png_rgb, read_episode, read_traveluav, write_episode};
 use forefly_metrics::Split;
-use forefly_testkit::files::copy_tree;
+use forefly_testkit::files::{Scratch, copy_tree};
 use forefly_testkit::fuzz::{ALLOCATION_BOUND, CASES, PeakAlloc, hostile, largest_allocation};
 use proptest::prelude::*;
 
@@ -20,22 +20,16 @@ fn fixture() -> PathBuf {
 }
 
 /// A scratch copy of the TravelUAV fixture, one per test.
-fn traveluav_copy(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir()
-        .join(format!("forefly-fuzz-{}-{name}", std::process::id()))
-        .join("traj_0001");
-    let _ = std::fs::remove_dir_all(&dir);
+fn traveluav_copy(name: &str) -> Scratch {
+    let dir = Scratch::dir(&format!("fuzz-{name}")).within("traj_0001");
     copy_tree(&fixture(), &dir);
     dir
 }
 
 /// A scratch gen-data episode folder (the fixture, written in our format).
-fn episode_copy(name: &str) -> PathBuf {
+fn episode_copy(name: &str) -> Scratch {
     let ep = read_traveluav(&fixture(), Split::UnseenMap).expect("fixture reads");
-    let dir = std::env::temp_dir()
-        .join(format!("forefly-fuzz-{}-{name}", std::process::id()))
-        .join(&ep.meta.id);
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = Scratch::dir(&format!("fuzz-{name}")).within(&ep.meta.id);
     write_episode(&dir, &ep).expect("write");
     dir
 }

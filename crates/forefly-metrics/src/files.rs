@@ -267,10 +267,8 @@ pub fn memory_budget() -> Option<u64> {
 mod tests {
     use super::*;
 
-    fn scratch(name: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("forefly-files-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        dir.join(name)
+    fn scratch(name: &str) -> forefly_testkit::files::Scratch {
+        forefly_testkit::files::Scratch::dir("files").within(name)
     }
 
     #[test]

@@ -3,8 +3,9 @@
 
 mod common;
 
+use forefly_testkit::files::Scratch;
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use burn::tensor::Device;
 use common::{input, max_diff};
@@ -14,11 +15,8 @@ use forefly_model::{
 };
 use safetensors::{Dtype, SafeTensors};
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forefly-ckpt-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp");
-    d
+fn temp(name: &str) -> Scratch {
+    Scratch::dir(&format!("model-ckpt-{name}"))
 }
 
 fn model(cfg: &ForeFlyConfig, seed: u64, device: &Device) -> ForeFly {

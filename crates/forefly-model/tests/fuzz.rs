@@ -3,7 +3,8 @@
 //! arbitrary bytes and as mutations of valid files. No input panics or
 //! allocates past the bound; what loads is valid.
 
-use std::path::{Path, PathBuf};
+use forefly_testkit::files::Scratch;
+use std::path::Path;
 
 use forefly_model::{
     DeviceChoice, ForeFlyConfig, LlamaConfig, ModelError, load_llama, load_weights, read_config,
@@ -16,15 +17,11 @@ use proptest::test_runner::TestRunner;
 #[global_allocator]
 static ALLOC: PeakAlloc = PeakAlloc;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("forefly-model-fuzz-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    dir
+fn scratch(name: &str) -> Scratch {
+    Scratch::dir(&format!("model-fuzz-{name}"))
 }
 
-fn llama_fixture(name: &str) -> PathBuf {
+fn llama_fixture(name: &str) -> Scratch {
     let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/llama-tiny");
     let dir = scratch(name);
     for f in ["config.json", "model.safetensors"] {

@@ -2,6 +2,7 @@
 //! tiny checkpoints (made by `scripts/make_llama_fixture.py`), on flex and
 //! ndarray; and every malformed checkpoint is a typed error.
 
+use forefly_testkit::files::Scratch;
 use std::path::{Path, PathBuf};
 
 use forefly_model::{DeviceChoice, LlamaConfig, ModelError, load_llama};
@@ -115,15 +116,12 @@ fn config_json_is_parsed_in_both_layouts() {
     );
 }
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forefly-model-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp");
-    d
+fn temp(name: &str) -> Scratch {
+    Scratch::dir(&format!("model-{name}"))
 }
 
 /// A copy of the tiny checkpoint whose weights file is replaced by `bytes`.
-fn with_weights(name: &str, bytes: &[u8]) -> PathBuf {
+fn with_weights(name: &str, bytes: &[u8]) -> Scratch {
     let d = temp(name);
     std::fs::copy(
         fixtures().join("llama-tiny/config.json"),

@@ -5,7 +5,8 @@
 //! - [`reference`](mod@reference): literal, deliberately naive implementations of the paper's
 //!   anchor construction (appendix A.1) and Algorithm 1, written from the text
 //!   without sharing code with `forefly-anchors`, to cross-check it.
-//! - [`files`]: scratch copies of fixture folders.
+//! - [`files`]: scratch folders removed after their test, scratch copies of
+//!   fixture folders.
 //! - [`fuzz`]: inputs for the parsers' fuzz tests (arbitrary bytes and
 //!   mutations of valid files) and [`fuzz::PeakAlloc`], the allocator that
 //!   lets them assert no allocation past the bounds.

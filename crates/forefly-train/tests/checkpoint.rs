@@ -9,6 +9,7 @@ mod common;
 use common::{FlightEpisode, SHAPE, flight, smooth_features};
 use forefly_losses::Objective;
 use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, HeadVariant};
+use forefly_testkit::files::Scratch;
 use forefly_train::{
     Phase, Progress, Schedule, Stage, StageConfig, StepLog, TrainError, TrainSet,
     latest_checkpoint, load_train_checkpoint, run_stage, save_train_checkpoint,
@@ -32,11 +33,8 @@ fn stage() -> StageConfig {
     }
 }
 
-fn temp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("forefly-ckpt-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp");
-    d
+fn temp(name: &str) -> Scratch {
+    Scratch::dir(&format!("ckpt-{name}"))
 }
 
 #[test]

@@ -5,6 +5,7 @@
 
 mod common;
 
+use forefly_testkit::files::Scratch;
 use std::path::{Path, PathBuf};
 
 use common::{log, tensors};
@@ -25,10 +26,8 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forefly-data-run-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn temp(name: &str) -> Scratch {
+    Scratch::fresh(&format!("data-run-{name}"))
 }
 
 fn fixture() -> PathBuf {
@@ -84,7 +83,7 @@ fn a_gen_data_folder_trains_bit_for_bit_as_the_in_memory_demonstrations() {
     train_and_evaluate(&c, &devices, &memory, false, &Silent).expect("in memory");
     let disk = temp("disk");
     let from_disk = RunConfig {
-        data: Some(data.clone()),
+        data: Some(data.to_path_buf()),
         ..config()
     };
     train_and_evaluate(&from_disk, &devices, &disk, false, &Silent).expect("from the folder");
@@ -176,7 +175,7 @@ fn a_broken_dataset_stops_with_the_readers_error_before_training() {
         .expect("remove");
     let out = temp("broken-run");
     let c = RunConfig {
-        data: Some(broken.clone()),
+        data: Some(broken.to_path_buf()),
         depth: false,
         episodes: 1,
         ..config()
@@ -221,7 +220,7 @@ fn a_broken_dataset_stops_with_the_readers_error_before_training() {
     std::fs::write(&meta, bad).expect("write");
     let out3 = temp("broken-gen-run");
     let c = RunConfig {
-        data: Some(generated.clone()),
+        data: Some(generated.to_path_buf()),
         episodes: 1,
         holdout_episodes: 1,
         ..config()
@@ -232,7 +231,7 @@ fn a_broken_dataset_stops_with_the_readers_error_before_training() {
     let empty = temp("empty");
     std::fs::create_dir_all(&empty).expect("dir");
     let c = RunConfig {
-        data: Some(empty.clone()),
+        data: Some(empty.to_path_buf()),
         ..config()
     };
     let e = train_and_evaluate(&c, &devices, &temp("empty-run"), false, &Silent)
@@ -241,7 +240,7 @@ fn a_broken_dataset_stops_with_the_readers_error_before_training() {
         matches!(e, TrainError::Data(DataError::Layout { .. })),
         "{e}"
     );
-    for d in [broken, out, out2, generated, out3, empty, temp("empty-run")] {
+    for d in [broken, out, out2, generated, out3, empty] {
         let _ = std::fs::remove_dir_all(d);
     }
 }

@@ -4,7 +4,7 @@
 
 mod common;
 
-use std::path::PathBuf;
+use forefly_testkit::files::Scratch;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use common::{log, tensors};
@@ -13,10 +13,8 @@ use forefly_train::{
     Devices, Flow, Observer, Phase, Progress, RunConfig, Silent, TrainError, train_and_evaluate,
 };
 
-fn temp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forefly-pipeline-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn temp(name: &str) -> Scratch {
+    Scratch::fresh(&format!("pipeline-{name}"))
 }
 
 fn config() -> RunConfig {

@@ -4,7 +4,8 @@
 // Each test binary uses part of this.
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
+use forefly_testkit::files::Scratch;
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -58,12 +59,9 @@ pub(crate) fn limited(args: &[&str]) -> Run {
 
 static RUNS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-pub(crate) fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir()
-        .join(format!("forefly-xtask-tests-{}", std::process::id()))
-        .join(name);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
+/// A scratch folder removed when the returned guard is dropped.
+pub(crate) fn scratch(name: &str) -> Scratch {
+    Scratch::dir(&format!("xtask-{name}"))
 }
 
 /// Asserts a typed error: exit 1, nothing on stdout, every needle in stderr.
