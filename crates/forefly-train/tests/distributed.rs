@@ -14,8 +14,8 @@ use common::{FlightEpisode, SHAPE, flight, smooth_features};
 use forefly_losses::{BatchCounts, Objective};
 use forefly_model::{ForeFly, ForeFlyConfig, HeadVariant};
 use forefly_train::{
-    Devices, EpisodeFeatures, Schedule, Stage, StageConfig, StepLog, TrainSet, make_batch,
-    parallel_grads, replica_on, run_stage,
+    Devices, EpisodeFeatures, Schedule, Stage, StageConfig, StepLog, TrainError, TrainSet,
+    make_batch, parallel_grads, replica_on, run_stage,
 };
 
 const STEPS: usize = 20;
@@ -44,7 +44,7 @@ fn losses(
     devices: &[Device],
     replicas: usize,
     split_at: Option<usize>,
-) -> Vec<f64> {
+) -> Result<Vec<f64>, TrainError> {
     let episode = FlightEpisode::new();
     let set = TrainSet::new(vec![episode.view(features)], vec![episode.samples.clone()]);
     let config = StageConfig {
@@ -74,9 +74,9 @@ fn losses(
         Ok(())
     };
     let cut = split_at.unwrap_or(STEPS);
-    let model = run_stage(model, &stage, &mut optim, 0..cut, devices, &mut log).expect("train");
-    run_stage(model, &stage, &mut optim, cut..STEPS, devices, &mut log).expect("train");
-    out
+    let model = run_stage(model, &stage, &mut optim, 0..cut, devices, &mut log)?;
+    run_stage(model, &stage, &mut optim, cut..STEPS, devices, &mut log)?;
+    Ok(out)
 }
 
 /// Asserts `many` is within `tol` (relative, absolute below 1) of `one` at
@@ -103,11 +103,11 @@ fn two_replicas_of_batch_8_repeat_one_replica_of_batch_16() {
     let features = smooth_features(flight().len(), 32);
     let flex = spread(&["flex"]);
     let model = tiny(&flex[0]);
-    let one = losses(&features, model.clone(), &flex, 1, None);
+    let one = losses(&features, model.clone(), &flex, 1, None).expect("train");
     let first = one[..5].iter().sum::<f64>() / 5.0;
     let last = one[STEPS - 5..].iter().sum::<f64>() / 5.0;
     assert!(last < first, "the stage trains: {first:.4} -> {last:.4}");
-    let two = losses(&features, model, &spread(&["flex", "flex"]), 2, None);
+    let two = losses(&features, model, &spread(&["flex", "flex"]), 2, None).expect("train");
     assert_close(&one, &two, 1e-5, "flex,flex");
 }
 
@@ -116,10 +116,10 @@ fn replicas_on_two_distinct_devices_repeat_one_replica() {
     let features = smooth_features(flight().len(), 32);
     let flex = spread(&["flex"]);
     let model = tiny(&flex[0]);
-    let one = losses(&features, model.clone(), &flex, 1, None);
+    let one = losses(&features, model.clone(), &flex, 1, None).expect("train");
     let devices = spread(&["flex", "ndarray"]);
     assert_ne!(devices[0], devices[1]);
-    let two = losses(&features, model.clone(), &devices, 2, None);
+    let two = losses(&features, model.clone(), &devices, 2, None).expect("train");
     // flex's and ndarray's kernels round differently, and 20 steps of AdamW
     // amplify that: from six random initialisations the worst step differed
     // by 1.8e-5 to 6.2e-5. The gather itself is exact to 1e-5 (the test
@@ -127,8 +127,21 @@ fn replicas_on_two_distinct_devices_repeat_one_replica() {
     assert_close(&one, &two, 2e-4, "flex,ndarray");
     // Stopped after 7 steps and continued (the resume of a run: the model
     // and the optimizer live on the main device only): the same losses.
-    let again = losses(&features, model, &devices, 2, Some(7));
+    let again = losses(&features, model, &devices, 2, Some(7)).expect("train");
     assert_eq!(two, again);
+}
+
+#[test]
+fn a_non_finite_loss_on_two_devices_stops_before_the_step() {
+    let bad = common::nan_features(flight().len());
+    let devices = spread(&["flex", "ndarray"]);
+    match losses(&bad, tiny(&devices[0]), &devices, 2, None) {
+        Err(TrainError::NonFiniteLoss { step, terms }) => {
+            assert_eq!(step, 0);
+            assert!(!terms.is_empty());
+        }
+        other => panic!("expected a non-finite loss, got {other:?}"),
+    }
 }
 
 #[test]

@@ -134,13 +134,7 @@ fn replicas_repeat_the_single_replica_losses() {
 
 #[test]
 fn a_non_finite_loss_stops_the_stage() {
-    let steps = flight().len();
-    let good = smooth_features(steps, 32);
-    let mut values: Vec<f32> = (0..steps).flat_map(|t| good.frame(t).to_vec()).collect();
-    for t in 0..steps {
-        values[t * 5 * 17 * 32 + 3] = f32::NAN; // every frame's front global token
-    }
-    let bad = EpisodeFeatures::from_values(steps, 32, values).expect("valid");
+    let bad = common::nan_features(flight().len());
     match losses(&bad, tiny(&device()), None, 1) {
         Err(TrainError::NonFiniteLoss { step, terms }) => {
             assert_eq!(step, 0);

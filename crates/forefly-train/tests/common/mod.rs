@@ -159,3 +159,14 @@ impl FlightEpisode {
         }
     }
 }
+
+/// [`smooth_features`] of width 32 with every frame's front global token
+/// NaN: a loss over them is not finite.
+pub fn nan_features(steps: usize) -> EpisodeFeatures {
+    let good = smooth_features(steps, 32);
+    let mut values: Vec<f32> = (0..steps).flat_map(|t| good.frame(t).to_vec()).collect();
+    for t in 0..steps {
+        values[t * 5 * 17 * 32 + 3] = f32::NAN;
+    }
+    EpisodeFeatures::from_values(steps, 32, values).expect("valid")
+}
