@@ -149,6 +149,11 @@ pub(crate) struct RunArgs {
     /// previous one: first heading, corners, glide start) is drawn per epoch.
     #[arg(long, default_value_t = 4)]
     pub(crate) turn_repeat: usize,
+    /// Times each detour state (a label more than 30 degrees off the
+    /// horizontal bearing to the target, further than 20 m from it: where
+    /// the expert's route leaves the bearing) is drawn per epoch.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) detour_repeat: usize,
     /// Weight of an extra direction term (1 - cos between the predicted and
     /// the labelled direction) added to the paper's L_W + L_A; 0: the
     /// paper's objective (the default: over three seeds 4 scored the same
@@ -282,6 +287,7 @@ impl RunArgs {
             lr: self.lr,
             stop_repeat: self.stop_repeat,
             turn_repeat: self.turn_repeat,
+            detour_repeat: self.detour_repeat,
             direction_weight: self.direction_weight,
             perturbed_episodes: self.perturbed_episodes,
             perturb_deg: self.perturb_deg,

@@ -75,7 +75,7 @@ pub use guidance::{
     GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, guidance, start_bearing,
 };
 pub use observer::{Flow, Observer, Silent};
-pub use open_loop::{OpenLoop, TURN_DEG, open_loop};
+pub use open_loop::{DETOUR_DEG, DETOUR_FROM_M, OpenLoop, TURN_DEG, open_loop};
 pub use parallel::{ParallelGrads, parallel_grads, replica, replica_on};
 pub use phase::{Phase, UnknownPhase};
 pub use pipeline::{CHECKPOINTS_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};

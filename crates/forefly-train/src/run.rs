@@ -288,7 +288,7 @@ fn results_json(
             "eval_episodes": config.eval_episodes,
             "epochs": config.epochs, "batch": config.batch, "lr": config.lr,
             "pretrain_steps": config.pretrain_steps, "stop_repeat": config.stop_repeat,
-            "turn_repeat": config.turn_repeat, "direction_weight": config.direction_weight,
+            "turn_repeat": config.turn_repeat, "detour_repeat": config.detour_repeat, "direction_weight": config.direction_weight,
             "perturbed_episodes": config.perturbed_episodes, "perturb_deg": config.perturb_deg,
             "dagger_rounds": config.dagger_rounds,
             "dagger_episodes": config.dagger_episodes, "dagger_epochs": config.dagger_epochs,

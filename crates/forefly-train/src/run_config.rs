@@ -36,6 +36,9 @@ pub struct RunConfig {
     /// Times each turn state is drawn per epoch
     /// ([`crate::TrainSet::with_turns_repeated`]; 1: once).
     pub turn_repeat: usize,
+    /// Times each detour state is drawn per epoch
+    /// ([`crate::TrainSet::with_detours_repeated`]; 1: once).
+    pub detour_repeat: usize,
     /// Weight of an extra direction term `1 − d̂ᵀd`
     /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`
     /// (4: a 10-degree error then costs 0.08 instead of 0.015, the order of
@@ -108,6 +111,7 @@ impl Default for RunConfig {
             lr: 1e-3,
             stop_repeat: 8,
             turn_repeat: 4,
+            detour_repeat: 1,
             direction_weight: 0.0,
             perturbed_episodes: 200,
             perturb_deg: 20.0,

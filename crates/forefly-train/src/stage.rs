@@ -97,6 +97,35 @@ impl<'a> TrainSet<'a> {
         self
     }
 
+    /// The same set with every detour state (a label more than
+    /// [`crate::DETOUR_DEG`] off the horizontal bearing to the target,
+    /// further than [`crate::DETOUR_FROM_M`] from it: the states where the
+    /// expert's route leaves the bearing, around a building or along a
+    /// street) drawn `times` times per epoch. With the guidance token's
+    /// bearing as an input, "fly the bearing" is right at most states and
+    /// wrong at these, where the learned policy's collisions happen;
+    /// `times <= 1` leaves the set as it is.
+    pub fn with_detours_repeated(mut self, times: usize) -> Self {
+        if times <= 1 {
+            return self;
+        }
+        let mut detours = Vec::new();
+        for (e, (view, samples)) in self.episodes.iter().zip(&self.samples).enumerate() {
+            for (k, detour) in crate::open_loop::detour_states(view, samples)
+                .into_iter()
+                .enumerate()
+            {
+                if detour {
+                    detours.push((e, k));
+                }
+            }
+        }
+        for _ in 1..times {
+            self.index.extend_from_slice(&detours);
+        }
+        self
+    }
+
     /// Number of samples (repeated ones counted each time).
     pub fn len(&self) -> usize {
         self.index.len()

@@ -178,6 +178,21 @@ fn repeated_stops_and_turns_are_drawn_that_many_times_per_epoch() {
             .len(),
         n
     );
+    // The detour states: the corner and every state north of it (the
+    // target is east), but not the stop: 11, drawn 3 times each.
+    let detoured = TrainSet::new(vec![ep], vec![samples.clone()]).with_detours_repeated(3);
+    assert_eq!(detoured.len(), n + 2 * 11);
+    let drawn: Vec<(usize, usize)> = (0..detoured.len())
+        .flat_map(|step| detoured.batch_indices(3, step, 1))
+        .collect();
+    for k in 0..n {
+        let expected = if (13..stop).contains(&k) { 3 } else { 1 };
+        assert_eq!(
+            drawn.iter().filter(|&&(_, j)| j == k).count(),
+            expected,
+            "state {k}"
+        );
+    }
     let set = TrainSet::new(vec![ep], vec![samples]).with_stops_repeated(8);
     assert_eq!(set.len(), n + 7);
     // One epoch (batch 1): every moving sample once, the stop 8 times.
