@@ -151,7 +151,9 @@ pub(crate) struct RunArgs {
     pub(crate) turn_repeat: usize,
     /// Times each detour state (a label more than 30 degrees off the
     /// horizontal bearing to the target, further than 20 m from it: where
-    /// the expert's route leaves the bearing) is drawn per epoch.
+    /// the expert's route leaves the bearing) is drawn per epoch (1, the
+    /// default: once; over three seeds 4 scored lower on held-out training
+    /// episodes, docs/results.md).
     #[arg(long, default_value_t = 1)]
     pub(crate) detour_repeat: usize,
     /// Weight of an extra direction term (1 - cos between the predicted and

@@ -37,7 +37,9 @@ pub struct RunConfig {
     /// ([`crate::TrainSet::with_turns_repeated`]; 1: once).
     pub turn_repeat: usize,
     /// Times each detour state is drawn per epoch
-    /// ([`crate::TrainSet::with_detours_repeated`]; 1: once).
+    /// ([`crate::TrainSet::with_detours_repeated`]; 1, the default: once;
+    /// over three seeds 4 halved one seed's collisions and lowered the
+    /// held-out SR on average, docs/results.md).
     pub detour_repeat: usize,
     /// Weight of an extra direction term `1 − d̂ᵀd`
     /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`
