@@ -28,6 +28,12 @@ mod validate;
 
 use clap::{Parser, Subcommand};
 
+/// mimalloc instead of glibc's malloc: a training step allocates and frees
+/// megabyte buffers op after op, and glibc hands them back to the kernel, so
+/// every next op faults its pages in again (docs/perf.md).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// The unit tests fuzz the trajectory parser with the allocation bound checked.
 #[cfg(test)]
 #[global_allocator]

@@ -24,6 +24,7 @@ mod mask;
 mod preset;
 mod priming;
 mod rope;
+mod softmax;
 mod tokenizer;
 mod trajectory;
 mod visual;

@@ -6,12 +6,13 @@
 
 use burn::module::Module;
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig, RmsNorm, RmsNormConfig};
-use burn::tensor::activation::{silu, softmax};
+use burn::tensor::activation::silu;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 
 use crate::error::{ModelError, Result};
 use crate::llama_config::LlamaConfig;
 use crate::rope::Rope;
+use crate::softmax::masked_softmax;
 
 /// Grouped-query self-attention.
 #[derive(Module, Debug)]
@@ -61,8 +62,7 @@ impl SelfAttention {
         };
         let (k, v) = (repeat(k), repeat(v));
         let scores = q.matmul(k.transpose()).div_scalar((hd as f64).sqrt());
-        let scores = scores.mask_fill(mask, f32::NEG_INFINITY);
-        let attn = softmax(scores, 3);
+        let attn = masked_softmax(scores, mask);
         let out = attn.matmul(v).swap_dims(1, 2).reshape([b, l, h * hd]);
         self.o_proj.forward(out)
     }

@@ -76,25 +76,8 @@ impl<'a> TrainSet<'a> {
     /// one state in 13 turns, and "carry on" is right at all the others, so
     /// the turns are what a policy learns last and misses in closed loop;
     /// `times <= 1` leaves the set as it is.
-    pub fn with_turns_repeated(mut self, times: usize) -> Self {
-        if times <= 1 {
-            return self;
-        }
-        let mut turns = Vec::new();
-        for (e, (view, samples)) in self.episodes.iter().zip(&self.samples).enumerate() {
-            for (k, turn) in crate::open_loop::turn_states(view, samples)
-                .into_iter()
-                .enumerate()
-            {
-                if turn {
-                    turns.push((e, k));
-                }
-            }
-        }
-        for _ in 1..times {
-            self.index.extend_from_slice(&turns);
-        }
-        self
+    pub fn with_turns_repeated(self, times: usize) -> Self {
+        self.repeat_where(times, crate::open_loop::turn_states)
     }
 
     /// The same set with every detour state (a label more than
@@ -105,23 +88,33 @@ impl<'a> TrainSet<'a> {
     /// bearing as an input, "fly the bearing" is right at most states and
     /// wrong at these, where the learned policy's collisions happen;
     /// `times <= 1` leaves the set as it is.
-    pub fn with_detours_repeated(mut self, times: usize) -> Self {
+    pub fn with_detours_repeated(self, times: usize) -> Self {
+        self.repeat_where(times, crate::open_loop::detour_states)
+    }
+
+    /// Appends `times - 1` more draws of every state `pick` marks (one flag
+    /// per sample of an episode), in episode and sample order.
+    fn repeat_where(
+        mut self,
+        times: usize,
+        pick: fn(&EpisodeView<'_>, &[Sample]) -> Vec<bool>,
+    ) -> Self {
         if times <= 1 {
             return self;
         }
-        let mut detours = Vec::new();
+        let mut picked = Vec::new();
         for (e, (view, samples)) in self.episodes.iter().zip(&self.samples).enumerate() {
-            for (k, detour) in crate::open_loop::detour_states(view, samples)
-                .into_iter()
-                .enumerate()
-            {
-                if detour {
-                    detours.push((e, k));
-                }
-            }
+            let flags = pick(view, samples);
+            picked.extend(
+                flags
+                    .into_iter()
+                    .enumerate()
+                    .filter(|&(_, f)| f)
+                    .map(|(k, _)| (e, k)),
+            );
         }
         for _ in 1..times {
-            self.index.extend_from_slice(&detours);
+            self.index.extend_from_slice(&picked);
         }
         self
     }

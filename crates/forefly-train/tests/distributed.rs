@@ -10,9 +10,9 @@ mod common;
 use burn::module::{Module, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor};
-use common::{FlightEpisode, SHAPE, flight, smooth_features};
+use common::{FlightEpisode, SHAPE, flight, smooth_features, tiny};
 use forefly_losses::{BatchCounts, Objective};
-use forefly_model::{ForeFly, ForeFlyConfig, HeadVariant};
+use forefly_model::ForeFly;
 use forefly_train::{
     Devices, EpisodeFeatures, Schedule, Stage, StageConfig, StepLog, TrainError, TrainSet,
     make_batch, parallel_grads, replica_on, run_stage,
@@ -26,13 +26,6 @@ fn spread(names: &[&str]) -> Vec<Device> {
     Devices::spread(&specs)
         .expect("cpu devices")
         .replica_devices
-}
-
-fn tiny(device: &Device) -> ForeFly {
-    ForeFlyConfig::tiny()
-        .with_head(HeadVariant::Mlp)
-        .init(device)
-        .expect("valid")
 }
 
 /// The losses of a `STEPS`-step stage at batch `BATCH` from `model` (on

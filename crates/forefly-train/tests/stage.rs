@@ -4,10 +4,10 @@
 
 mod common;
 
-use common::{FlightEpisode, SHAPE, flight, smooth_features};
+use common::{FlightEpisode, SHAPE, flight, smooth_features, tiny};
 use forefly_data::{SampleConfig, build_samples};
 use forefly_losses::Objective;
-use forefly_model::{DeviceChoice, ForeFly, ForeFlyConfig, HeadVariant};
+use forefly_model::{DeviceChoice, ForeFly};
 use forefly_train::{
     EpisodeFeatures, EpisodeView, Schedule, Stage, StageConfig, StepLog, TrainError, TrainSet,
     run_stage,
@@ -31,13 +31,6 @@ fn stage(total: usize) -> StageConfig {
 
 fn device() -> burn::tensor::Device {
     DeviceChoice::Flex.device().expect("flex").autodiff()
-}
-
-fn tiny(device: &burn::tensor::Device) -> ForeFly {
-    ForeFlyConfig::tiny()
-        .with_head(HeadVariant::Mlp)
-        .init(device)
-        .expect("valid")
 }
 
 /// The losses of a 40-step stage from `model` with `replicas`, run in one

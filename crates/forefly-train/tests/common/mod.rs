@@ -170,3 +170,11 @@ pub fn nan_features(steps: usize) -> EpisodeFeatures {
     }
     EpisodeFeatures::from_values(steps, 32, values).expect("valid")
 }
+
+/// The tiny preset with the MLP head (stage 1's), initialised on `device`.
+pub fn tiny(device: &burn::tensor::Device) -> forefly_model::ForeFly {
+    forefly_model::ForeFlyConfig::tiny()
+        .with_head(forefly_model::HeadVariant::Mlp)
+        .init(device)
+        .expect("valid")
+}
