@@ -30,7 +30,9 @@ use clap::{Parser, Subcommand};
 
 /// mimalloc instead of glibc's malloc: a training step allocates and frees
 /// megabyte buffers op after op, and glibc hands them back to the kernel, so
-/// every next op faults its pages in again (docs/perf.md).
+/// every next op faults its pages in again (docs/perf.md). Not in the unit
+/// tests, which count their allocations with the allocator below.
+#[cfg(not(test))]
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
