@@ -190,6 +190,11 @@ pub(crate) struct RunArgs {
     /// Epochs over the aggregated set per DAgger round.
     #[arg(long, default_value_t = 0.5)]
     pub(crate) dagger_epochs: f64,
+    /// Decay of an exponential moving average of the weights through stage 2
+    /// and the DAgger rounds (e.g. 0.999); the run also saves it
+    /// (`model-ema`) and evaluates it as `forefly-ema`. 0: none.
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) ema_decay: f64,
     /// Device: flex, ndarray or wgpu.
     #[arg(long, default_value = "flex")]
     pub(crate) device: String,
@@ -299,6 +304,7 @@ impl RunArgs {
             dagger_max_deviation_m: self.dagger_max_deviation,
             dagger_lr: self.dagger_lr,
             dagger_epochs: self.dagger_epochs,
+            ema_decay: self.ema_decay,
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
             threads: self.threads,

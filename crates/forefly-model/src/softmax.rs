@@ -28,18 +28,21 @@ use burn::tensor::{Bool, Tensor};
 ///   `[B, H, L, L]`
 pub(crate) fn masked_softmax(scores: Tensor<4>, masked: Tensor<4, Bool>) -> Tensor<4> {
     if !scores.is_tracked() {
-        return softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3);
+        return filled_softmax(scores, masked);
     }
-    let p = softmax(
-        scores
-            .clone()
-            .inner()
-            .mask_fill(masked.inner(), f32::NEG_INFINITY),
-        3,
-    );
+    let p = filled_softmax(scores.clone().inner(), masked.inner());
     let z = scores.clone() - scores.detach();
     let mean = (z.clone() * p.clone()).sum_dim(3);
     p * (z - mean).add_scalar(1.0)
+}
+
+/// `softmax(mask_fill(scores, -inf))` over the last axis: the decomposed
+/// softmax on a recorded graph, the backend's fused one off it.
+///
+/// # Shapes
+/// - scores: `[B, H, L, L]`; masked: broadcastable to it -> `[B, H, L, L]`
+fn filled_softmax(scores: Tensor<4>, masked: Tensor<4, Bool>) -> Tensor<4> {
+    softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3)
 }
 
 #[cfg(test)]
@@ -51,12 +54,6 @@ mod tests {
 
     fn host(t: Tensor<4>) -> Vec<f32> {
         t.into_data().convert::<f32>().try_to_vec().expect("f32")
-    }
-
-    /// The decomposed softmax burn's autodiff runs, as the attention
-    /// computed it before.
-    fn reference(scores: Tensor<4>, masked: Tensor<4, Bool>) -> Tensor<4> {
-        softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3)
     }
 
     #[test]
@@ -85,7 +82,7 @@ mod tests {
                 (host(y.inner()), host(g))
             };
             let (y, g) = run(masked_softmax);
-            let (y_ref, g_ref) = run(reference);
+            let (y_ref, g_ref) = run(filled_softmax);
             for (k, (a, r)) in y.iter().zip(&y_ref).enumerate() {
                 assert!((a - r).abs() <= 1e-6, "{choice:?} value {k}: {a} vs {r}");
             }

@@ -77,17 +77,23 @@ pub struct FlightConfig {
     pub sample: SampleConfig,
     /// Episodes flown at once, one batched forward per step.
     pub lockstep: usize,
+    /// Threads stepping the running episodes' worlds (kinematics, collision
+    /// sweep, the five views) between two forwards, each a contiguous part
+    /// of them (1 to 16). The flights do not depend on it.
+    pub threads: usize,
 }
 
 impl FlightConfig {
     /// The built-in world and samples, `model`'s batch shape, 32 episodes in
-    /// lockstep.
+    /// lockstep, their worlds stepped on 2 threads (both cores of a 2-core
+    /// CPU).
     pub fn for_model(model: &ForeFly) -> Result<Self> {
         Ok(Self {
             env: EnvConfig::default(),
             shape: BatchShape::for_model(model)?,
             sample: SampleConfig::default(),
             lockstep: 32,
+            threads: 2,
         })
     }
 }
@@ -145,6 +151,7 @@ pub fn fly_timed(
         shape,
         sample,
         lockstep,
+        threads,
     } = *config;
     let env = EnvConfig {
         render: true,
@@ -227,14 +234,17 @@ pub fn fly_timed(
         times.policy_s += clock.elapsed().as_secs_f64();
         times.steps += 1;
         let clock = Instant::now();
-        for (j, mut r) in running.drain(..).enumerate() {
-            let a = Action {
-                direction: Vector3::from(body[j]),
-                magnitude_m: f64::from(mag[j]),
-            };
-            let t = r.env.step(&a)?;
-            if !t.done {
-                r.observe(&t.observation)?;
+        let actions: Vec<Action> = body
+            .iter()
+            .zip(&mag)
+            .map(|(&d, &m)| Action {
+                direction: Vector3::from(d),
+                magnitude_m: f64::from(m),
+            })
+            .collect();
+        let ended = step_worlds(&mut running, &actions, threads)?;
+        for (mut r, done) in running.drain(..).zip(ended) {
+            if !done {
                 still.push(r);
                 continue;
             }
@@ -242,7 +252,10 @@ pub fn fly_timed(
                 .env
                 .record()
                 .ok_or(forefly_sim::SimError::NotRunning { last_step: None })?;
-            let features = r.features.ok_or_else(|| missing_features(&r.spec.id))?;
+            let features = r
+                .features
+                .take()
+                .ok_or_else(|| missing_features(&r.spec.id))?;
             let done = Rollout {
                 episode,
                 poses: pose_records(&r.positions, &r.yaws),
@@ -266,6 +279,48 @@ fn missing_features(id: &str) -> TrainError {
         expected: 1,
         got: 0,
     }
+}
+
+/// Steps each running episode's world with its action (observing the new
+/// state unless the episode ended), `running` split into contiguous parts
+/// over `threads` scoped threads; whether each episode ended, in order.
+fn step_worlds(running: &mut [Running], actions: &[Action], threads: usize) -> Result<Vec<bool>> {
+    let step = |part: &mut [Running], acts: &[Action]| -> Result<Vec<bool>> {
+        part.iter_mut()
+            .zip(acts)
+            .map(|(r, a)| {
+                let t = r.env.step(a)?;
+                if !t.done {
+                    r.observe(&t.observation)?;
+                }
+                Ok(t.done)
+            })
+            .collect()
+    };
+    let per = running.len().div_ceil(threads.clamp(1, 16)).max(1);
+    if running.len() <= per {
+        return step(running, actions);
+    }
+    let parts: Vec<Result<Vec<bool>>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = running
+            .chunks_mut(per)
+            .zip(actions.chunks(per))
+            .map(|(part, acts)| scope.spawn(move || step(part, acts)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or(Err(TrainError::WorkerPanicked {
+                    what: "a closed-loop world step",
+                }))
+            })
+            .collect()
+    });
+    let mut ended = Vec::with_capacity(running.len());
+    for p in parts {
+        ended.extend(p?);
+    }
+    Ok(ended)
 }
 
 impl Running {

@@ -13,6 +13,7 @@
 
 use std::path::{Path, PathBuf};
 
+use burn::module::Module;
 use burn::optim::ModuleOptimizer;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::Device;
@@ -26,6 +27,7 @@ use crate::phase::Phase;
 pub const LATEST_FILE: &str = "latest";
 const MODEL_PACK: &str = "train.bpk";
 const OPTIM_PACK: &str = "optimizer.bpk";
+const AVERAGE_PACK: &str = "average.bpk";
 const PROGRESS_FILE: &str = "progress.json";
 
 /// Where a run stands: the phase (stage or DAgger round) and the next step.
@@ -47,18 +49,23 @@ pub struct Resumed {
     pub model: ForeFly,
     /// The optimizer with its state.
     pub optim: ModuleOptimizer,
+    /// The phase's weight average ([`crate::WeightAverage`]), when the run
+    /// keeps one.
+    pub average: Option<ForeFly>,
     /// Where the run stood.
     pub progress: Progress,
 }
 
-/// Writes a checkpoint of `model` and `optim` as `root/<name>/` and points
-/// `root/latest` at it; returns the folder. Older checkpoint folders in
-/// `root` but the previous one are removed.
+/// Writes a checkpoint of `model`, `optim` and the weight `average` (if the
+/// run keeps one) as `root/<name>/` and points `root/latest` at it; returns
+/// the folder. Older checkpoint folders in `root` but the previous one are
+/// removed.
 pub fn save_train_checkpoint(
     root: &Path,
     config: &ForeFlyConfig,
     model: &ForeFly,
     optim: &ModuleOptimizer,
+    average: Option<&ForeFly>,
     progress: &Progress,
 ) -> Result<PathBuf> {
     let name = format!("{}-{:06}", progress.phase, progress.step);
@@ -79,13 +86,10 @@ pub fn save_train_checkpoint(
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
     save_checkpoint(&tmp, config, model)?;
-    let pack = tmp.join(MODEL_PACK);
-    let mut store = BurnpackStore::from_file(&pack)
-        .auto_extension(false)
-        .overwrite(true);
-    model
-        .save_into(&mut store)
-        .map_err(|e| bad(&pack, format!("{e}")))?;
+    save_pack(model, &tmp.join(MODEL_PACK))?;
+    if let Some(average) = average {
+        save_pack(average, &tmp.join(AVERAGE_PACK))?;
+    }
     let opack = tmp.join(OPTIM_PACK);
     optim
         .save(&opack)
@@ -162,26 +166,8 @@ pub fn load_train_checkpoint(
     let config: ForeFlyConfig = forefly_model::read_config(&config_path)?;
     // Training holds the weights, their gradients and two Adam moments.
     config.check_size(4).map_err(|e| e.in_file(&config_path))?;
-    let mut model = config.init(device).map_err(|e| e.in_file(&config_path))?;
-    let pack = dir.join(MODEL_PACK);
-    if !pack.is_file() {
-        return Err(bad(&pack, "missing, or not a regular file".into()));
-    }
-    let mut store = BurnpackStore::from_file(&pack)
-        .auto_extension(false)
-        .allow_partial(false);
-    let result = model
-        .load_from(&mut store)
-        .map_err(|e| bad(&pack, format!("{e}")))?;
-    if let Some(e) = result.errors.first() {
-        return Err(bad(&pack, format!("{e:?}")));
-    }
-    if let Some((key, _)) = result.missing.first() {
-        return Err(bad(&pack, format!("tensor `{key}` missing")));
-    }
-    if let Some(key) = result.unused.first() {
-        return Err(bad(&pack, format!("unexpected tensor `{key}`")));
-    }
+    let init = || config.init(device).map_err(|e| e.in_file(&config_path));
+    let mut model = load_pack(init()?, &dir.join(MODEL_PACK))?;
     model.visual = model.visual.frozen();
     let opack = dir.join(OPTIM_PACK);
     if !opack.is_file() {
@@ -190,12 +176,55 @@ pub fn load_train_checkpoint(
     let optim = optim
         .load(&opack)
         .map_err(|e| bad(&opack, format!("{e}")))?;
+    let apack = dir.join(AVERAGE_PACK);
+    let average = if apack.exists() {
+        let mut a = load_pack(init()?, &apack)?;
+        a.visual = a.visual.frozen();
+        Some(a.valid())
+    } else {
+        None
+    };
     Ok(Resumed {
         config,
         model,
         optim,
+        average,
         progress,
     })
+}
+
+/// `model`'s weights and parameter ids as the burnpack `pack`.
+fn save_pack(model: &ForeFly, pack: &Path) -> Result<()> {
+    let mut store = BurnpackStore::from_file(pack)
+        .auto_extension(false)
+        .overwrite(true);
+    model
+        .save_into(&mut store)
+        .map_err(|e| bad(pack, format!("{e}")))
+}
+
+/// `model` with the weights and parameter ids of the burnpack `pack`, every
+/// tensor present and none left over.
+fn load_pack(mut model: ForeFly, pack: &Path) -> Result<ForeFly> {
+    if !pack.is_file() {
+        return Err(bad(pack, "missing, or not a regular file".into()));
+    }
+    let mut store = BurnpackStore::from_file(pack)
+        .auto_extension(false)
+        .allow_partial(false);
+    let result = model
+        .load_from(&mut store)
+        .map_err(|e| bad(pack, format!("{e}")))?;
+    if let Some(e) = result.errors.first() {
+        return Err(bad(pack, format!("{e:?}")));
+    }
+    if let Some((key, _)) = result.missing.first() {
+        return Err(bad(pack, format!("tensor `{key}` missing")));
+    }
+    if let Some(key) = result.unused.first() {
+        return Err(bad(pack, format!("unexpected tensor `{key}`")));
+    }
+    Ok(model)
 }
 
 fn bad(path: &Path, reason: String) -> TrainError {

@@ -66,6 +66,14 @@ pub enum TrainError {
         /// Found count.
         got: usize,
     },
+    /// The weight average and the trained model differ in structure.
+    #[error("the weight average holds {average} parameters; the trained model has {trained}")]
+    AverageStructure {
+        /// Float parameters of the average.
+        average: usize,
+        /// Float parameters of the trained model.
+        trained: usize,
+    },
     /// A training checkpoint is missing, malformed or does not match.
     #[error("{path}: checkpoint: {reason}")]
     Checkpoint {

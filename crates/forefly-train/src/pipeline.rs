@@ -14,6 +14,7 @@ use forefly_losses::{DirectionLoss, Objective};
 use forefly_model::{ForeFly, ForeFlyConfig, HeadVariant, save_checkpoint};
 use serde_json::json;
 
+use crate::average::WeightAverage;
 use crate::batch::BatchShape;
 use crate::checkpoint::{
     Progress, latest_checkpoint, load_train_checkpoint, read_progress, save_train_checkpoint,
@@ -35,6 +36,8 @@ use crate::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
 pub const MODEL_DIR: &str = "model";
 /// Where the model is saved before the DAgger rounds (for the comparison).
 pub const NO_DAGGER_DIR: &str = "model-no-dagger";
+/// The last phase's weight average ([`RunConfig::ema_decay`]), in the run folder.
+pub const EMA_DIR: &str = "model-ema";
 /// The training checkpoints' folder in a run folder.
 pub const CHECKPOINTS_DIR: &str = "checkpoints";
 
@@ -140,6 +143,8 @@ impl Run<'_> {
         let d = model.llm.d_model;
         let mut extra: Vec<Demo> = Vec::new();
         let mut current: Option<ForeFly> = None;
+        // The weight average of the last phase that kept one.
+        let mut last_average: Option<ForeFly> = None;
         let rounds = self.dagger_rounds(prep);
         if rounds < config.dagger_rounds {
             obs.note(&format!(
@@ -204,20 +209,36 @@ impl Run<'_> {
                 config.seed ^ ((phase.index() as u64) << 8),
                 config.replicas,
             );
-            let (mut m, mut optim, first) = match resume.take() {
+            let (mut m, mut optim, first, saved_average) = match resume.take() {
                 Some((dir, _)) => {
                     let r = load_train_checkpoint(&dir, cfg.optimizer(), &dev.train)?;
                     if r.progress.done {
                         current = Some(r.model);
+                        last_average = r.average;
                         continue;
                     }
-                    (r.model, r.optim, r.progress.step)
+                    (r.model, r.optim, r.progress.step, r.average)
                 }
                 None => (
                     self.begin_phase(phase, &phase_cfg, current.take(), prep)?,
                     cfg.optimizer(),
                     0,
+                    None,
                 ),
+            };
+            let mut average = match (self.keeps_average(phase), saved_average) {
+                (false, _) => None,
+                (true, Some(a)) => Some(WeightAverage::resume(a, config.ema_decay, first)),
+                (true, None) if first == 0 => Some(WeightAverage::new(&m, config.ema_decay)),
+                (true, None) => {
+                    return Err(TrainError::Checkpoint {
+                        path: ckpt_root,
+                        reason: format!(
+                            "{phase} step {first} has no weight average (average.bpk), but this run keeps one (ema_decay {}): resume with the options the run was started with",
+                            config.ema_decay
+                        ),
+                    });
+                }
             };
             let total = cfg.schedule.total;
             let name = phase.to_string();
@@ -254,6 +275,9 @@ impl Run<'_> {
                     if let Err(e) = log.write(&entry) {
                         log_err.get_or_insert(e);
                     }
+                    if let Some(a) = average.as_mut() {
+                        a.update(m)?;
+                    }
                     let done = l.step + 1 == total;
                     if done || (l.step + 1).is_multiple_of(every) {
                         let progress = Progress {
@@ -261,7 +285,8 @@ impl Run<'_> {
                             step: l.step + 1,
                             done,
                         };
-                        save_train_checkpoint(&ckpt_root, &phase_cfg, m, o, &progress)?;
+                        let a = average.as_ref().map(WeightAverage::model);
+                        save_train_checkpoint(&ckpt_root, &phase_cfg, m, o, a, &progress)?;
                         if obs.checkpointed(&progress) == Flow::Stop {
                             return Err(TrainError::Interrupted {
                                 phase,
@@ -291,20 +316,31 @@ impl Run<'_> {
                 clock.elapsed().as_secs_f64(),
                 set.len()
             ));
+            last_average = average.map(WeightAverage::into_model);
             if !prep.holdout.is_empty() {
-                let ol = open_loop(&m.valid(), &prep.holdout, &dev.plain, 64)?;
-                log.write(&json!({"phase": name, "open_loop": ol}))?;
-                obs.note(&format!(
-                    "{phase} on {} held-out samples: direction {:.1} deg ({:.1} at {} turns), magnitude {:.2} m, stop precision {:.2} recall {:.2} (predicted {:.2} m there)",
-                    ol.samples,
-                    ol.direction_error_deg,
-                    ol.turn_direction_error_deg,
-                    ol.turns,
-                    ol.magnitude_error_m,
-                    ol.stop_precision,
-                    ol.stop_recall,
-                    ol.stop_magnitude_m
-                ));
+                let trained = m.valid();
+                let models = std::iter::once(("open_loop", "", &trained)).chain(
+                    last_average
+                        .iter()
+                        .map(|a| ("open_loop_ema", " (average)", a)),
+                );
+                for (key, which, net) in models {
+                    let ol = open_loop(net, &prep.holdout, &dev.plain, 64)?;
+                    let mut entry = json!({"phase": name});
+                    entry[key] = json!(ol);
+                    log.write(&entry)?;
+                    obs.note(&format!(
+                        "{phase}{which} on {} held-out samples: direction {:.1} deg ({:.1} at {} turns), magnitude {:.2} m, stop precision {:.2} recall {:.2} (predicted {:.2} m there)",
+                        ol.samples,
+                        ol.direction_error_deg,
+                        ol.turn_direction_error_deg,
+                        ol.turns,
+                        ol.magnitude_error_m,
+                        ol.stop_precision,
+                        ol.stop_recall,
+                        ol.stop_magnitude_m
+                    ));
+                }
             }
             current = Some(m);
         }
@@ -315,7 +351,16 @@ impl Run<'_> {
             });
         };
         save_checkpoint(&self.out.join(MODEL_DIR), model, &trained)?;
+        if let Some(a) = &last_average {
+            save_checkpoint(&self.out.join(EMA_DIR), model, a)?;
+        }
         Ok(trained)
+    }
+
+    /// Whether `phase` keeps a weight average ([`RunConfig::ema_decay`]):
+    /// stage 2 and the DAgger rounds, when the decay is above 0.
+    fn keeps_average(&self, phase: Phase) -> bool {
+        phase != Phase::Stage1 && self.config.ema_decay > 0.0
     }
 
     /// The model a phase starts from: stage 1 a fresh network with the

@@ -10,6 +10,7 @@
 //! | `checkpoints/` | resumable training checkpoints |
 //! | `dagger/round-<r>/` | each round's corrected demonstrations |
 //! | `model/`, `model-no-dagger/` | the trained network before and after DAgger |
+//! | `model-ema/` | the weight average of the last phase, with `ema_decay > 0` (evaluated as `forefly-ema`) |
 //! | `episodes/<policy>-<split>.jsonl` | every evaluated flight (`holdout-<policy>-seen.jsonl`: the held-out training episodes) |
 //! | `results.json` | the reports of every policy, how their episodes ended (`outcomes`), the held-out training episodes (`holdout`: what to tune on), the run's settings and timings |
 
@@ -17,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use forefly_model::{DeviceChoice, Preset};
+use forefly_model::{DeviceChoice, ForeFly, Preset};
 use serde_json::{Value, json};
 
 use crate::baseline::Baseline;
@@ -29,7 +30,7 @@ use crate::evaluate::{
 };
 use crate::observer::Observer;
 use crate::phase::Phase;
-use crate::pipeline::{CHECKPOINTS_DIR, NO_DAGGER_DIR, Run};
+use crate::pipeline::{CHECKPOINTS_DIR, EMA_DIR, NO_DAGGER_DIR, Run};
 use crate::prepare::ENCODER_FILE;
 use crate::run_config::RunConfig;
 use crate::run_log::RunLog;
@@ -143,24 +144,33 @@ pub fn train_and_evaluate(
         "forefly".into(),
         write_policy_episodes(out, "forefly", &episodes)?,
     ));
-    let before = if run.dagger_rounds(&prep) > 0 {
-        Some(forefly_model::load_checkpoint(&out.join(NO_DAGGER_DIR), &devices.plain)?.1)
-    } else {
-        None
-    };
-    if let Some(before) = &before {
+    // The other networks the run saved: before DAgger, the weight average.
+    let mut others: Vec<(&str, ForeFly)> = Vec::new();
+    for (name, dir, saved) in [
+        (
+            "forefly-no-dagger",
+            NO_DAGGER_DIR,
+            run.dagger_rounds(&prep) > 0,
+        ),
+        ("forefly-ema", EMA_DIR, config.ema_decay > 0.0),
+    ] {
+        if saved {
+            others.push((
+                name,
+                forefly_model::load_checkpoint(&out.join(dir), &devices.plain)?.1,
+            ));
+        }
+    }
+    for (name, m) in &others {
         let episodes = evaluate_model(
-            before,
+            m,
             &prep.tokenizer,
             &specs,
             &devices.plain,
             observer,
-            "eval forefly-no-dagger",
+            &format!("eval {name}"),
         )?;
-        reports.push((
-            "forefly-no-dagger".into(),
-            write_policy_episodes(out, "forefly-no-dagger", &episodes)?,
-        ));
+        reports.push(((*name).into(), write_policy_episodes(out, name, &episodes)?));
     }
     for baseline in [Baseline::Random, Baseline::Fixed, Baseline::Bearing] {
         let episodes = evaluate_baseline(baseline, &specs, config.seed, observer)?;
@@ -174,8 +184,8 @@ pub fn train_and_evaluate(
     let mut holdout: Vec<(String, PolicyReport)> = Vec::new();
     if !prep.holdout_specs.is_empty() && prep.in_world() {
         let trained = model.valid();
-        let models = std::iter::once(("forefly", &trained))
-            .chain(before.as_ref().map(|m| ("forefly-no-dagger", m)));
+        let models =
+            std::iter::once(("forefly", &trained)).chain(others.iter().map(|(name, m)| (*name, m)));
         for (name, m) in models {
             let episodes = evaluate_model(
                 m,

@@ -67,6 +67,12 @@ pub struct RunConfig {
     pub dagger_lr: Option<f64>,
     /// Epochs over the aggregated set per DAgger round.
     pub dagger_epochs: f64,
+    /// Decay of an exponential moving average of the weights kept through
+    /// stage 2 and each DAgger round ([`crate::WeightAverage`], restarted at
+    /// each phase's start); the run saves the last phase's average in
+    /// `model-ema` and evaluates it beside the trained weights, as
+    /// `forefly-ema`. 0: none.
+    pub ema_decay: f64,
     /// Seed of everything (data stream, initialisation, batch order).
     pub seed: u64,
     /// Training steps between checkpoints.
@@ -123,6 +129,7 @@ impl Default for RunConfig {
             dagger_max_deviation_m: 25.0,
             dagger_lr: None,
             dagger_epochs: 0.5,
+            ema_decay: 0.0,
             seed: 0,
             checkpoint_every: 100,
             threads: 2,
@@ -215,6 +222,13 @@ impl RunConfig {
                 "a finite angle >= 0",
             );
         }
+        if !(self.ema_decay.is_finite() && (0.0..1.0).contains(&self.ema_decay)) {
+            return bad(
+                "ema_decay",
+                self.ema_decay.to_string(),
+                "a decay in [0, 1) (0: no average)",
+            );
+        }
         if self.checkpoint_every == 0 {
             return bad("checkpoint_every", "0".into(), "at least 1 step");
         }
@@ -269,6 +283,14 @@ mod tests {
             };
             let e = c.validate().expect_err("bad weight");
             assert!(e.to_string().contains("direction_weight"), "{e}");
+        }
+        for d in [1.0, -0.1, f64::NAN] {
+            let c = RunConfig {
+                ema_decay: d,
+                ..RunConfig::default()
+            };
+            let e = c.validate().expect_err("bad decay");
+            assert!(e.to_string().contains("ema_decay"), "{e}");
         }
     }
 }

@@ -53,11 +53,32 @@ fn a_tiny_model_flies_episodes_in_lockstep() {
             shape: SHAPE,
             sample: SampleConfig::default(),
             lockstep: 2,
+            threads: 2,
         },
         &device,
         |_| seen += 1,
     )
     .expect("fly");
+    // The worlds stepped on one thread: the same flights.
+    let (alone, _) = fly_timed(
+        &model,
+        &tokenizer,
+        &specs,
+        &FlightConfig {
+            env,
+            shape: SHAPE,
+            sample: SampleConfig::default(),
+            lockstep: 2,
+            threads: 1,
+        },
+        &device,
+        |_| {},
+    )
+    .expect("fly");
+    for (a, b) in out.iter().zip(&alone) {
+        assert_eq!(a.episode.path, b.episode.path);
+        assert_eq!(a.poses, b.poses);
+    }
     assert_eq!((out.len(), seen), (2, 2));
     // Both episodes start together: one batched forward per state of the longer one.
     let longest = out.iter().map(|r| r.poses.len()).max().expect("two");

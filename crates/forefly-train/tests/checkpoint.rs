@@ -71,7 +71,7 @@ fn a_run_resumed_from_disk_repeats_the_uninterrupted_losses() {
                     step: l.step + 1,
                     done: false,
                 };
-                save_train_checkpoint(&root, &config, m, o, &p)?;
+                save_train_checkpoint(&root, &config, m, o, None, &p)?;
             }
             Ok(())
         },

@@ -1,6 +1,6 @@
 //! The whole pipeline in process on the tiny preset: a run stopped by its
 //! observer after a stage-2 checkpoint and resumed writes the same log as
-//! the uninterrupted run, and lands the same model.
+//! the uninterrupted run, and lands the same model and weight average.
 
 mod common;
 
@@ -29,6 +29,7 @@ fn config() -> RunConfig {
         dagger_episodes: 2,
         dagger_epochs: 0.2,
         checkpoint_every: 3,
+        ema_decay: 0.9,
         evaluate: false,
         ..RunConfig::default()
     }
@@ -86,7 +87,10 @@ fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     // Open-loop figures on the held-out demonstrations after every phase.
     let open: Vec<&serde_json::Value> = want.iter().filter_map(|v| v.get("open_loop")).collect();
     assert_eq!(open.len(), 3);
-    for o in open {
+    // And of the weight average, kept from stage 2 on.
+    let ema: Vec<&serde_json::Value> = want.iter().filter_map(|v| v.get("open_loop_ema")).collect();
+    assert_eq!(ema.len(), 2);
+    for o in open.into_iter().chain(ema) {
         let deg = o["direction_error_deg"].as_f64().expect("degrees");
         assert!((0.0..=180.0).contains(&deg), "{o}");
         assert!(o["samples"].as_u64().expect("count") > 0);
@@ -110,8 +114,13 @@ fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     let got = log(&cut);
     assert_eq!(got.len(), want.len());
     for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-        match (g.get("open_loop"), w.get("open_loop")) {
-            (Some(a), Some(b)) => assert_open_loop_close(a, b, i),
+        let figures = |v: &serde_json::Value| {
+            v.get("open_loop")
+                .or_else(|| v.get("open_loop_ema"))
+                .cloned()
+        };
+        match (figures(g), figures(w)) {
+            (Some(a), Some(b)) => assert_open_loop_close(&a, &b, i),
             _ => assert_eq!(
                 g, w,
                 "line {i}: the resumed run repeats the uninterrupted log"
@@ -121,9 +130,15 @@ fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     for f in [
         "model/model.safetensors",
         "model-no-dagger/model.safetensors",
+        "model-ema/model.safetensors",
     ] {
         assert_eq!(tensors(&cut.join(f)), tensors(&full.join(f)), "{f}");
     }
+    assert_ne!(
+        tensors(&full.join("model-ema/model.safetensors")),
+        tensors(&full.join("model/model.safetensors")),
+        "the average is not the last step's weights"
+    );
     for d in [full, cut] {
         std::fs::remove_dir_all(d).expect("clean");
     }
