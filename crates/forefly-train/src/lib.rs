@@ -80,7 +80,7 @@ pub use observer::{Flow, Observer, Silent};
 pub use open_loop::{DETOUR_DEG, DETOUR_FROM_M, OpenLoop, TURN_DEG, open_loop};
 pub use parallel::{ParallelGrads, parallel_grads, replica, replica_on};
 pub use phase::{Phase, UnknownPhase};
-pub use pipeline::{CHECKPOINTS_DIR, EMA_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
+pub use pipeline::{CHECKPOINTS_DIR, LAST_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
 pub use prepare::{ENCODER_FILE, FEATURES_DIR, Prepared};
 pub use pretrain::{PretrainConfig, PretrainLog, pretrain_encoder};
 pub use recorded::{DATA_FILE, DataPlan, DataRecord, PRETRAIN_MAX_EPISODES, evaluate_recorded};

@@ -36,8 +36,9 @@ use crate::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
 pub const MODEL_DIR: &str = "model";
 /// Where the model is saved before the DAgger rounds (for the comparison).
 pub const NO_DAGGER_DIR: &str = "model-no-dagger";
-/// The last phase's weight average ([`RunConfig::ema_decay`]), in the run folder.
-pub const EMA_DIR: &str = "model-ema";
+/// The last step's weights when the run's model is a weight average
+/// ([`RunConfig::ema_decay`]), in the run folder.
+pub const LAST_DIR: &str = "model-last";
 /// The training checkpoints' folder in a run folder.
 pub const CHECKPOINTS_DIR: &str = "checkpoints";
 
@@ -115,7 +116,10 @@ impl Run<'_> {
     /// Trains `model` through both stages and the DAgger rounds on `prep`,
     /// resuming from the run's latest checkpoint when [`Run::resume`]; saves
     /// the result in `out/model` (and the model before DAgger in
-    /// `out/model-no-dagger`). Every step goes to `log`.
+    /// `out/model-no-dagger`) and returns it. With a weight average
+    /// ([`RunConfig::ema_decay`]) the result is the last phase's average
+    /// (off the graph), the last step's weights going to `out/model-last`.
+    /// Every step goes to `log`.
     pub fn train_model(
         &self,
         model: &ForeFlyConfig,
@@ -176,10 +180,12 @@ impl Run<'_> {
                             reason: format!("{phase} has no model to fly"),
                         });
                     };
+                    // The policy so far: the phase's average when kept.
+                    let flown = last_average.as_ref().unwrap_or(m);
                     if round == 1 {
-                        save_checkpoint(&self.out.join(NO_DAGGER_DIR), model, m)?;
+                        save_checkpoint(&self.out.join(NO_DAGGER_DIR), model, flown)?;
                     }
-                    extra.extend(dagger_round(self, prep, m, &dir, round)?);
+                    extra.extend(dagger_round(self, prep, flown, &dir, round)?);
                 }
             }
             if resume.as_ref().is_some_and(|(_, p)| phase < p.phase) {
@@ -318,12 +324,16 @@ impl Run<'_> {
             ));
             last_average = average.map(WeightAverage::into_model);
             if !prep.holdout.is_empty() {
+                // The phase's model (its average when kept), and the last
+                // step's weights beside an average.
                 let trained = m.valid();
-                let models = std::iter::once(("open_loop", "", &trained)).chain(
-                    last_average
-                        .iter()
-                        .map(|a| ("open_loop_ema", " (average)", a)),
-                );
+                let models = match &last_average {
+                    Some(a) => vec![
+                        ("open_loop", " (average)", a),
+                        ("open_loop_last", " (last step)", &trained),
+                    ],
+                    None => vec![("open_loop", "", &trained)],
+                };
                 for (key, which, net) in models {
                     let ol = open_loop(net, &prep.holdout, &dev.plain, 64)?;
                     let mut entry = json!({"phase": name});
@@ -350,11 +360,17 @@ impl Run<'_> {
                 reason: "no phase ran".into(),
             });
         };
-        save_checkpoint(&self.out.join(MODEL_DIR), model, &trained)?;
-        if let Some(a) = &last_average {
-            save_checkpoint(&self.out.join(EMA_DIR), model, a)?;
+        match last_average {
+            Some(average) => {
+                save_checkpoint(&self.out.join(MODEL_DIR), model, &average)?;
+                save_checkpoint(&self.out.join(LAST_DIR), model, &trained)?;
+                Ok(average)
+            }
+            None => {
+                save_checkpoint(&self.out.join(MODEL_DIR), model, &trained)?;
+                Ok(trained)
+            }
         }
-        Ok(trained)
     }
 
     /// Whether `phase` keeps a weight average ([`RunConfig::ema_decay`]):

@@ -10,7 +10,7 @@
 //! | `checkpoints/` | resumable training checkpoints |
 //! | `dagger/round-<r>/` | each round's corrected demonstrations |
 //! | `model/`, `model-no-dagger/` | the trained network before and after DAgger |
-//! | `model-ema/` | the weight average of the last phase, with `ema_decay > 0` (evaluated as `forefly-ema`) |
+//! | `model-last/` | with `ema_decay > 0`, where `model/` is the last phase's weight average: the last step's weights (evaluated as `forefly-last`) |
 //! | `episodes/<policy>-<split>.jsonl` | every evaluated flight (`holdout-<policy>-seen.jsonl`: the held-out training episodes) |
 //! | `results.json` | the reports of every policy, how their episodes ended (`outcomes`), the held-out training episodes (`holdout`: what to tune on), the run's settings and timings |
 
@@ -30,7 +30,7 @@ use crate::evaluate::{
 };
 use crate::observer::Observer;
 use crate::phase::Phase;
-use crate::pipeline::{CHECKPOINTS_DIR, EMA_DIR, NO_DAGGER_DIR, Run};
+use crate::pipeline::{CHECKPOINTS_DIR, LAST_DIR, NO_DAGGER_DIR, Run};
 use crate::prepare::ENCODER_FILE;
 use crate::run_config::RunConfig;
 use crate::run_log::RunLog;
@@ -144,7 +144,8 @@ pub fn train_and_evaluate(
         "forefly".into(),
         write_policy_episodes(out, "forefly", &episodes)?,
     ));
-    // The other networks the run saved: before DAgger, the weight average.
+    // The other networks the run saved: before DAgger, the last step's
+    // weights beside a weight average.
     let mut others: Vec<(&str, ForeFly)> = Vec::new();
     for (name, dir, saved) in [
         (
@@ -152,7 +153,7 @@ pub fn train_and_evaluate(
             NO_DAGGER_DIR,
             run.dagger_rounds(&prep) > 0,
         ),
-        ("forefly-ema", EMA_DIR, config.ema_decay > 0.0),
+        ("forefly-last", LAST_DIR, config.ema_decay > 0.0),
     ] {
         if saved {
             others.push((
@@ -303,7 +304,7 @@ fn results_json(
             "dagger_rounds": config.dagger_rounds,
             "dagger_episodes": config.dagger_episodes, "dagger_epochs": config.dagger_epochs,
             "dagger_lr": config.dagger_peak_lr(),
-            "dagger_max_deviation_m": config.dagger_max_deviation_m,
+            "dagger_max_deviation_m": config.dagger_max_deviation_m, "ema_decay": config.ema_decay,
             "device": devices.describe(), "seed": config.seed, "guidance": config.guidance,
             "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         }),

@@ -69,9 +69,13 @@ pub struct RunConfig {
     pub dagger_epochs: f64,
     /// Decay of an exponential moving average of the weights kept through
     /// stage 2 and each DAgger round ([`crate::WeightAverage`], restarted at
-    /// each phase's start); the run saves the last phase's average in
-    /// `model-ema` and evaluates it beside the trained weights, as
-    /// `forefly-ema`. 0: none.
+    /// each phase's start). The run's model (`model/`, evaluated as
+    /// `forefly`, flown by DAgger) is then the last phase's average; the
+    /// last step's weights are saved in `model-last` and evaluated beside
+    /// it as `forefly-last`. 0.999 by default (an average over about the
+    /// last thousand steps: over three seeds it flew 66.0 % of 250 held-out
+    /// training episodes against 61.5 % for the last step's weights,
+    /// docs/results.md); 0: none, the last step's weights.
     pub ema_decay: f64,
     /// Seed of everything (data stream, initialisation, batch order).
     pub seed: u64,
@@ -129,7 +133,7 @@ impl Default for RunConfig {
             dagger_max_deviation_m: 25.0,
             dagger_lr: None,
             dagger_epochs: 0.5,
-            ema_decay: 0.0,
+            ema_decay: 0.999,
             seed: 0,
             checkpoint_every: 100,
             threads: 2,

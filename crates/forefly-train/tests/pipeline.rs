@@ -87,8 +87,12 @@ fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     // Open-loop figures on the held-out demonstrations after every phase.
     let open: Vec<&serde_json::Value> = want.iter().filter_map(|v| v.get("open_loop")).collect();
     assert_eq!(open.len(), 3);
-    // And of the weight average, kept from stage 2 on.
-    let ema: Vec<&serde_json::Value> = want.iter().filter_map(|v| v.get("open_loop_ema")).collect();
+    // And of the last step's weights beside the weight average, kept from
+    // stage 2 on.
+    let ema: Vec<&serde_json::Value> = want
+        .iter()
+        .filter_map(|v| v.get("open_loop_last"))
+        .collect();
     assert_eq!(ema.len(), 2);
     for o in open.into_iter().chain(ema) {
         let deg = o["direction_error_deg"].as_f64().expect("degrees");
@@ -116,7 +120,7 @@ fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     for (i, (g, w)) in got.iter().zip(&want).enumerate() {
         let figures = |v: &serde_json::Value| {
             v.get("open_loop")
-                .or_else(|| v.get("open_loop_ema"))
+                .or_else(|| v.get("open_loop_last"))
                 .cloned()
         };
         match (figures(g), figures(w)) {
@@ -130,12 +134,12 @@ fn a_run_stopped_after_a_stage2_checkpoint_resumes_to_the_same_log_and_model() {
     for f in [
         "model/model.safetensors",
         "model-no-dagger/model.safetensors",
-        "model-ema/model.safetensors",
+        "model-last/model.safetensors",
     ] {
         assert_eq!(tensors(&cut.join(f)), tensors(&full.join(f)), "{f}");
     }
     assert_ne!(
-        tensors(&full.join("model-ema/model.safetensors")),
+        tensors(&full.join("model-last/model.safetensors")),
         tensors(&full.join("model/model.safetensors")),
         "the average is not the last step's weights"
     );
