@@ -191,11 +191,11 @@ pub(crate) struct RunArgs {
     #[arg(long, default_value_t = 0.5)]
     pub(crate) dagger_epochs: f64,
     /// Decay of an exponential moving average of the weights through stage 2
-    /// and the DAgger rounds (e.g. 0.999): the run's model (`model/`,
-    /// `forefly`) is then the average, the last step's weights going to
-    /// `model-last/` (evaluated as `forefly-last`). 0.999 by default (over
-    /// three seeds it scored higher on held-out training episodes than the
-    /// last step's weights, docs/results.md); 0: none.
+    /// and the DAgger rounds: the run's model (`model/`, `forefly`) is then
+    /// the average, the last step's weights going to `model-last/` (flown on
+    /// the held-out episodes as `forefly-last`). 0.999 by default (over three
+    /// seeds it scored higher on held-out training episodes than the last
+    /// step's weights, docs/results.md); 0: none.
     #[arg(long, default_value_t = 0.999)]
     pub(crate) ema_decay: f64,
     /// Device: flex, ndarray or wgpu.

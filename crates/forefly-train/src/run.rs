@@ -10,7 +10,7 @@
 //! | `checkpoints/` | resumable training checkpoints |
 //! | `dagger/round-<r>/` | each round's corrected demonstrations |
 //! | `model/`, `model-no-dagger/` | the trained network before and after DAgger |
-//! | `model-last/` | with `ema_decay > 0`, where `model/` is the last phase's weight average: the last step's weights (evaluated as `forefly-last`) |
+//! | `model-last/` | with `ema_decay > 0`, where `model/` is the last phase's weight average: the last step's weights (flown on the held-out training episodes as `forefly-last`) |
 //! | `episodes/<policy>-<split>.jsonl` | every evaluated flight (`holdout-<policy>-seen.jsonl`: the held-out training episodes) |
 //! | `results.json` | the reports of every policy, how their episodes ended (`outcomes`), the held-out training episodes (`holdout`: what to tune on), the run's settings and timings |
 
@@ -144,25 +144,27 @@ pub fn train_and_evaluate(
         "forefly".into(),
         write_policy_episodes(out, "forefly", &episodes)?,
     ));
-    // The other networks the run saved: before DAgger, the last step's
-    // weights beside a weight average.
-    let mut others: Vec<(&str, ForeFly)> = Vec::new();
-    for (name, dir, saved) in [
+    // The other networks the run saved: before DAgger (flown on the
+    // evaluation episodes too), and the last step's weights beside a weight
+    // average (on the held-out training episodes alone: what the average
+    // adds is a choice, tuned there; `cargo xtask eval --checkpoint
+    // RUN/model-last` flies the rest).
+    let mut others: Vec<(&str, ForeFly, bool)> = Vec::new();
+    for (name, dir, saved, on_eval) in [
         (
             "forefly-no-dagger",
             NO_DAGGER_DIR,
             run.dagger_rounds(&prep) > 0,
+            true,
         ),
-        ("forefly-last", LAST_DIR, config.ema_decay > 0.0),
+        ("forefly-last", LAST_DIR, config.ema_decay > 0.0, false),
     ] {
         if saved {
-            others.push((
-                name,
-                forefly_model::load_checkpoint(&out.join(dir), &devices.plain)?.1,
-            ));
+            let m = forefly_model::load_checkpoint(&out.join(dir), &devices.plain)?.1;
+            others.push((name, m, on_eval));
         }
     }
-    for (name, m) in &others {
+    for (name, m, _) in others.iter().filter(|o| o.2) {
         let episodes = evaluate_model(
             m,
             &prep.tokenizer,
@@ -185,8 +187,8 @@ pub fn train_and_evaluate(
     let mut holdout: Vec<(String, PolicyReport)> = Vec::new();
     if !prep.holdout_specs.is_empty() && prep.in_world() {
         let trained = model.valid();
-        let models =
-            std::iter::once(("forefly", &trained)).chain(others.iter().map(|(name, m)| (*name, m)));
+        let models = std::iter::once(("forefly", &trained))
+            .chain(others.iter().map(|(name, m, _)| (*name, m)));
         for (name, m) in models {
             let episodes = evaluate_model(
                 m,

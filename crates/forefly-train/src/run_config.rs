@@ -71,11 +71,12 @@ pub struct RunConfig {
     /// stage 2 and each DAgger round ([`crate::WeightAverage`], restarted at
     /// each phase's start). The run's model (`model/`, evaluated as
     /// `forefly`, flown by DAgger) is then the last phase's average; the
-    /// last step's weights are saved in `model-last` and evaluated beside
-    /// it as `forefly-last`. 0.999 by default (an average over about the
-    /// last thousand steps: over three seeds it flew 66.0 % of 250 held-out
-    /// training episodes against 61.5 % for the last step's weights,
-    /// docs/results.md); 0: none, the last step's weights.
+    /// last step's weights are saved in `model-last` and flown beside it on
+    /// the held-out training episodes as `forefly-last`. 0.999 by default
+    /// (an average over about the last thousand steps: over three seeds it
+    /// flew 66.0 % of 250 held-out training episodes against 61.5 % for the
+    /// last step's weights, docs/results.md); 0: none, the last step's
+    /// weights.
     pub ema_decay: f64,
     /// Seed of everything (data stream, initialisation, batch order).
     pub seed: u64,
