@@ -240,7 +240,7 @@ impl Run<'_> {
                     return Err(TrainError::Checkpoint {
                         path: ckpt_root,
                         reason: format!(
-                            "{phase} step {first} has no weight average (average.bpk), but this run keeps one (ema_decay {}): resume with the options the run was started with",
+                            "{phase} step {first} has no weight average (average.bpk), but this run keeps one (ema_decay {}): resume with the options the run was started with (--ema-decay 0 for a run started without an average)",
                             config.ema_decay
                         ),
                     });

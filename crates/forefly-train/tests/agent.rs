@@ -43,38 +43,21 @@ fn a_tiny_model_flies_episodes_in_lockstep() {
         max_steps: 12,
         ..EnvConfig::default()
     };
+    let flights = |threads| FlightConfig {
+        env,
+        shape: SHAPE,
+        sample: SampleConfig::default(),
+        lockstep: 2,
+        threads,
+    };
     let mut seen = 0;
-    let (out, times) = fly_timed(
-        &model,
-        &tokenizer,
-        &specs,
-        &FlightConfig {
-            env,
-            shape: SHAPE,
-            sample: SampleConfig::default(),
-            lockstep: 2,
-            threads: 2,
-        },
-        &device,
-        |_| seen += 1,
-    )
+    let (out, times) = fly_timed(&model, &tokenizer, &specs, &flights(2), &device, |_| {
+        seen += 1
+    })
     .expect("fly");
     // The worlds stepped on one thread: the same flights.
-    let (alone, _) = fly_timed(
-        &model,
-        &tokenizer,
-        &specs,
-        &FlightConfig {
-            env,
-            shape: SHAPE,
-            sample: SampleConfig::default(),
-            lockstep: 2,
-            threads: 1,
-        },
-        &device,
-        |_| {},
-    )
-    .expect("fly");
+    let (alone, _) =
+        fly_timed(&model, &tokenizer, &specs, &flights(1), &device, |_| {}).expect("fly");
     for (a, b) in out.iter().zip(&alone) {
         assert_eq!(a.episode.path, b.episode.path);
         assert_eq!(a.poses, b.poses);
