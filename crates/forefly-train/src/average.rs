@@ -20,6 +20,9 @@ use crate::error::{Result, TrainError};
 #[derive(Clone, Debug)]
 pub struct WeightAverage {
     model: ForeFly,
+    /// Each float parameter's shape, in visiting order: what a trained
+    /// model must match.
+    shapes: Vec<Vec<usize>>,
     decay: f64,
     updates: usize,
 }
@@ -27,14 +30,18 @@ pub struct WeightAverage {
 impl WeightAverage {
     /// Starts the average at `model`'s weights.
     pub fn new(model: &ForeFly, decay: f64) -> Self {
-        Self::resume(model.valid(), decay, 0)
+        Self::resume(model.clone(), decay, 0)
     }
 
     /// Continues an average `model` that has seen `updates` updates (a
     /// checkpoint's, with the phase's step as the count).
     pub fn resume(model: ForeFly, decay: f64, updates: usize) -> Self {
+        let model = model.valid();
+        let mut own = Weights::default();
+        model.visit(&mut own);
         Self {
-            model: model.valid(),
+            model,
+            shapes: own.shapes,
             decay,
             updates,
         }
@@ -51,11 +58,9 @@ impl WeightAverage {
     pub fn update(&mut self, trained: &ForeFly) -> Result<()> {
         let mut seen = Weights::default();
         trained.visit(&mut seen);
-        let mut own = Weights::default();
-        self.model.visit(&mut own);
-        if own.shapes != seen.shapes {
+        if self.shapes != seen.shapes {
             return Err(TrainError::AverageStructure {
-                average: own.shapes.len(),
+                average: self.shapes.len(),
                 trained: seen.shapes.len(),
             });
         }

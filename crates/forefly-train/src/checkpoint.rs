@@ -178,9 +178,7 @@ pub fn load_train_checkpoint(
         .map_err(|e| bad(&opack, format!("{e}")))?;
     let apack = dir.join(AVERAGE_PACK);
     let average = if apack.exists() {
-        let mut a = load_pack(init()?, &apack)?;
-        a.visual = a.visual.frozen();
-        Some(a.valid())
+        Some(load_pack(init()?, &apack)?.valid())
     } else {
         None
     };
