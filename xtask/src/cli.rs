@@ -157,10 +157,11 @@ pub(crate) struct RunArgs {
     #[arg(long, default_value_t = 1)]
     pub(crate) detour_repeat: usize,
     /// Weight of an extra direction term (1 - cos between the predicted and
-    /// the labelled direction) added to the paper's L_W + L_A; 0: the
-    /// paper's objective (the default: over three seeds 4 scored the same
-    /// on held-out training episodes, docs/results.md).
-    #[arg(long, default_value_t = 0.0)]
+    /// the labelled direction) added to the paper's L_W + L_A (4 by default:
+    /// with the weight average, over three seeds, 68.5 % of held-out
+    /// training episodes against 66.0 % without it, fewer collisions,
+    /// docs/results.md); 0: the paper's objective alone.
+    #[arg(long, default_value_t = 4.0)]
     pub(crate) direction_weight: f64,
     /// Training episodes the expert also flies with a slowly drifting yaw
     /// added to its actions, every visited state labelled with its clean

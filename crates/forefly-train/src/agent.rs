@@ -19,6 +19,7 @@ use crate::batch::{BatchShape, EpisodeView, make_batch};
 use crate::demo::{Demo, pose_records};
 use crate::error::{Result, TrainError};
 use crate::features::{EpisodeFeatures, encode_views};
+use crate::parallel::thread_pools;
 
 /// One closed-loop episode of the model.
 #[derive(Debug, Clone)]
@@ -79,7 +80,12 @@ pub struct FlightConfig {
     pub lockstep: usize,
     /// Threads stepping the running episodes' worlds (kinematics, collision
     /// sweep, the five views) between two forwards, each a contiguous part
-    /// of them (1 to 16). The flights do not depend on it.
+    /// of them (1 to 16), and, above 1, parts the batched forward is split
+    /// into, each on its own thread and rayon pool (the cores shared out).
+    /// A given count is reproducible; across counts the flights agree up to
+    /// the float rounding of the split forward (a part pads to its own
+    /// longest instruction, masked either way), which a closed loop can
+    /// carry on.
     pub threads: usize,
 }
 
@@ -162,6 +168,11 @@ pub fn fly_timed(
         local_tokens: 0,
         ..sample.memory
     };
+    let pools = if threads > 1 {
+        thread_pools(threads)?
+    } else {
+        Vec::new()
+    };
     let mut out: Vec<Option<Rollout>> = vec![None; specs.len()];
     let mut queue = specs.iter().enumerate();
     let mut running: Vec<Running> = Vec::new();
@@ -216,10 +227,7 @@ pub fn fly_timed(
             .zip(&samples)
             .map(|(r, s)| Ok((r.view()?, s)))
             .collect::<Result<Vec<(EpisodeView<'_>, &Sample)>>>()?;
-        let batch = make_batch(&items, &model.trajectory, shape, device);
-        let action = model.forward(batch.input).action;
-        let dir = host(action.direction, "action directions")?;
-        let mag = host(action.magnitude, "action magnitudes")?;
+        let (dir, mag) = act(model, &items, shape, device, &pools)?;
         let mut still = Vec::with_capacity(n);
         // Directions come in the batch's frame; the kinematics take the body's.
         let body: Vec<[f64; 3]> = items
@@ -279,6 +287,58 @@ fn missing_features(id: &str) -> TrainError {
         expected: 1,
         got: 0,
     }
+}
+
+/// The model's actions for `items`: directions (`3` values per item, in
+/// the batch's frame) and magnitudes (metres). With several `pools` the
+/// batch is split into that many contiguous parts, each forwarded on its
+/// own scoped thread inside its own pool (burn's CPU kernels run on the
+/// current rayon pool): one batched forward of the tiny network's small
+/// ops keeps about one core busy, two halves keep two. An item's action
+/// depends on its part only through float rounding: a part pads to its own
+/// longest instruction and route memory (masked either way).
+fn act(
+    model: &ForeFly,
+    items: &[(EpisodeView<'_>, &Sample)],
+    shape: BatchShape,
+    device: &Device,
+    pools: &[rayon::ThreadPool],
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    let one = |part: &[(EpisodeView<'_>, &Sample)]| -> Result<(Vec<f32>, Vec<f32>)> {
+        let batch = make_batch(part, &model.trajectory, shape, device);
+        let action = model.forward(batch.input).action;
+        Ok((
+            host(action.direction, "action directions")?,
+            host(action.magnitude, "action magnitudes")?,
+        ))
+    };
+    let per = items.len().div_ceil(pools.len().max(1)).max(1);
+    if items.len() <= per {
+        return one(items);
+    }
+    let parts: Vec<Result<(Vec<f32>, Vec<f32>)>> = std::thread::scope(|scope| {
+        let one = &one;
+        let handles: Vec<_> = items
+            .chunks(per)
+            .zip(pools)
+            .map(|(part, pool)| scope.spawn(move || pool.install(|| one(part))))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or(Err(TrainError::WorkerPanicked {
+                    what: "a closed-loop forward",
+                }))
+            })
+            .collect()
+    });
+    let (mut dir, mut mag) = (Vec::with_capacity(3 * items.len()), Vec::new());
+    for p in parts {
+        let (d, m) = p?;
+        dir.extend(d);
+        mag.extend(m);
+    }
+    Ok((dir, mag))
 }
 
 /// Steps each running episode's world with its action (observing the new

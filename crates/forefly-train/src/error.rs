@@ -184,6 +184,12 @@ pub enum TrainError {
         /// What the thread did.
         what: &'static str,
     },
+    /// A thread pool for the training replicas could not be started.
+    #[error("could not start a thread pool for the training replicas: {reason}")]
+    ThreadPool {
+        /// rayon's reason.
+        reason: String,
+    },
     /// The metrics crate refused an episode.
     #[error(transparent)]
     Metrics(#[from] forefly_metrics::MetricsError),

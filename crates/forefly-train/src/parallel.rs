@@ -35,6 +35,28 @@ pub fn replica_on(model: &ForeFly, device: &Device) -> ForeFly {
     model.valid().to_device(&device.clone().inner()).train()
 }
 
+/// `parts` rayon pools, the machine's cores shared out between them (at
+/// least one thread each), for work split into parts on scoped threads.
+/// burn's CPU kernels split their work on the current rayon pool: with the
+/// one global pool the parts' kernels queue on the same threads, and on two
+/// cores four threads (two parts, two pool workers) contend for them,
+/// spinning and switching; with a pool of its own, each part runs its
+/// kernels on its own cores.
+pub(crate) fn thread_pools(parts: usize) -> Result<Vec<rayon::ThreadPool>> {
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+    let threads = (cores / parts.max(1)).max(1);
+    (0..parts)
+        .map(|_| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| TrainError::ThreadPool {
+                    reason: e.to_string(),
+                })
+        })
+        .collect()
+}
+
 /// What the replicas of one step give back.
 pub struct ParallelGrads<T> {
     /// Each part's own output, in part order.
@@ -80,11 +102,15 @@ pub fn parallel_grads<T: Send>(
         })
         .collect();
     let scatter_s = clock.elapsed().as_secs_f64();
+    let pools = thread_pools(parts)?;
     let outputs: Vec<(T, GradientsParams)> = std::thread::scope(|scope| {
         let handles: Vec<_> = replicas
             .into_iter()
+            .zip(&pools)
             .enumerate()
-            .map(|(k, (replica, device))| scope.spawn(move || part(k, &replica, device)))
+            .map(|(k, ((replica, device), pool))| {
+                scope.spawn(move || pool.install(|| part(k, &replica, device)))
+            })
             .collect();
         handles
             .into_iter()

@@ -45,8 +45,10 @@ pub struct RunConfig {
     /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`
     /// (4: a 10-degree error then costs 0.08 instead of 0.015, the order of
     /// the 0.13 m that `L_A`'s L1 charges for a trained model's magnitude
-    /// error); 0, the default: the paper's objective (over three seeds, 4
-    /// scored the same on held-out training episodes, docs/results.md).
+    /// error). 4 by default: with the weight average, over three seeds, it
+    /// flew 68.5 % of 250 held-out training episodes per seed against 66.0 %
+    /// without it, colliding in 25.7 % of 200 against 29.0 %
+    /// (docs/results.md); 0: the paper's objective alone.
     pub direction_weight: f64,
     /// Training episodes the expert also flies with noise injected
     /// ([`crate::Prepared::perturbed`], DART): their states, off the route,
@@ -125,7 +127,7 @@ impl Default for RunConfig {
             stop_repeat: 8,
             turn_repeat: 4,
             detour_repeat: 1,
-            direction_weight: 0.0,
+            direction_weight: 4.0,
             perturbed_episodes: 200,
             perturb_deg: 20.0,
             pretrain_steps: 300,
