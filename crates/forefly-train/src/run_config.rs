@@ -10,7 +10,7 @@ use crate::guidance::GUIDANCE_DIMS;
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
 /// the tiny preset on 200 demonstrations and their 200 perturbed flights,
-/// about 10 minutes on 2 CPU cores.
+/// about 12 minutes on 2 CPU cores (737 s measured, docs/results.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
