@@ -169,7 +169,7 @@ pub fn fly_timed(
         ..sample.memory
     };
     let pools = if threads > 1 {
-        thread_pools(threads)?
+        thread_pools(threads.min(16))?
     } else {
         Vec::new()
     };

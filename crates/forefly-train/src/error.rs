@@ -184,8 +184,9 @@ pub enum TrainError {
         /// What the thread did.
         what: &'static str,
     },
-    /// A thread pool for the training replicas could not be started.
-    #[error("could not start a thread pool for the training replicas: {reason}")]
+    /// A rayon pool for the parts of a training step or of a closed-loop
+    /// forward could not be started.
+    #[error("could not start a rayon thread pool: {reason}")]
     ThreadPool {
         /// rayon's reason.
         reason: String,
