@@ -33,7 +33,12 @@ pub struct PlannerConfig {
     pub overfly_margin_m: f64,
     /// Spacing of the resampled route, metres (at most).
     pub step_m: f64,
-    /// Altitude of the final hover above the target, metres.
+    /// Altitude of the final hover above the target's base, metres (raised
+    /// to [`PlannerConfig::clearance_m`] above whatever stands in the goal
+    /// column). 14 m keeps the target inside the 20 m success sphere and a
+    /// learner's stop, which varies by a metre or two, clear of the tallest
+    /// object a target can be (a statue, 10.4 m): at 8 m, a model that
+    /// learned to stop over cars and tents descended into unseen statues.
     pub final_altitude_m: f64,
     /// Horizontal distance from the goal, metres, at which the route leaves
     /// the cruise altitude for a straight glide to the goal, as TravelUAV's
@@ -70,7 +75,7 @@ impl Default for PlannerConfig {
             clearance_m: 4.0,
             overfly_margin_m: 5.0,
             step_m: 5.0,
-            final_altitude_m: 8.0,
+            final_altitude_m: 14.0,
             glide_start_m: 28.0,
             rejoin_band_m: 3.0,
             rejoin_m: 20.0,

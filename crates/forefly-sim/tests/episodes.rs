@@ -258,3 +258,42 @@ fn a_target_car_is_visible_from_40_m_at_the_default_resolution() {
     }
     assert!(checked >= 2, "only {checked} cars had a clear view");
 }
+
+/// A learner's stop is learned over the training targets (cars, buses,
+/// tents): at the lowest altitude the expert's routes end over them, 2 m
+/// lower (a learner's stop varies by a metre or two), the UAV's sphere is
+/// clear of the statues and kiosks of `unseen_object` too. At the old 8 m
+/// hover a model that stopped where it had learned to descended into
+/// statues up to 10.4 m tall.
+#[test]
+fn the_stop_learned_over_training_targets_clears_unseen_targets() {
+    let mut env = SimEnv::new(EnvConfig {
+        render: false,
+        ..EnvConfig::default()
+    })
+    .expect("valid");
+    let radius = forefly_sim::UavConfig::default().radius_m;
+    let learned = episodes(Split::Seen, Purpose::Train, 24, &mut env)
+        .iter()
+        .map(|e| e.gt_path.last().expect("non-empty").z)
+        .fold(f64::INFINITY, f64::min);
+    assert!(learned >= 14.0, "training routes end as low as {learned} m");
+    for e in episodes(Split::UnseenObject, Purpose::Eval, 32, &mut env) {
+        let last = e.gt_path.last().copied().expect("non-empty");
+        let stop = nalgebra::Point3::new(last.x, last.y, learned - 2.0);
+        let world = env.world_for(Split::UnseenObject, e.map_seed).expect("world");
+        assert!(
+            !world.scene.sweep_hits(&last, &stop, radius),
+            "{}: a stop at {:.1} m over the {} hits it",
+            e.id,
+            stop.z,
+            e.target.description
+        );
+        assert!(
+            (last - e.target.position).norm() <= 15.0,
+            "{}: the goal is {:.1} m from the target",
+            e.id,
+            (last - e.target.position).norm()
+        );
+    }
+}
