@@ -281,7 +281,9 @@ fn the_stop_learned_over_training_targets_clears_unseen_targets() {
     for e in episodes(Split::UnseenObject, Purpose::Eval, 32, &mut env) {
         let last = e.gt_path.last().copied().expect("non-empty");
         let stop = nalgebra::Point3::new(last.x, last.y, learned - 2.0);
-        let world = env.world_for(Split::UnseenObject, e.map_seed).expect("world");
+        let world = env
+            .world_for(Split::UnseenObject, e.map_seed)
+            .expect("world");
         assert!(
             !world.scene.sweep_hits(&last, &stop, radius),
             "{}: a stop at {:.1} m over the {} hits it",

@@ -316,25 +316,13 @@ fn act(
     if items.len() <= per {
         return one(items);
     }
-    let parts: Vec<Result<(Vec<f32>, Vec<f32>)>> = std::thread::scope(|scope| {
-        let one = &one;
-        let handles: Vec<_> = items
-            .chunks(per)
-            .zip(pools)
-            .map(|(part, pool)| scope.spawn(move || pool.install(|| one(part))))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().unwrap_or(Err(TrainError::WorkerPanicked {
-                    what: "a closed-loop forward",
-                }))
-            })
-            .collect()
-    });
+    let parts = crate::striped::scoped_parts(
+        items.chunks(per).zip(pools),
+        "a closed-loop forward",
+        |(part, pool)| pool.install(|| one(part)),
+    )?;
     let (mut dir, mut mag) = (Vec::with_capacity(3 * items.len()), Vec::new());
-    for p in parts {
-        let (d, m) = p?;
+    for (d, m) in parts {
         dir.extend(d);
         mag.extend(m);
     }
@@ -361,24 +349,14 @@ fn step_worlds(running: &mut [Running], actions: &[Action], threads: usize) -> R
     if running.len() <= per {
         return step(running, actions);
     }
-    let parts: Vec<Result<Vec<bool>>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = running
-            .chunks_mut(per)
-            .zip(actions.chunks(per))
-            .map(|(part, acts)| scope.spawn(move || step(part, acts)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().unwrap_or(Err(TrainError::WorkerPanicked {
-                    what: "a closed-loop world step",
-                }))
-            })
-            .collect()
-    });
+    let parts = crate::striped::scoped_parts(
+        running.chunks_mut(per).zip(actions.chunks(per)),
+        "a closed-loop world step",
+        |(part, acts)| step(part, acts),
+    )?;
     let mut ended = Vec::with_capacity(running.len());
     for p in parts {
-        ended.extend(p?);
+        ended.extend(p);
     }
     Ok(ended)
 }

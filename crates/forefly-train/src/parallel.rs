@@ -103,24 +103,11 @@ pub fn parallel_grads<T: Send>(
         .collect();
     let scatter_s = clock.elapsed().as_secs_f64();
     let pools = thread_pools(parts)?;
-    let outputs: Vec<(T, GradientsParams)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = replicas
-            .into_iter()
-            .zip(&pools)
-            .enumerate()
-            .map(|(k, ((replica, device), pool))| {
-                scope.spawn(move || pool.install(|| part(k, &replica, device)))
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().map_err(|_| TrainError::WorkerPanicked {
-                    what: "a training replica",
-                })
-            })
-            .collect::<Result<_>>()
-    })?;
+    let outputs: Vec<(T, GradientsParams)> = crate::striped::scoped_parts(
+        replicas.into_iter().zip(&pools).enumerate(),
+        "a training replica",
+        |(k, ((replica, device), pool))| Ok(pool.install(|| part(k, &replica, device))),
+    )?;
     let clock = Instant::now();
     let home = main.clone().inner();
     let mut acc = GradientsAccumulator::<ForeFly>::new();
