@@ -32,6 +32,8 @@ use crate::semantic::SemanticClass;
 pub const SEEN_MAP_SEEDS: std::ops::Range<u64> = 0..32;
 /// Held-out map seeds (`unseen_map`).
 pub const UNSEEN_MAP_SEEDS: std::ops::Range<u64> = 1000..1008;
+/// Altitude every episode starts at, metres (on a street).
+pub const START_ALTITUDE_M: f64 = 5.0;
 /// First episode index of `seen` evaluation episodes.
 pub const SEEN_EVAL_OFFSET: usize = 1_000_000;
 
@@ -272,7 +274,7 @@ pub fn sample_episode(world: &World, split: Split, index: usize) -> Result<Episo
         } else {
             (along, c + side)
         };
-        let start = Point3::new(x, y, 5.0);
+        let start = Point3::new(x, y, START_ALTITUDE_M);
         let d = (start.xy() - lm.position.xy()).norm();
         if !(80.0..=320.0).contains(&d) || world.scene.point_hits(&start, 1.5) {
             continue;

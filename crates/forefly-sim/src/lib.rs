@@ -28,8 +28,8 @@ pub use city::{City, CityConfig, Landmark, Layout, Object, Solid};
 pub use env::{Env, EnvConfig, Observation, SimEnv, StepInfo, Transition};
 pub use episode::{
     EPISODES_PER_STREAM, EpisodeSpec, HELD_OUT_TARGETS, Purpose, SEEN_EVAL_OFFSET, SEEN_MAP_SEEDS,
-    TRAIN_TARGETS, TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_id, episode_slot,
-    find_episode, parse_episode_id, sample_episode, target_classes,
+    START_ALTITUDE_M, TRAIN_TARGETS, TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_id,
+    episode_slot, find_episode, parse_episode_id, sample_episode, target_classes,
 };
 pub use error::{Result, SimError};
 pub use image::{ViewImage, write_rgb_png};

@@ -1,6 +1,8 @@
 //! The reference policies of a results table, by name.
 
-use forefly_sim::{EnvConfig, ExpertPolicy, FixedPolicy, PlannerConfig, Policy, RandomPolicy};
+use forefly_sim::{
+    EnvConfig, ExpertPolicy, FixedPolicy, PlannerConfig, Policy, RandomPolicy, START_ALTITUDE_M,
+};
 
 use crate::bearing::BearingPolicy;
 use crate::error::TrainError;
@@ -47,12 +49,14 @@ impl Baseline {
             Baseline::Random => Box::new(RandomPolicy::new(seed, env.uav.max_step_m)),
             Baseline::Fixed => Box::new(FixedPolicy::new(5.0)),
             Baseline::Bearing => {
+                // The policy cruises and stops where the expert's routes do.
                 let planner = PlannerConfig::default();
                 Box::new(BearingPolicy::new(
                     GuidanceConfig {
                         down_fov_deg: env.camera.fov_deg,
                     },
-                    planner.cruise_altitude_m - 5.0,
+                    planner.cruise_altitude_m - START_ALTITUDE_M,
+                    planner.final_altitude_m - START_ALTITUDE_M,
                     planner.step_m,
                 ))
             }

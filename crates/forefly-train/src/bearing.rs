@@ -5,8 +5,9 @@
 //!
 //! Climb to cruise altitude; fly the start-to-target bearing, steering back
 //! to the start-target line; when the landing notice fires (the target in
-//! the down camera), glide down at 45 degrees along the bearing and stop
-//! near the start's altitude plus [`BearingPolicy::STOP_ABOVE_START_M`].
+//! the down camera), glide down at 45 degrees along the bearing and stop at
+//! the altitude the expert's routes end at (given as metres above the
+//! start, as the cruise altitude is).
 
 use forefly_sim::{Action, EpisodeSpec, Observation, Policy, World};
 use nalgebra::Vector3;
@@ -18,6 +19,7 @@ use crate::guidance::{GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, guid
 pub struct BearingPolicy {
     cfg: GuidanceConfig,
     cruise_above_start_m: f64,
+    stop_above_start_m: f64,
     step_m: f64,
     start: [f64; 3],
     target: [f64; 3],
@@ -25,17 +27,22 @@ pub struct BearingPolicy {
 }
 
 impl BearingPolicy {
-    /// Stops once this close to the start's altitude on the way down, metres
-    /// (the expert's routes end 8 m above the target; starts are at 5 m).
-    pub const STOP_ABOVE_START_M: f64 = 3.0;
     /// Metres ahead on the start-target line the policy steers at.
     pub const LOOKAHEAD_M: f64 = 30.0;
 
-    /// Cruise `cruise_above_start_m` above the start at `step_m` per step.
-    pub fn new(cfg: GuidanceConfig, cruise_above_start_m: f64, step_m: f64) -> Self {
+    /// Cruise `cruise_above_start_m` above the start at `step_m` per step
+    /// and stop, on the way down, `stop_above_start_m` above it (metres; the
+    /// expert's cruise and final hover: [`crate::Baseline::policy`]).
+    pub fn new(
+        cfg: GuidanceConfig,
+        cruise_above_start_m: f64,
+        stop_above_start_m: f64,
+        step_m: f64,
+    ) -> Self {
         Self {
             cfg,
             cruise_above_start_m,
+            stop_above_start_m,
             step_m,
             start: [0.0; 3],
             target: [0.0; 3],
@@ -72,10 +79,10 @@ impl Policy for BearingPolicy {
         let up_m = f64::from(g[4]) * GUIDANCE_Z_SCALE_M;
         self.landing |= g[5] > 0.5;
         let (direction, magnitude_m) = if self.landing {
-            if up_m <= Self::STOP_ABOVE_START_M {
+            if up_m <= self.stop_above_start_m {
                 return Ok(Action::STOP);
             }
-            let drop = (up_m - Self::STOP_ABOVE_START_M).min(self.step_m);
+            let drop = (up_m - self.stop_above_start_m).min(self.step_m);
             (
                 Vector3::new(bearing.cos(), bearing.sin(), -1.0),
                 drop * std::f64::consts::SQRT_2,
@@ -97,5 +104,54 @@ impl Policy for BearingPolicy {
             direction: direction.normalize(),
             magnitude_m,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use forefly_metrics::Split;
+    use forefly_sim::{EnvConfig, PlannerConfig, Purpose, SimEnv, find_episode, rollout};
+
+    use crate::Baseline;
+
+    /// The aids alone: every stop ends where the expert's routes end (the
+    /// final hover), and some of the first episodes succeed.
+    #[test]
+    fn it_stops_at_the_experts_final_altitude() {
+        let cfg = EnvConfig {
+            render: false,
+            ..EnvConfig::default()
+        };
+        let mut env = SimEnv::new(cfg).expect("valid");
+        let mut policy = Baseline::Bearing.policy(0, &cfg);
+        assert!(!policy.needs_views());
+        let hover = PlannerConfig::default().final_altitude_m;
+        let (mut stops, mut near) = (0, 0);
+        for k in 0..8 {
+            let (_, spec) = find_episode(Split::Seen, Purpose::Eval, k, |s, m| env.world_for(s, m))
+                .expect("episode");
+            let episode = rollout(&mut env, policy.as_mut(), &spec).expect("flies");
+            let last = episode.path.last().copied().expect("non-empty");
+            if episode.stopped {
+                stops += 1;
+                assert!(
+                    (last.z - hover).abs() < 1e-6,
+                    "{}: stopped at {} m",
+                    spec.id,
+                    last.z
+                );
+                near += usize::from((last - spec.target.position).norm() <= 20.0);
+            } else {
+                assert!(
+                    episode.collided,
+                    "{}: neither stopped nor collided",
+                    spec.id
+                );
+            }
+        }
+        assert!(
+            stops > 0 && near > 0,
+            "{stops} stops, {near} near the target"
+        );
     }
 }
