@@ -297,7 +297,13 @@ pub fn sample_episode(world: &World, split: Split, index: usize) -> Result<Episo
             continue;
         }
         let yaw_rad = f64::from(rng.below(4) as u32) * std::f64::consts::FRAC_PI_2;
-        let instruction = instruction(city, &corners, lm, city.seed ^ ((index as u64) << 8));
+        let instruction = instruction(
+            city,
+            &corners,
+            lm,
+            yaw_rad,
+            city.seed ^ ((index as u64) << 8),
+        );
         return Ok(EpisodeSpec {
             id: episode_id(split, city.seed, index),
             split,

@@ -1,13 +1,14 @@
 //! English instructions from a route and its world that describe the route
-//! flown: the opening leg ("along the street" only when it runs along one),
+//! flown: the opening leg (which way it leaves the start heading; "along the
+//! street" only when it runs along one),
 //! a landmark passed on it and a river crossing, each real turn with its
 //! direction and what really marks it (a landmark, the park, the river, a
 //! street crossing, or else the length of the leg before it), and the target
 //! with its attributes and surroundings. Deterministic from the episode's seed.
 //!
-//! "Take off and fly along the street past the tall grey tower, turn left at
-//! the park, go right after about 60 metres and cross the river, and find the
-//! red car next to the river."
+//! "Take off, turn left and fly along the street past the tall grey tower,
+//! turn left at the park, go right after about 60 metres and cross the
+//! river, and find the red car next to the river."
 
 use nalgebra::{Point2, Point3};
 
@@ -163,9 +164,38 @@ fn turns(xy: &[Point2<f64>]) -> Vec<(bool, Point2<f64>)> {
     out
 }
 
+/// How the opening leg leaves the start heading: straight on, a turn to a
+/// side, or back the way the UAV faces from (quarters of 90 degrees).
+fn opening_turn(xy: &[Point2<f64>], start_yaw_rad: f64) -> Option<&'static str> {
+    let d = xy.get(1)? - xy.first()?;
+    let rel = (d.y.atan2(d.x) - start_yaw_rad + std::f64::consts::PI)
+        .rem_euclid(std::f64::consts::TAU)
+        - std::f64::consts::PI;
+    let deg = rel.to_degrees();
+    Some(if deg.abs() <= 45.0 {
+        "ahead"
+    } else if deg.abs() >= 135.0 {
+        "around"
+    } else if deg > 0.0 {
+        "left"
+    } else {
+        "right"
+    })
+}
+
 /// The instruction for a route given by its corner points (`corners[0]` the
-/// start), towards `target`.
-pub fn instruction(city: &City, corners: &[Point3<f64>], target: &Landmark, seed: u64) -> String {
+/// start), towards `target`, for a UAV that starts facing `start_yaw_rad`
+/// (radians, counter-clockwise from `x`): the opening clause says which way
+/// the first leg leaves that heading ("follow the street ahead", "turn left
+/// and follow the street"), as TravelUAV's instructions say where the target
+/// lies relative to the UAV.
+pub fn instruction(
+    city: &City,
+    corners: &[Point3<f64>],
+    target: &Landmark,
+    start_yaw_rad: f64,
+    seed: u64,
+) -> String {
     let mut rng = Rng::derive(seed, 7);
     let xy = polyline(corners);
     let turns = turns(&xy);
@@ -174,20 +204,23 @@ pub fn instruction(city: &City, corners: &[Point3<f64>], target: &Landmark, seed
     stops.extend(turns.iter().map(|t| t.1));
     stops.extend(xy.last().copied());
     let first_street = stops.len() >= 2 && along_street(city, stops[0], stops[1]);
-    let mut s = if first_street {
+    let (lift, go) = *if first_street {
         rng.pick(&[
-            "Take off and fly along the street",
-            "Take off, then follow the street",
-            "Rise up and head down the street",
+            ("Take off", "fly along the street"),
+            ("Take off", "follow the street"),
+            ("Rise up", "head down the street"),
         ])
     } else {
         rng.pick(&[
-            "Take off and fly ahead",
-            "Lift off and fly ahead",
-            "Rise up and head out",
+            ("Take off", "fly"),
+            ("Lift off", "fly"),
+            ("Rise up", "head out"),
         ])
-    }
-    .to_string();
+    };
+    let mut s = match opening_turn(&xy, start_yaw_rad) {
+        Some("ahead") | None => format!("{lift} and {go} ahead"),
+        Some(side) => format!("{lift}, turn {side} and {go}"),
+    };
     if stops.len() >= 2 {
         let (a, b) = (stops[0], stops[1]);
         if let Some(l) = landmark_near(city, target.id, 20.0, |p| dist_to_segment(p, a, b))
@@ -247,6 +280,7 @@ mod tests {
     fn instructions_name_what_is_really_at_each_turn() {
         let mut worlds = std::collections::HashMap::new();
         let (mut crossings, mut metres, mut checked) = (0, 0, 0);
+        let mut openings = std::collections::BTreeSet::new();
         for k in 0..40 {
             let (world, spec) = find_episode(Split::Seen, Purpose::Train, k, |split, seed| {
                 Ok(worlds
@@ -280,9 +314,39 @@ mod tests {
                 let end = shown.first().map_or(xy[xy.len() - 1], |t| t.1);
                 assert!(along_street(city, xy[0], end), "{text}");
             }
+            // The opening says which way the first leg leaves the start
+            // heading, and that is where the route's first leg goes.
+            let d = xy[1] - xy[0];
+            let (sn, cs) = spec.start.yaw_rad.sin_cos();
+            let (ahead, left) = (cs * d.x + sn * d.y, -sn * d.x + cs * d.y);
+            let head = text.split(" and ").next().expect("text");
+            let said = match head.split_once(", turn ") {
+                Some((_, side)) => side,
+                None => {
+                    let opening = text.split(',').next().expect("text");
+                    assert!(opening.contains(" ahead"), "{text}");
+                    "ahead"
+                }
+            };
+            let want = if ahead >= left.abs() {
+                "ahead"
+            } else if -ahead >= left.abs() {
+                "around"
+            } else if left > 0.0 {
+                "left"
+            } else {
+                "right"
+            };
+            assert_eq!(
+                said, want,
+                "{text}: first leg {d:?}, yaw {}",
+                spec.start.yaw_rad
+            );
+            openings.insert(said.to_owned());
             checked += 1;
         }
         assert_eq!(checked, 40);
+        assert_eq!(openings.len(), 4, "{openings:?}");
         assert!(
             crossings > 0 && metres > 0,
             "{crossings} crossings, {metres} leg lengths"
