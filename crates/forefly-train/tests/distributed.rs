@@ -1,7 +1,8 @@
 //! Data-parallel training over several devices (docs/scale.md): replicas
 //! with half the batch each repeat the losses of one replica with the whole
 //! batch, on one CPU device and on two distinct devices (flex and ndarray,
-//! so the gradients really move between devices before they are summed);
+//! so the gradients really move between devices before they are summed,
+//! within the two backends' own difference measured in the same run);
 //! the gradients gathered from the other device are the one-replica
 //! gradients; a spread run stopped and continued repeats itself bit for bit.
 
@@ -75,14 +76,9 @@ fn losses(
 /// Asserts `many` is within `tol` (relative, absolute below 1) of `one` at
 /// every step.
 fn assert_close(one: &[f64], many: &[f64], tol: f64, what: &str) {
-    assert_eq!(one.len(), STEPS);
-    assert_eq!(many.len(), STEPS);
-    let worst = one
-        .iter()
-        .zip(many)
-        .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
-        .fold(0.0, f64::max);
-    eprintln!("{what}: worst relative difference {worst:.2e}");
+    assert_eq!(one.len(), many.len());
+    assert!(!one.is_empty());
+    eprintln!("{what}: worst relative difference {:.2e}", worst(one, many));
     for (k, (a, b)) in one.iter().zip(many).enumerate() {
         assert!(
             (a - b).abs() <= tol * a.abs().max(1.0),
@@ -104,6 +100,14 @@ fn two_replicas_of_batch_8_repeat_one_replica_of_batch_16() {
     assert_close(&one, &two, 1e-5, "flex,flex");
 }
 
+/// The worst relative difference (absolute below 1) between two runs.
+fn worst(one: &[f64], many: &[f64]) -> f64 {
+    one.iter()
+        .zip(many)
+        .map(|(a, b)| (a - b).abs() / a.abs().max(1.0))
+        .fold(0.0, f64::max)
+}
+
 #[test]
 fn replicas_on_two_distinct_devices_repeat_one_replica() {
     let features = smooth_features(flight().len(), 32);
@@ -114,10 +118,22 @@ fn replicas_on_two_distinct_devices_repeat_one_replica() {
     assert_ne!(devices[0], devices[1]);
     let two = losses(&features, model.clone(), &devices, 2, None).expect("train");
     // flex's and ndarray's kernels round differently, and 20 steps of AdamW
-    // amplify that: from six random initialisations the worst step differed
-    // by 1.8e-5 to 6.2e-5. The gather itself is exact to 1e-5 (the test
-    // below compares the gradients of one step).
-    assert_close(&one, &two, 2e-4, "flex,ndarray");
+    // amplify that by an amount that depends on the machine's kernels: 3.2e-4
+    // between the spread run and flex alone on a CI machine, 3e-6 to 3.5e-5
+    // here. So the bound is measured in the same run: `floor` is the whole
+    // batch on ndarray alone against it on flex alone, and the spread run
+    // must lie within twice that of each (over eight initialisations here
+    // it lay within 0.3 to 0.75 of it). The first step, before any update,
+    // is exact to 1e-5: the gather itself is exact (the test below compares
+    // the gradients of one step).
+    let nd = spread(&["ndarray"]);
+    let alone = losses(&features, replica_on(&model, &nd[0]), &nd, 1, None).expect("train");
+    let floor = worst(&one, &alone);
+    eprintln!("flex alone vs ndarray alone: worst relative difference {floor:.2e}");
+    let tol = (2.0 * floor).max(1e-5);
+    assert_close(&one[..1], &two[..1], 1e-5, "flex,ndarray, first step");
+    assert_close(&one, &two, tol, "flex,ndarray vs flex");
+    assert_close(&alone, &two, tol, "flex,ndarray vs ndarray");
     // Stopped after 7 steps and continued (the resume of a run: the model
     // and the optimizer live on the main device only): the same losses.
     let again = losses(&features, model, &devices, 2, Some(7)).expect("train");
