@@ -199,6 +199,11 @@ pub(crate) struct RunArgs {
     /// step's weights, docs/results.md); 0: none.
     #[arg(long, default_value_t = 0.999)]
     pub(crate) ema_decay: f64,
+    /// Start stage 2's head (FGAR) on the stage-1 head's decoder, its
+    /// foresight branches closed at zero, so stage 2 begins at the stage-1
+    /// action; `--keep-stage1-decoder false`: a fresh head.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub(crate) keep_stage1_decoder: bool,
     /// Device: flex, ndarray or wgpu.
     #[arg(long, default_value = "flex")]
     pub(crate) device: String,
@@ -309,6 +314,7 @@ impl RunArgs {
             dagger_lr: self.dagger_lr,
             dagger_epochs: self.dagger_epochs,
             ema_decay: self.ema_decay,
+            keep_stage1_decoder: self.keep_stage1_decoder,
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
             threads: self.threads,

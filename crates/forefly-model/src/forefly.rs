@@ -18,7 +18,7 @@ use burn::module::{Module, Param};
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::tensor::{Bool, Device, Int, Tensor};
 
-use crate::heads::{ActionHead, ActionHeadConfig, ActionOutput, HeadVariant};
+use crate::heads::{ActionHead, ActionHeadConfig, ActionOutput, HeadStart, HeadVariant};
 use crate::llama::Llama;
 use crate::llama_config::LlamaConfig;
 use crate::priming::{ForesightQueries, ForesightQueriesConfig};
@@ -267,13 +267,22 @@ pub struct ForeFly {
 
 impl ForeFly {
     /// Stage 2 of Sec. 3.4 begins from the stage-1 network (trained with the
-    /// MLP head): a fresh head of `config`'s [`ForeFlyConfig::effective_head`],
-    /// drawn from `device`'s generator, replaces the MLP head; when that head
-    /// is the MLP head, the stage-1 head is kept.
-    pub fn with_stage2_head(mut self, config: &ForeFlyConfig, device: &Device) -> Self {
-        let head = config.effective_head();
-        if head != HeadVariant::Mlp {
-            self.head = ActionHeadConfig::new(config.llm.d_model, head).init(device);
+    /// MLP head): the head of `config`'s [`ForeFlyConfig::effective_head`]
+    /// replaces the MLP head, started as `start` says (new parts drawn from
+    /// `device`'s generator); when that head is the MLP head, the stage-1
+    /// head is kept.
+    pub fn with_stage2_head(
+        mut self,
+        config: &ForeFlyConfig,
+        start: HeadStart,
+        device: &Device,
+    ) -> Self {
+        let head = ActionHeadConfig::new(config.llm.d_model, config.effective_head());
+        if head.variant != HeadVariant::Mlp {
+            self.head = match start {
+                HeadStart::Fresh => head.init(device),
+                HeadStart::Stage1Decoder => head.init_on(self.head, device),
+            };
         }
         self
     }

@@ -15,7 +15,7 @@
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
-use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::{gelu, softplus};
 use burn::tensor::{Device, Tensor};
 
@@ -30,6 +30,20 @@ pub enum HeadVariant {
     FgarNoBias,
     /// The full FGAR.
     Fgar,
+}
+
+/// How stage 2's head starts (Sec. 3.4: "in the second stage, FGAR is
+/// restored"; the paper does not say from what).
+#[derive(Config, Debug, Copy, PartialEq, Eq)]
+pub enum HeadStart {
+    /// Every part drawn afresh: the action decoder `φ_act(LN(·))` trained in
+    /// stage 1 is thrown away, and the action loss starts over.
+    Fresh,
+    /// The stage-1 head's `LN` and `φ_act` kept, the foresight branches added
+    /// with their last projections at zero (the output of `Attn_p`, `φ_film`,
+    /// `φ_bias`): stage 2 starts from exactly the stage-1 action, and the
+    /// branches grow from there (as zero-initialised residual branches do).
+    Stage1Decoder,
 }
 
 /// An action: unit directions and magnitudes.
@@ -115,6 +129,34 @@ impl ActionHeadConfig {
                 out: LinearConfig::new(d, 4).init(device),
             },
         }
+    }
+}
+
+impl ActionHeadConfig {
+    /// This variant's head on `stage1`'s decoder ([`HeadStart::Stage1Decoder`]):
+    /// `LN` and `φ_act` moved over from `stage1`, the projections closing the
+    /// foresight branches at zero, the rest drawn from `device`'s generator.
+    /// Its action equals `stage1`'s for any input until the branches train.
+    pub fn init_on(&self, stage1: ActionHead, device: &Device) -> ActionHead {
+        let d = self.d_model;
+        let zeros = |d_out: usize| {
+            LinearConfig::new(d, d_out)
+                .with_initializer(Initializer::Zeros)
+                .init(device)
+        };
+        let mut head = self.init(device);
+        if let Some(attn) = head.attn_p.as_mut() {
+            attn.output = zeros(d);
+        }
+        if head.film.is_some() {
+            head.film = Some(zeros(2 * d));
+        }
+        if head.bias.is_some() {
+            head.bias = Some(zeros(d));
+        }
+        head.norm = stage1.norm;
+        head.act = stage1.act;
+        head
     }
 }
 

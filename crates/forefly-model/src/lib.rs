@@ -36,7 +36,7 @@ pub use checkpoint::{
 pub use device::{DeviceChoice, DeviceSpec};
 pub use error::{ModelError, Result};
 pub use forefly::{ForeFly, ForeFlyConfig, ForeFlyInput, ForeFlyOutput};
-pub use heads::{ActionHead, ActionHeadConfig, ActionMlp, ActionOutput, HeadVariant};
+pub use heads::{ActionHead, ActionHeadConfig, ActionMlp, ActionOutput, HeadStart, HeadVariant};
 pub use hf::load_llama;
 pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};
 pub use llama_config::LlamaConfig;

@@ -1,5 +1,6 @@
 //! Action heads: shapes and ranges of every variant, the stop-gradient of
-//! FGAR's route-level branch, and gradient through the modulation path.
+//! FGAR's route-level branch, gradient through the modulation path, and a
+//! stage-2 head built on the stage-1 decoder.
 
 use burn::tensor::{Distribution, Tensor};
 use forefly_model::{ActionHeadConfig, DeviceChoice, HeadVariant};
@@ -92,5 +93,57 @@ fn the_variant_is_what_was_configured() {
         HeadVariant::Fgar,
     ] {
         assert_eq!(ActionHeadConfig::new(8, v).init(&device).variant(), v);
+    }
+}
+
+fn values(t: Tensor<2>) -> Vec<f32> {
+    t.into_data().convert::<f32>().try_to_vec().expect("f32")
+}
+
+#[test]
+fn a_head_on_the_stage1_decoder_starts_at_the_stage1_action_and_opens_its_branches() {
+    use burn::optim::{GradientsParams, SgdConfig};
+    let device = DeviceChoice::Flex.device().expect("flex").autodiff();
+    device.seed(11);
+    let (b, d) = (3, 16);
+    let h_a = Tensor::<3>::random([b, 2, d], Distribution::Normal(0.0, 1.0), &device);
+    let z_p = Tensor::<3>::random([b, 17, d], Distribution::Normal(0.0, 1.0), &device);
+    let z_c = Tensor::<3>::random([b, 17, d], Distribution::Normal(0.0, 1.0), &device);
+    let stage1 = ActionHeadConfig::new(d, HeadVariant::Mlp).init(&device);
+    let before = stage1.forward(h_a.clone(), z_p.clone(), z_c.clone());
+    for v in [
+        HeadVariant::DirectDualFuture,
+        HeadVariant::FgarNoBias,
+        HeadVariant::Fgar,
+    ] {
+        let mut head = ActionHeadConfig::new(d, v).init_on(stage1.clone(), &device);
+        assert_eq!(head.variant(), v);
+        // Exactly the stage-1 action, whatever the foresight says.
+        let z_p = z_p.clone().require_grad();
+        let a = head.forward(h_a.clone(), z_p.clone(), z_c.clone());
+        assert_eq!(
+            values(a.direction.clone()),
+            values(before.direction.clone()),
+            "{v:?}"
+        );
+        assert_eq!(
+            values(a.magnitude.clone().unsqueeze_dim(1)),
+            values(before.magnitude.clone().unsqueeze_dim(1)),
+            "{v:?}"
+        );
+        // Closed at first (nothing reaches the proximal latent), open after
+        // one step of training.
+        let loss = a.direction.sum() + a.magnitude.sum();
+        let grads = loss.backward();
+        assert_eq!(grad_abs_sum(&z_p, &grads), 0.0, "{v:?}");
+        let mut optim = SgdConfig::new().init();
+        let grads = GradientsParams::from_grads(grads, &head);
+        head = optim.step(0.1, head, grads);
+        let a = head.forward(h_a.clone(), z_p.clone(), z_c.clone());
+        let grads = (a.direction.sum() + a.magnitude.sum()).backward();
+        assert!(
+            grad_abs_sum(&z_p, &grads) > 0.0,
+            "{v:?}: the branch stays shut"
+        );
     }
 }

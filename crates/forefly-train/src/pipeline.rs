@@ -11,7 +11,7 @@ use std::time::Instant;
 use burn::module::Module;
 use forefly_data::SampleConfig;
 use forefly_losses::{DirectionLoss, Objective};
-use forefly_model::{ForeFly, ForeFlyConfig, HeadVariant, save_checkpoint};
+use forefly_model::{ForeFly, ForeFlyConfig, HeadStart, HeadVariant, save_checkpoint};
 use serde_json::json;
 
 use crate::average::WeightAverage;
@@ -381,7 +381,8 @@ impl Run<'_> {
 
     /// The model a phase starts from: stage 1 a fresh network with the
     /// frozen pretrained encoder; stage 2 the stage-1 network with the
-    /// configured head ([`ForeFly::with_stage2_head`]); a DAgger round the
+    /// configured head ([`ForeFly::with_stage2_head`], on the stage-1
+    /// decoder with [`RunConfig::keep_stage1_decoder`]); a DAgger round the
     /// model so far.
     fn begin_phase(
         &self,
@@ -402,7 +403,12 @@ impl Run<'_> {
             }
             (Phase::Stage2, Some(m)) => {
                 train.seed(seed);
-                Ok(m.with_stage2_head(cfg, train))
+                let start = if self.config.keep_stage1_decoder {
+                    HeadStart::Stage1Decoder
+                } else {
+                    HeadStart::Fresh
+                };
+                Ok(m.with_stage2_head(cfg, start, train))
             }
             (_, Some(m)) => Ok(m),
             (p, None) => Err(TrainError::Checkpoint {

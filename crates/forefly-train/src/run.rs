@@ -307,6 +307,7 @@ fn results_json(
             "dagger_episodes": config.dagger_episodes, "dagger_epochs": config.dagger_epochs,
             "dagger_lr": config.dagger_peak_lr(),
             "dagger_max_deviation_m": config.dagger_max_deviation_m, "ema_decay": config.ema_decay,
+            "keep_stage1_decoder": config.keep_stage1_decoder,
             "device": devices.describe(), "seed": config.seed, "guidance": config.guidance,
             "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         }),

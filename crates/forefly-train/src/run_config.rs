@@ -80,6 +80,12 @@ pub struct RunConfig {
     /// last step's weights, docs/results.md); 0: none, the last step's
     /// weights.
     pub ema_decay: f64,
+    /// Start stage 2's head (FGAR, or an ablation's) on the stage-1 head's
+    /// decoder, its foresight branches closed at zero
+    /// ([`forefly_model::HeadStart::Stage1Decoder`]): stage 2 begins at the
+    /// stage-1 action instead of an action loss back at its untrained value.
+    /// `false`: a fresh head ([`forefly_model::HeadStart::Fresh`]).
+    pub keep_stage1_decoder: bool,
     /// Seed of everything (data stream, initialisation, batch order).
     pub seed: u64,
     /// Training steps between checkpoints.
@@ -137,6 +143,7 @@ impl Default for RunConfig {
             dagger_lr: None,
             dagger_epochs: 0.5,
             ema_decay: 0.999,
+            keep_stage1_decoder: true,
             seed: 0,
             checkpoint_every: 100,
             threads: 2,
