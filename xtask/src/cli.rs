@@ -204,6 +204,11 @@ pub(crate) struct RunArgs {
     /// action; `--keep-stage1-decoder false`: a fresh head.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub(crate) keep_stage1_decoder: bool,
+    /// Start the query priming closed: its attentions' output projections
+    /// at zero, so the foresight queries enter the LLM unprimed at stage 1's
+    /// first step and the priming grows from there.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub(crate) priming_starts_closed: bool,
     /// Device: flex, ndarray or wgpu.
     #[arg(long, default_value = "flex")]
     pub(crate) device: String,
@@ -315,6 +320,7 @@ impl RunArgs {
             dagger_epochs: self.dagger_epochs,
             ema_decay: self.ema_decay,
             keep_stage1_decoder: self.keep_stage1_decoder,
+            priming_starts_closed: self.priming_starts_closed,
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
             threads: self.threads,

@@ -266,6 +266,14 @@ pub struct ForeFly {
 }
 
 impl ForeFly {
+    /// The query priming started closed
+    /// ([`ForesightQueries::with_priming_closed`]): the foresight queries
+    /// enter the LLM unprimed until the priming attentions train.
+    pub fn with_priming_closed(mut self, device: &Device) -> Self {
+        self.queries = self.queries.with_priming_closed(device);
+        self
+    }
+
     /// Stage 2 of Sec. 3.4 begins from the stage-1 network (trained with the
     /// MLP head): the head of `config`'s [`ForeFlyConfig::effective_head`]
     /// replaces the MLP head, started as `start` says (new parts drawn from

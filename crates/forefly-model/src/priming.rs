@@ -11,8 +11,8 @@
 
 use burn::config::Config;
 use burn::module::{Module, Param};
-use burn::nn::Initializer;
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
+use burn::nn::{Initializer, LinearConfig};
 use burn::tensor::{Bool, Device, Tensor};
 
 /// Configuration of the foresight queries.
@@ -83,6 +83,23 @@ fn prime(
 }
 
 impl ForesightQueries {
+    /// The priming attentions' output projections set to zero (new ones
+    /// built on `device`), so `Q̃ = Q` until they train, as a zero-initialised
+    /// residual branch starts; the paper does not say how they start. Without
+    /// priming, unchanged.
+    pub fn with_priming_closed(mut self, device: &Device) -> Self {
+        let d = self.proximal.val().dims()[1];
+        for attn in [self.attn_p.as_mut(), self.attn_c.as_mut()]
+            .into_iter()
+            .flatten()
+        {
+            attn.output = LinearConfig::new(d, d)
+                .with_initializer(Initializer::Zeros)
+                .init(device);
+        }
+        self
+    }
+
     /// The primed queries `(Q̃^p, Q̃^c)`.
     ///
     /// # Shapes

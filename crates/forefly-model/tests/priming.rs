@@ -88,3 +88,50 @@ fn trajectories_are_in_the_body_frame_and_padded_slots_are_zero() {
     let first: f32 = tokens.narrow(1, 0, 2).abs().sum().into_scalar();
     assert_eq!(first, 0.0);
 }
+
+#[test]
+fn priming_started_closed_passes_the_queries_through_then_opens() {
+    use burn::optim::{GradientsParams, SgdConfig};
+    let device = DeviceChoice::Flex.device().expect("flex").autodiff();
+    device.seed(5);
+    let d = 16;
+    let mut q = ForesightQueriesConfig::new(d)
+        .with_n_proximal(3)
+        .with_n_route(2)
+        .init(&device)
+        .with_priming_closed(&device);
+    let no_pad = |n| Tensor::<2, Bool>::from_data(TensorData::new(vec![false; n], [1, n]), &device);
+    let recent =
+        Tensor::<3>::random([1, 6, d], Distribution::Normal(0.0, 1.0), &device).require_grad();
+    let route =
+        Tensor::<3>::random([1, 4, d], Distribution::Normal(0.0, 1.0), &device).require_grad();
+    let forward = |q: &forefly_model::ForesightQueries| {
+        q.forward(recent.clone(), no_pad(6), route.clone(), no_pad(4))
+    };
+    // Exactly the learnable queries, whatever the memories hold.
+    let (p, c) = forward(&q);
+    let unprimed = |t: Tensor<2>| t.unsqueeze::<3>().into_data();
+    assert_eq!(p.clone().into_data(), unprimed(q.proximal.val()));
+    assert_eq!(c.clone().into_data(), unprimed(q.route.val()));
+    let grads = (p.powf_scalar(2.0).sum() + c.powf_scalar(2.0).sum()).backward();
+    let reach = |m: &Tensor<3>, g: &burn::tensor::Gradients| {
+        m.grad(g)
+            .map_or(0.0, |g| g.abs().sum().into_scalar::<f32>())
+    };
+    assert_eq!(reach(&recent, &grads), 0.0);
+    assert_eq!(reach(&route, &grads), 0.0);
+    // One optimiser step opens both attentions.
+    let mut optim = SgdConfig::new().init();
+    let params = GradientsParams::from_grads(grads, &q);
+    q = optim.step(0.1, q, params);
+    let (p, c) = forward(&q);
+    let grads = (p.powf_scalar(2.0).sum() + c.powf_scalar(2.0).sum()).backward();
+    assert!(
+        reach(&recent, &grads) > 0.0,
+        "the recent-memory priming stays shut"
+    );
+    assert!(
+        reach(&route, &grads) > 0.0,
+        "the route-memory priming stays shut"
+    );
+}

@@ -399,6 +399,9 @@ impl Run<'_> {
                 train.seed(seed);
                 let mut m = cfg.init(train)?;
                 m.visual = prep.encoder.clone().frozen();
+                if self.config.priming_starts_closed {
+                    m = m.with_priming_closed(train);
+                }
                 Ok(m)
             }
             (Phase::Stage2, Some(m)) => {

@@ -308,6 +308,7 @@ fn results_json(
             "dagger_lr": config.dagger_peak_lr(),
             "dagger_max_deviation_m": config.dagger_max_deviation_m, "ema_decay": config.ema_decay,
             "keep_stage1_decoder": config.keep_stage1_decoder,
+            "priming_starts_closed": config.priming_starts_closed,
             "device": devices.describe(), "seed": config.seed, "guidance": config.guidance,
             "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         }),
