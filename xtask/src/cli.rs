@@ -206,8 +206,9 @@ pub(crate) struct RunArgs {
     pub(crate) keep_stage1_decoder: bool,
     /// Start the query priming closed: its attentions' output projections
     /// at zero, so the foresight queries enter the LLM unprimed at stage 1's
-    /// first step and the priming grows from there.
-    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    /// first step and the priming grows from there; `--priming-starts-closed
+    /// false`: drawn like every other layer.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub(crate) priming_starts_closed: bool,
     /// Device: flex, ndarray or wgpu.
     #[arg(long, default_value = "flex")]

@@ -89,8 +89,8 @@ pub struct RunConfig {
     /// Start the query priming closed (the priming attentions' output
     /// projections at zero, [`forefly_model::ForeFly::with_priming_closed`]):
     /// the foresight queries enter the LLM unprimed at stage 1's first step
-    /// and the priming grows from there. `false`: the attentions drawn like
-    /// every other layer.
+    /// and the priming grows from there (default; docs/results.md measures
+    /// both). `false`: the attentions drawn like every other layer.
     pub priming_starts_closed: bool,
     /// Seed of everything (data stream, initialisation, batch order).
     pub seed: u64,
@@ -150,7 +150,7 @@ impl Default for RunConfig {
             dagger_epochs: 0.5,
             ema_decay: 0.999,
             keep_stage1_decoder: true,
-            priming_starts_closed: false,
+            priming_starts_closed: true,
             seed: 0,
             checkpoint_every: 100,
             threads: 2,
