@@ -15,9 +15,11 @@
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
-use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::activation::{gelu, softplus};
 use burn::tensor::{Device, Tensor};
+
+use crate::zero::zero_linear;
 
 /// Which head (Table 5).
 #[derive(Config, Debug, Copy, PartialEq, Eq)]
@@ -139,11 +141,7 @@ impl ActionHeadConfig {
     /// Its action equals `stage1`'s for any input until the branches train.
     pub fn init_on(&self, stage1: ActionHead, device: &Device) -> ActionHead {
         let d = self.d_model;
-        let zeros = |d_out: usize| {
-            LinearConfig::new(d, d_out)
-                .with_initializer(Initializer::Zeros)
-                .init(device)
-        };
+        let zeros = |d_out: usize| zero_linear(d, d_out, device);
         let mut head = self.init(device);
         if let Some(attn) = head.attn_p.as_mut() {
             attn.output = zeros(d);

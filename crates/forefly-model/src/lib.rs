@@ -28,6 +28,7 @@ mod softmax;
 mod tokenizer;
 mod trajectory;
 mod visual;
+mod zero;
 
 pub use checkpoint::{
     CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, load_weights, read_config, save_checkpoint,

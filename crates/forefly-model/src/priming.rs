@@ -11,9 +11,11 @@
 
 use burn::config::Config;
 use burn::module::{Module, Param};
+use burn::nn::Initializer;
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
-use burn::nn::{Initializer, LinearConfig};
 use burn::tensor::{Bool, Device, Tensor};
+
+use crate::zero::zero_linear;
 
 /// Configuration of the foresight queries.
 #[derive(Config, Debug)]
@@ -93,9 +95,7 @@ impl ForesightQueries {
             .into_iter()
             .flatten()
         {
-            attn.output = LinearConfig::new(d, d)
-                .with_initializer(Initializer::Zeros)
-                .init(device);
+            attn.output = zero_linear(d, d, device);
         }
         self
     }
