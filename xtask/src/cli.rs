@@ -364,3 +364,40 @@ pub(crate) fn cpu_seconds() -> Option<f64> {
     let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
     Some(ticks as f64 / 100.0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Train {
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    /// Every flag's default is written twice, in `RunArgs` and in
+    /// `RunConfig::default()`: this pins the two together.
+    #[test]
+    fn flag_defaults_are_the_library_defaults() {
+        let parsed = Train::try_parse_from(["train"]).unwrap();
+        assert_eq!(parsed.run.config().unwrap(), RunConfig::default());
+    }
+
+    /// Without --replicas, one replica per device of --devices, and the
+    /// library's default without --devices.
+    #[test]
+    fn replicas_follow_the_devices() {
+        let replicas = |argv: &[&str]| {
+            let parsed = Train::try_parse_from(argv).unwrap();
+            parsed.run.config().unwrap().replicas
+        };
+        assert_eq!(replicas(&["train"]), RunConfig::default().replicas);
+        assert_eq!(replicas(&["train", "--devices", "flex"]), 1);
+        assert_eq!(replicas(&["train", "--devices", "flex,flex,flex"]), 3);
+        assert_eq!(
+            replicas(&["train", "--devices", "flex", "--replicas", "4"]),
+            4
+        );
+    }
+}
