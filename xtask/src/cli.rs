@@ -132,8 +132,10 @@ pub(crate) struct RunArgs {
     /// Evaluation episodes per split (100: one success moves SR by 1 point).
     #[arg(long, default_value_t = 100)]
     pub(crate) eval_episodes: usize,
-    /// Epochs of stage 2 over the demonstrations (stage 1 runs a third of them).
-    #[arg(long, default_value_t = 2.5)]
+    /// Epochs of stage 2 over the demonstrations (stage 1 runs a third of
+    /// them; 3 by default: over three seeds ahead of 2.5 on held-out
+    /// training episodes, docs/results.md).
+    #[arg(long, default_value_t = 3.0)]
     pub(crate) epochs: f64,
     /// Samples per step.
     #[arg(long, default_value_t = 16)]

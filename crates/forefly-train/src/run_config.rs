@@ -10,7 +10,8 @@ use crate::guidance::GUIDANCE_DIMS;
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
 /// the tiny preset on 200 demonstrations and their 200 perturbed flights,
-/// about 12 minutes on 2 CPU cores (737 s measured, docs/results.md).
+/// three epochs, about 12 minutes on 2 CPU cores (712 s measured,
+/// docs/results.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
@@ -24,7 +25,9 @@ pub struct RunConfig {
     pub holdout_episodes: usize,
     /// Evaluation episodes per split (100: one success moves SR by 1 point).
     pub eval_episodes: usize,
-    /// Epochs of stage 2 over the demonstrations (stage 1 runs a third).
+    /// Epochs of stage 2 over the demonstrations (stage 1 runs a third). 3
+    /// by default: over three seeds it flew 80.1 % of 250 held-out training
+    /// episodes per seed against 78.4 % with 2.5 (docs/results.md).
     pub epochs: f64,
     /// Samples per step.
     pub batch: usize,
@@ -133,7 +136,7 @@ impl Default for RunConfig {
             episodes: 200,
             holdout_episodes: 50,
             eval_episodes: 100,
-            epochs: 2.5,
+            epochs: 3.0,
             batch: 16,
             lr: 1e-3,
             stop_repeat: 8,
