@@ -382,8 +382,9 @@ mod tests {
     /// `RunConfig::default()`: this pins the two together.
     #[test]
     fn flag_defaults_are_the_library_defaults() {
-        let parsed = Train::try_parse_from(["train"]).unwrap();
-        assert_eq!(parsed.run.config().unwrap(), RunConfig::default());
+        let parsed = Train::try_parse_from(["train"]).expect("no flags parse");
+        let config = parsed.run.config().expect("the default flags are valid");
+        assert_eq!(config, RunConfig::default());
     }
 
     /// Without --replicas, one replica per device of --devices, and the
@@ -391,8 +392,8 @@ mod tests {
     #[test]
     fn replicas_follow_the_devices() {
         let replicas = |argv: &[&str]| {
-            let parsed = Train::try_parse_from(argv).unwrap();
-            parsed.run.config().unwrap().replicas
+            let parsed = Train::try_parse_from(argv).expect("the flags parse");
+            parsed.run.config().expect("the flags are valid").replicas
         };
         assert_eq!(replicas(&["train"]), RunConfig::default().replicas);
         assert_eq!(replicas(&["train", "--devices", "flex"]), 1);
