@@ -2,17 +2,18 @@
 //! the flags of a training run and of the anchors, trajectory files, and the
 //! parsing of `--split` and `--device`.
 
+mod run_args;
 mod trajectory_file;
 
-use std::path::PathBuf;
 use std::sync::Mutex;
 
 use anyhow::{Result, bail};
 use forefly_metrics::Split;
-use forefly_model::{DeviceChoice, DeviceSpec, Preset};
-use forefly_train::{Devices, Observer, RunConfig};
+use forefly_model::DeviceChoice;
+use forefly_train::{Devices, Observer};
 use indicatif::{ProgressBar, ProgressStyle};
 
+pub(crate) use run_args::RunArgs;
 pub(crate) use trajectory_file::{AnchorArgs, read_positions};
 
 /// Smallest and largest side of a picture (`plot --size`, `render
@@ -112,233 +113,6 @@ pub(crate) fn devices(name: &str) -> Result<Devices> {
     Ok(Devices::new(choice)?)
 }
 
-/// The flags of a run ([`RunConfig`]'s fields; defaults are its defaults).
-#[derive(clap::Args, Debug, Clone)]
-#[command(allow_negative_numbers = true)]
-pub(crate) struct RunArgs {
-    /// Model preset: tiny or small (small trains about 3x slower per sample:
-    /// it does not fit the default run's 15-minute budget on 2 cores).
-    #[arg(long, default_value = "tiny")]
-    pub(crate) preset: Preset,
-    /// Training demonstrations (seen split): 200 rendered from the built-in
-    /// world by default; with --data, the most taken from the dataset (all
-    /// but the held-out ones by default).
-    #[arg(long)]
-    pub(crate) episodes: Option<usize>,
-    /// Held-out training-split demonstrations after the training ones: the
-    /// open-loop diagnostics after every phase.
-    #[arg(long, default_value_t = 50)]
-    pub(crate) holdout_episodes: usize,
-    /// Evaluation episodes per split (100: one success moves SR by 1 point).
-    #[arg(long, default_value_t = 100)]
-    pub(crate) eval_episodes: usize,
-    /// Epochs of stage 2 over the demonstrations (stage 1 runs a third of
-    /// them; 3 by default: over three seeds ahead of 2.5 on held-out
-    /// training episodes, docs/results.md).
-    #[arg(long, default_value_t = 3.0)]
-    pub(crate) epochs: f64,
-    /// Samples per step.
-    #[arg(long, default_value_t = 16)]
-    pub(crate) batch: usize,
-    /// Peak learning rate.
-    #[arg(long, default_value_t = 1e-3)]
-    pub(crate) lr: f64,
-    /// Times each stop sample (the end of a demonstration) is drawn per
-    /// epoch: the rare state a magnitude regression otherwise outvotes.
-    #[arg(long, default_value_t = 8)]
-    pub(crate) stop_repeat: usize,
-    /// Times each turn state (a label turning more than 15 degrees from the
-    /// previous one: first heading, corners, glide start) is drawn per epoch.
-    #[arg(long, default_value_t = 4)]
-    pub(crate) turn_repeat: usize,
-    /// Times each detour state (a label more than 30 degrees off the
-    /// horizontal bearing to the target, further than 20 m from it: where
-    /// the expert's route leaves the bearing) is drawn per epoch (1, the
-    /// default: once; over three seeds 4 scored lower on held-out training
-    /// episodes, docs/results.md).
-    #[arg(long, default_value_t = 1)]
-    pub(crate) detour_repeat: usize,
-    /// Weight of an extra direction term (1 - cos between the predicted and
-    /// the labelled direction) added to the paper's L_W + L_A (4 by default:
-    /// with the weight average, over three seeds, 68.5 % of held-out
-    /// training episodes against 66.0 % without it, fewer collisions,
-    /// docs/results.md); 0: the paper's objective alone.
-    #[arg(long, default_value_t = 4.0)]
-    pub(crate) direction_weight: f64,
-    /// Training episodes the expert also flies with a slowly drifting yaw
-    /// added to its actions, every visited state labelled with its clean
-    /// action from there (DART: the way back from the drift a learned policy
-    /// makes). 0: none.
-    #[arg(long, default_value_t = 200)]
-    pub(crate) perturbed_episodes: usize,
-    /// Standard deviation of that yaw, degrees.
-    #[arg(long, default_value_t = 20.0)]
-    pub(crate) perturb_deg: f64,
-    /// Encoder pretraining steps (64 views each).
-    #[arg(long, default_value_t = 300)]
-    pub(crate) pretrain_steps: usize,
-    /// DAgger rounds after the two stages (0 by default: on the held-out
-    /// training episodes they lowered SR, docs/results.md).
-    #[arg(long, default_value_t = 0)]
-    pub(crate) dagger_rounds: usize,
-    /// Training episodes flown per DAgger round.
-    #[arg(long, default_value_t = 60)]
-    pub(crate) dagger_episodes: usize,
-    /// DAgger keeps a flight's states until it is this far from the route, metres.
-    #[arg(long, default_value_t = 25.0)]
-    pub(crate) dagger_max_deviation: f64,
-    /// Peak learning rate of the DAgger rounds (default: --lr).
-    #[arg(long)]
-    pub(crate) dagger_lr: Option<f64>,
-    /// Epochs over the aggregated set per DAgger round.
-    #[arg(long, default_value_t = 0.5)]
-    pub(crate) dagger_epochs: f64,
-    /// Decay of an exponential moving average of the weights through stage 2
-    /// and the DAgger rounds: the run's model (`model/`, `forefly`) is then
-    /// the average, the last step's weights going to `model-last/` (flown on
-    /// the held-out episodes as `forefly-last`). 0.999 by default (over three
-    /// seeds it scored higher on held-out training episodes than the last
-    /// step's weights, docs/results.md); 0: none.
-    #[arg(long, default_value_t = 0.999)]
-    pub(crate) ema_decay: f64,
-    /// Start stage 2's head (FGAR) on the stage-1 head's decoder, its
-    /// foresight branches closed at zero, so stage 2 begins at the stage-1
-    /// action; `--keep-stage1-decoder false`: a fresh head.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    pub(crate) keep_stage1_decoder: bool,
-    /// Start the query priming closed: its attentions' output projections
-    /// at zero, so the foresight queries enter the LLM unprimed at stage 1's
-    /// first step and the priming grows from there; `--priming-starts-closed
-    /// false`: drawn like every other layer.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    pub(crate) priming_starts_closed: bool,
-    /// Device: flex, ndarray or wgpu.
-    #[arg(long, default_value = "flex")]
-    pub(crate) device: String,
-    /// Devices the replicas of a training step run on, comma-separated, one
-    /// replica each unless --replicas says otherwise (`flex,flex`: two
-    /// replicas sharing the CPU; `wgpu:0,wgpu:1`: one per GPU). The first
-    /// is the main device: the model, the optimizer step, the encoder and
-    /// the closed-loop flights live there. Replaces --device.
-    #[arg(long, value_delimiter = ',', conflicts_with = "device")]
-    pub(crate) devices: Vec<DeviceSpec>,
-    /// Seed of everything (data stream, initialisation, batch order).
-    #[arg(long, default_value_t = 0)]
-    pub(crate) seed: u64,
-    /// Run folder (default: runs/train-<preset>-s<seed>).
-    #[arg(long)]
-    pub(crate) out: Option<PathBuf>,
-    /// Continue the run in --out from its latest checkpoint.
-    #[arg(long)]
-    pub(crate) resume: bool,
-    /// Steps between checkpoints.
-    #[arg(long, default_value_t = 100)]
-    pub(crate) checkpoint_every: usize,
-    /// Threads rendering demonstrations.
-    #[arg(long, default_value_t = 2)]
-    pub(crate) threads: usize,
-    /// Data-parallel replicas of each training step, one thread each,
-    /// sharing the --batch (2, the default without --devices: both cores of
-    /// a 2-core CPU; 1: the single-thread arithmetic; with --devices: one
-    /// per device by default, replica k on the k-th device, cycling).
-    #[arg(long)]
-    pub(crate) replicas: Option<usize>,
-    /// Skip the closed-loop evaluation.
-    #[arg(long)]
-    pub(crate) no_eval: bool,
-    /// Give the model TravelUAV's navigation aids (start-to-target bearing,
-    /// position in the target frame, the assistant's landing notice) as a
-    /// guidance token; `--guidance false` trains the instruction-and-views
-    /// model alone.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    pub(crate) guidance: bool,
-    /// Give the visual encoder each camera's depth as a fourth channel
-    /// (TravelUAV's cameras record it); `--depth false`: RGB alone. Default:
-    /// true, or with --data whether the dataset records depth.
-    #[arg(long, action = clap::ArgAction::Set)]
-    pub(crate) depth: Option<bool>,
-    /// Train on a dataset folder instead of rendering demonstrations: a
-    /// gen-data folder or a TravelUAV folder (<scene>/<trajectory>/...),
-    /// detected from its layout. Its last --holdout-episodes are held out.
-    #[arg(long)]
-    pub(crate) data: Option<PathBuf>,
-}
-
-impl RunArgs {
-    /// The devices of `--devices`, or of `--device` when it is not given.
-    pub(crate) fn devices(&self) -> Result<Devices> {
-        if self.devices.is_empty() {
-            devices(&self.device)
-        } else {
-            Ok(Devices::spread(&self.devices)?)
-        }
-    }
-
-    /// The library's configuration of these flags; with --data, the
-    /// dataset is opened to fill in what was left to it (the episode count,
-    /// whether depth is recorded).
-    pub(crate) fn config(&self) -> Result<RunConfig> {
-        let dataset = match &self.data {
-            Some(dir) => Some(forefly_data::Dataset::open(dir)?),
-            None => None,
-        };
-        let episodes = match (self.episodes, &dataset) {
-            (Some(n), _) => n,
-            (None, Some(d)) => d.len(),
-            (None, None) => 200,
-        };
-        let depth = match (self.depth, &dataset) {
-            (Some(d), _) => d,
-            (None, None) => true,
-            (None, Some(d)) => {
-                let recorded = d.may_record_labels() && d.read(0)?.frames.depth.is_some();
-                if !recorded {
-                    eprintln!(
-                        "{}: no depth recorded: the encoder reads RGB alone (as --depth false)",
-                        d.root().display()
-                    );
-                }
-                recorded
-            }
-        };
-        Ok(RunConfig {
-            preset: self.preset,
-            episodes,
-            holdout_episodes: self.holdout_episodes,
-            eval_episodes: self.eval_episodes,
-            epochs: self.epochs,
-            batch: self.batch,
-            lr: self.lr,
-            stop_repeat: self.stop_repeat,
-            turn_repeat: self.turn_repeat,
-            detour_repeat: self.detour_repeat,
-            direction_weight: self.direction_weight,
-            perturbed_episodes: self.perturbed_episodes,
-            perturb_deg: self.perturb_deg,
-            pretrain_steps: self.pretrain_steps,
-            dagger_rounds: self.dagger_rounds,
-            dagger_episodes: self.dagger_episodes,
-            dagger_max_deviation_m: self.dagger_max_deviation,
-            dagger_lr: self.dagger_lr,
-            dagger_epochs: self.dagger_epochs,
-            ema_decay: self.ema_decay,
-            keep_stage1_decoder: self.keep_stage1_decoder,
-            priming_starts_closed: self.priming_starts_closed,
-            seed: self.seed,
-            checkpoint_every: self.checkpoint_every,
-            threads: self.threads,
-            replicas: self.replicas.unwrap_or(match self.devices.len() {
-                0 => RunConfig::default().replicas,
-                n => n,
-            }),
-            evaluate: !self.no_eval,
-            guidance: self.guidance,
-            depth,
-            data: self.data.clone(),
-        })
-    }
-}
-
 /// `mean ± std` (sample standard deviation; `–` without values).
 pub(crate) fn mean_std(v: &[f64]) -> String {
     if v.is_empty() {
@@ -365,42 +139,4 @@ pub(crate) fn cpu_seconds() -> Option<f64> {
     let f: Vec<&str> = rest.split_whitespace().collect();
     let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
     Some(ticks as f64 / 100.0)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use clap::Parser;
-
-    #[derive(Parser)]
-    struct Train {
-        #[command(flatten)]
-        run: RunArgs,
-    }
-
-    /// Every flag's default is written twice, in `RunArgs` and in
-    /// `RunConfig::default()`: this pins the two together.
-    #[test]
-    fn flag_defaults_are_the_library_defaults() {
-        let parsed = Train::try_parse_from(["train"]).expect("no flags parse");
-        let config = parsed.run.config().expect("the default flags are valid");
-        assert_eq!(config, RunConfig::default());
-    }
-
-    /// Without --replicas, one replica per device of --devices, and the
-    /// library's default without --devices.
-    #[test]
-    fn replicas_follow_the_devices() {
-        let replicas = |argv: &[&str]| {
-            let parsed = Train::try_parse_from(argv).expect("the flags parse");
-            parsed.run.config().expect("the flags are valid").replicas
-        };
-        assert_eq!(replicas(&["train"]), RunConfig::default().replicas);
-        assert_eq!(replicas(&["train", "--devices", "flex"]), 1);
-        assert_eq!(replicas(&["train", "--devices", "flex,flex,flex"]), 3);
-        assert_eq!(
-            replicas(&["train", "--devices", "flex", "--replicas", "4"]),
-            4
-        );
-    }
 }
