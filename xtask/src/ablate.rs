@@ -135,6 +135,10 @@ fn seeds_table(per_seed: &[Vec<(&'static str, &'static str, Report)>]) -> String
 
 /// Every selected variant at `t`'s seed: trained, evaluated, both tables
 /// printed and `ablation.json` written; the reports in variant order.
+///
+/// `ablation.json` is rewritten as each variant finishes, with
+/// `run.complete` false until the last one, so a run cut off part way still
+/// leaves the reports of the variants it finished.
 fn run_seed(
     args: &Args,
     t: &crate::cli::RunArgs,
@@ -197,6 +201,7 @@ fn run_seed(
             json!({"label": label, "report": report.to_json()}),
         );
         done.push((key, label, report));
+        write_summary(&out, &results, t, &config, started, false)?;
     }
     let pick = |keys: &[&str]| -> String {
         let rows: Vec<(&str, &Report)> = keys
@@ -208,19 +213,7 @@ fn run_seed(
     };
     let table3 = pick(&["baseline", "proximal", "route", "dual", "priming", "full"]);
     let table5 = pick(&["priming", "ddf", "fgar_nobias", "full"]);
-    results.insert(
-        "run".into(),
-        json!({"preset": t.preset.as_str(), "episodes": t.episodes, "eval_episodes": t.eval_episodes,
-               "epochs": t.epochs, "dagger_rounds": config.dagger_rounds,
-               "seed": t.seed,
-               "seconds": started.elapsed().as_secs_f64()}),
-    );
-    let path = out.join("ablation.json");
-    forefly_metrics::write_atomic(
-        &path,
-        serde_json::to_string_pretty(&serde_json::Value::Object(results))?.as_bytes(),
-    )
-    .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    let path = write_summary(&out, &results, t, &config, started, true)?;
     print!("Table 3 (components)\n\n{table3}\nTable 5 (FGAR design)\n\n{table5}");
     eprintln!(
         "{} variants in {:.0} s; {}",
@@ -229,6 +222,34 @@ fn run_seed(
         path.display()
     );
     Ok(done)
+}
+
+/// Writes `<out>/ablation.json` atomically: the reports in `results` and a
+/// `run` entry with the run's settings, its seconds so far and whether every
+/// selected variant is in (`complete`). Returns the path.
+fn write_summary(
+    out: &std::path::Path,
+    results: &serde_json::Map<String, serde_json::Value>,
+    t: &crate::cli::RunArgs,
+    config: &RunConfig,
+    started: Instant,
+    complete: bool,
+) -> Result<PathBuf> {
+    let mut all = results.clone();
+    all.insert(
+        "run".into(),
+        json!({"preset": t.preset.as_str(), "episodes": t.episodes, "eval_episodes": t.eval_episodes,
+               "epochs": t.epochs, "dagger_rounds": config.dagger_rounds,
+               "seed": t.seed, "complete": complete,
+               "seconds": started.elapsed().as_secs_f64()}),
+    );
+    let path = out.join("ablation.json");
+    forefly_metrics::write_atomic(
+        &path,
+        serde_json::to_string_pretty(&serde_json::Value::Object(all))?.as_bytes(),
+    )
+    .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    Ok(path)
 }
 
 #[cfg(test)]
@@ -253,5 +274,43 @@ mod tests {
         assert!(full.proximal && full.route_critical && full.priming);
         assert_eq!(full.head, HeadVariant::Fgar);
         assert!(!v[0].2.proximal && !v[0].2.route_critical);
+    }
+
+    /// A run cut off after its first variant still leaves that variant's
+    /// report, marked incomplete; the last write marks it complete.
+    #[test]
+    fn the_summary_is_written_after_every_variant() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cmd {
+            #[command(flatten)]
+            args: Args,
+        }
+        let cmd = Cmd::try_parse_from(["ablate", "--seed", "7"]).expect("the flags parse");
+        let t = &cmd.args.train;
+        let config = t.config().expect("the default configuration");
+        let out = forefly_testkit::files::Scratch::dir("ablate-summary");
+        let read = |path: &std::path::Path| -> serde_json::Value {
+            let text = std::fs::read_to_string(path).expect("ablation.json is there");
+            serde_json::from_str(&text).expect("ablation.json is JSON")
+        };
+        let mut results = serde_json::Map::new();
+        results.insert(
+            "baseline".into(),
+            json!({"label": "Baseline", "report": {}}),
+        );
+        let path = write_summary(&out, &results, t, &config, Instant::now(), false)
+            .expect("the summary is written");
+        let first = read(&path);
+        assert_eq!(first["run"]["complete"], json!(false));
+        assert_eq!(first["run"]["seed"], json!(7));
+        assert_eq!(first["baseline"]["label"], json!("Baseline"));
+        results.insert("full".into(), json!({"label": "Full", "report": {}}));
+        write_summary(&out, &results, t, &config, Instant::now(), true)
+            .expect("the summary is rewritten");
+        let last = read(&path);
+        assert_eq!(last["run"]["complete"], json!(true));
+        assert_eq!(last["full"]["label"], json!("Full"));
+        assert_eq!(last["baseline"]["label"], json!("Baseline"));
     }
 }
