@@ -165,8 +165,18 @@ impl Checkpoint {
                 got,
             });
         }
-        let t = Tensor::<2>::from_data(TensorData::new(v, stored), device);
-        Ok(if transpose { t.transpose() } else { t })
+        // Transposed on the host, so the weight is a contiguous `[d_in,
+        // d_out]` buffer like a freshly initialised one (not a strided view,
+        // whose products round differently and pack slower).
+        let v = if transpose {
+            let [rows, cols] = stored;
+            (0..rows * cols)
+                .map(|k| v[(k % rows) * cols + k / rows])
+                .collect()
+        } else {
+            v
+        };
+        Ok(Tensor::<2>::from_data(TensorData::new(v, shape), device))
     }
 
     fn tensor1(&self, key: &str, len: usize, dir: &Path, device: &Device) -> Result<Tensor<1>> {

@@ -12,6 +12,7 @@
 
 mod budget;
 mod checkpoint;
+mod cpu_kernels;
 mod device;
 mod error;
 mod forefly;
@@ -45,7 +46,7 @@ pub use lora::{LoraConfig, ParamCounts, param_counts};
 pub use mask::{mask, mask_to_device};
 pub use preset::Preset;
 pub use priming::{ForesightQueries, ForesightQueriesConfig};
-pub use rope::Rope;
+pub use rope::{Rope, Rotation};
 pub use tokenizer::{InstructionTokenizer, PAD_TOKEN};
 pub use trajectory::{TrajectoryEncoder, TrajectoryEncoderConfig, body_frame_history};
 pub use visual::{TOKENS_PER_VIEW, VisualEncoder, VisualEncoderConfig};

@@ -6,12 +6,12 @@
 
 use burn::module::Module;
 use burn::nn::{Embedding, EmbeddingConfig, Linear, LinearConfig, RmsNorm, RmsNormConfig};
-use burn::tensor::activation::silu;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 
+use crate::cpu_kernels::silu;
 use crate::error::{ModelError, Result};
 use crate::llama_config::LlamaConfig;
-use crate::rope::Rope;
+use crate::rope::{Rope, Rotation};
 use crate::softmax::masked_softmax;
 
 /// Grouped-query self-attention.
@@ -30,41 +30,57 @@ pub struct SelfAttention {
     head_dim: usize,
 }
 
+/// A linear layer; on a recorded graph over the rows of `x`: `[B, L, d]`
+/// folded to `[B L, d]` (a view), so that the product, and its gradient for
+/// `x`, is one matrix multiplication of `B L` rows, which burn-flex splits
+/// across its threads, instead of `B` products of `L` rows each (burn 0.22's
+/// transform policy keeps them batched when `L` is not a multiple of 32), each
+/// packing the weight again (a training step of the small preset 1.09x in an
+/// interleaved comparison). Off the graph the batched form stays: folding
+/// measured no faster there, and inference keeps the products, and so the
+/// rounding, of its batched form.
+///
+/// # Shapes
+/// - x: `[B, L, d_in]` -> `[B, L, d_out]`
+fn rows(linear: &Linear, x: Tensor<3>) -> Tensor<3> {
+    if !x.is_tracked() {
+        return linear.forward(x);
+    }
+    let [b, l, d] = x.dims();
+    let y = linear.forward(x.reshape([b * l, d]));
+    let out = y.dims()[1];
+    y.reshape([b, l, out])
+}
+
 impl SelfAttention {
+    /// The rotation is gathered once per forward pass ([`Rope::rotation`]).
+    /// Each key/value head serves `n_heads / n_kv_heads` query heads, which
+    /// attend as rows of one product against that head's keys (no copy of
+    /// the keys and values per query head).
+    ///
     /// # Shapes
     /// - x: `[B, L, d]`; mask: `[B, 1, L, L]` (`true` = masked) -> `[B, L, d]`
-    pub fn forward(
-        &self,
-        x: Tensor<3>,
-        rope: &Rope,
-        mask: Tensor<4, Bool>,
-        positions: Option<&Tensor<2, Int>>,
-    ) -> Tensor<3> {
+    pub fn forward(&self, x: Tensor<3>, rotation: &Rotation, mask: Tensor<4, Bool>) -> Tensor<3> {
         let [b, l, _] = x.dims();
         let (h, kv, hd) = (self.n_heads, self.n_kv_heads, self.head_dim);
+        let g = h / kv;
         let split = |t: Tensor<3>, heads: usize| t.reshape([b, l, heads, hd]).swap_dims(1, 2);
-        let rot = |t: Tensor<4>| match positions {
-            Some(p) => rope.apply_at(t, p.clone()),
-            None => rope.apply(t),
-        };
-        let q = rot(split(self.q_proj.forward(x.clone()), h));
-        let k = rot(split(self.k_proj.forward(x.clone()), kv));
-        let v = split(self.v_proj.forward(x), kv);
-        // Each key/value head serves h / kv query heads.
-        let repeat = |t: Tensor<4>| {
-            if kv == h {
-                t
-            } else {
-                t.unsqueeze_dim::<5>(2)
-                    .repeat_dim(2, h / kv)
-                    .reshape([b, h, l, hd])
-            }
-        };
-        let (k, v) = (repeat(k), repeat(v));
-        let scores = q.matmul(k.transpose()).div_scalar((hd as f64).sqrt());
-        let attn = masked_softmax(scores, mask);
-        let out = attn.matmul(v).swap_dims(1, 2).reshape([b, l, h * hd]);
-        self.o_proj.forward(out)
+        // The scores' 1 / sqrt(hd) is folded into the queries' rotation.
+        let q = rotation
+            .scaled(1.0 / (hd as f64).sqrt())
+            .rotate(split(rows(&self.q_proj, x.clone()), h));
+        let k = rotation.rotate(split(rows(&self.k_proj, x.clone()), kv));
+        let v = split(rows(&self.v_proj, x), kv);
+        // Query head `j * g + i` uses key/value head `j`: `[B, KV, g * L, hd]`.
+        let q = q.reshape([b, kv, g * l, hd]);
+        let mask = if g == 1 { mask } else { mask.repeat_dim(2, g) };
+        let attn = masked_softmax(q.matmul(k.transpose()), mask);
+        let out = attn
+            .matmul(v)
+            .reshape([b, h, l, hd])
+            .swap_dims(1, 2)
+            .reshape([b, l, h * hd]);
+        rows(&self.o_proj, out)
     }
 }
 
@@ -83,8 +99,8 @@ impl Mlp {
     /// # Shapes
     /// - x: `[B, L, d]` -> `[B, L, d]`
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        self.down_proj
-            .forward(silu(self.gate_proj.forward(x.clone())) * self.up_proj.forward(x))
+        let gate = silu(rows(&self.gate_proj, x.clone()));
+        rows(&self.down_proj, gate * rows(&self.up_proj, x))
     }
 }
 
@@ -104,17 +120,11 @@ pub struct DecoderLayer {
 impl DecoderLayer {
     /// # Shapes
     /// - x: `[B, L, d]` -> `[B, L, d]`
-    pub fn forward(
-        &self,
-        x: Tensor<3>,
-        rope: &Rope,
-        mask: Tensor<4, Bool>,
-        positions: Option<&Tensor<2, Int>>,
-    ) -> Tensor<3> {
+    pub fn forward(&self, x: Tensor<3>, rotation: &Rotation, mask: Tensor<4, Bool>) -> Tensor<3> {
         let h = x.clone()
             + self
                 .self_attn
-                .forward(self.input_layernorm.forward(x), rope, mask, positions);
+                .forward(self.input_layernorm.forward(x), rotation, mask);
         h.clone() + self.mlp.forward(self.post_attention_layernorm.forward(h))
     }
 }
@@ -231,9 +241,10 @@ impl Llama {
             let off_diagonal = crate::mask::mask(&off_diagonal, [l, l], &device);
             mask = mask.bool_or(keys.bool_and(off_diagonal.unsqueeze::<4>().repeat_dim(0, b)));
         }
+        let rotation = self.rope.rotation(b, l, positions.as_ref());
         let mut h = x;
         for layer in &self.layers {
-            h = layer.forward(h, &self.rope, mask.clone(), positions.as_ref());
+            h = layer.forward(h, &rotation, mask.clone());
         }
         self.norm.forward(h)
     }

@@ -47,10 +47,8 @@ impl Rope {
     /// # Shapes
     /// - x: `[B, H, L, head_dim]` -> `[B, H, L, head_dim]`
     pub fn apply(&self, x: Tensor<4>) -> Tensor<4> {
-        let l = x.dims()[2];
-        let cos = self.cos.clone().narrow(0, 0, l).unsqueeze::<4>();
-        let sin = self.sin.clone().narrow(0, 0, l).unsqueeze::<4>();
-        Self::rotate(x, cos, sin)
+        let [b, _, l, _] = x.dims();
+        self.rotation(b, l, None).rotate(x)
     }
 
     /// Rotates at explicit positions (padding skipped, so padded and unpadded
@@ -59,22 +57,77 @@ impl Rope {
     /// # Shapes
     /// - x: `[B, H, L, head_dim]`, positions: `[B, L]` -> `[B, H, L, head_dim]`
     pub fn apply_at(&self, x: Tensor<4>, positions: Tensor<2, Int>) -> Tensor<4> {
-        let [b, _, l, d] = x.dims();
-        let idx = positions.reshape([b * l]);
-        let cos = self
-            .cos
-            .clone()
-            .select(0, idx.clone())
-            .reshape([b, 1, l, d]);
-        let sin = self.sin.clone().select(0, idx).reshape([b, 1, l, d]);
-        Self::rotate(x, cos, sin)
+        let [b, _, l, _] = x.dims();
+        self.rotation(b, l, Some(&positions)).rotate(x)
     }
 
-    fn rotate(x: Tensor<4>, cos: Tensor<4>, sin: Tensor<4>) -> Tensor<4> {
+    /// The tables of one forward pass: the first `l` positions, or the
+    /// given per-token positions, gathered once so that every layer's
+    /// queries and keys reuse them.
+    ///
+    /// # Shapes
+    /// - positions: `[B, L]` (or `None`: `0..L` for every sample) ->
+    ///   tables `[B, 1, L, head_dim]` (`[1, 1, L, head_dim]` for `None`)
+    pub fn rotation(&self, b: usize, l: usize, positions: Option<&Tensor<2, Int>>) -> Rotation {
+        let d = self.cos.dims()[1];
+        let (cos, sin) = match positions {
+            None => (
+                self.cos.clone().narrow(0, 0, l).unsqueeze::<4>(),
+                self.sin.clone().narrow(0, 0, l).unsqueeze::<4>(),
+            ),
+            Some(p) => {
+                let idx = p.clone().reshape([b * l]);
+                (
+                    self.cos
+                        .clone()
+                        .select(0, idx.clone())
+                        .reshape([b, 1, l, d]),
+                    self.sin.clone().select(0, idx).reshape([b, 1, l, d]),
+                )
+            }
+        };
+        // rotate_half(x) * sin = swap_halves(x) * [-sin_lo, sin_hi]: the
+        // sign goes into the table once instead of a negation per rotation.
+        let sin = Tensor::cat(
+            vec![
+                sin.clone().narrow(3, 0, d / 2).neg(),
+                sin.narrow(3, d / 2, d / 2),
+            ],
+            3,
+        );
+        Rotation { cos, sin }
+    }
+}
+
+/// The rotary tables of one forward pass ([`Rope::rotation`]): `x' = x cos +
+/// swap_halves(x) sin`, with the sign of `rotate_half` folded into `sin`.
+#[derive(Debug, Clone)]
+pub struct Rotation {
+    /// `[B or 1, 1, L, head_dim]`.
+    cos: Tensor<4>,
+    /// `[B or 1, 1, L, head_dim]`, the first half negated.
+    sin: Tensor<4>,
+}
+
+impl Rotation {
+    /// The same rotation followed by a scaling by `factor` (folded into the
+    /// tables: the attention's `1 / sqrt(head_dim)` applied to the queries'
+    /// `L x head_dim` entries instead of the `L x L` scores).
+    pub fn scaled(&self, factor: f64) -> Self {
+        Self {
+            cos: self.cos.clone().mul_scalar(factor),
+            sin: self.sin.clone().mul_scalar(factor),
+        }
+    }
+
+    /// Rotates queries or keys.
+    ///
+    /// # Shapes
+    /// - x: `[B, H, L, head_dim]` -> `[B, H, L, head_dim]`
+    pub fn rotate(&self, x: Tensor<4>) -> Tensor<4> {
         let d = x.dims()[3];
-        let a = x.clone().narrow(3, 0, d / 2);
-        let b = x.clone().narrow(3, d / 2, d / 2);
-        let rotated = Tensor::cat(vec![b.neg(), a], 3);
-        x * cos + rotated * sin
+        let lo = x.clone().narrow(3, 0, d / 2);
+        let hi = x.clone().narrow(3, d / 2, d / 2);
+        x * self.cos.clone() + Tensor::cat(vec![hi, lo], 3) * self.sin.clone()
     }
 }

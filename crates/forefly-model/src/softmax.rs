@@ -6,12 +6,14 @@
 //! backward of its `exp` computes `exp` of the input again. On the CPU
 //! backends that `exp` is scalar, one element at a time, so the attention
 //! scores' two `exp` passes were a quarter of a training step's time
-//! (docs/perf.md). Here the probabilities are computed once, off the graph,
-//! by the backend's own fused softmax (burn-flex's: one pass per row, rows in
-//! parallel), and the gradient is attached with cheap elementwise ops.
+//! (docs/perf.md). Here the probabilities are computed once, off the graph
+//! (on a CPU backend by `cpu_kernels`' vectorised row pass, elsewhere by the
+//! backend's own fused softmax), and the gradient is attached with cheap
+//! elementwise ops.
 
-use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Tensor};
+
+use crate::cpu_kernels::masked_softmax_untracked;
 
 /// Softmax over the last axis of `scores`, the `masked` entries (`true`)
 /// excluded: probability 0 there.
@@ -28,21 +30,22 @@ use burn::tensor::{Bool, Tensor};
 ///   `[B, H, L, L]`
 pub(crate) fn masked_softmax(scores: Tensor<4>, masked: Tensor<4, Bool>) -> Tensor<4> {
     if !scores.is_tracked() {
-        return filled_softmax(scores, masked);
+        return masked_softmax_untracked(scores, masked);
     }
-    let p = filled_softmax(scores.clone().inner(), masked.inner());
+    let p = masked_softmax_untracked(scores.clone().inner(), masked.inner());
     let z = scores.clone() - scores.detach();
     let mean = (z.clone() * p.clone()).sum_dim(3);
     p * (z - mean).add_scalar(1.0)
 }
 
-/// `softmax(mask_fill(scores, -inf))` over the last axis: the decomposed
-/// softmax on a recorded graph, the backend's fused one off it.
+/// `softmax(mask_fill(scores, -inf))` over the last axis in burn's own ops
+/// (the decomposed softmax on a recorded graph): the tests' reference.
 ///
 /// # Shapes
 /// - scores: `[B, H, L, L]`; masked: broadcastable to it -> `[B, H, L, L]`
+#[cfg(test)]
 fn filled_softmax(scores: Tensor<4>, masked: Tensor<4, Bool>) -> Tensor<4> {
-    softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3)
+    burn::tensor::activation::softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3)
 }
 
 #[cfg(test)]

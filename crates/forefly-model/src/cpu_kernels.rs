@@ -1,0 +1,314 @@
+//! The LLM's two exp-heavy elementwise functions, SwiGLU's SiLU and the
+//! attention softmax, computed in host memory when the tensors live on a CPU
+//! backend (flex, ndarray), with an exp the compiler vectorises.
+//!
+//! burn 0.22.1's CPU backends map `f32::exp` over a buffer one element at a
+//! time (glibc's scalar `expf`), on the calling thread, and burn-autodiff's
+//! sigmoid recomputes it in the backward. In a training step of the small
+//! preset that scalar `exp` was 16 % of the CPU time (docs/perf.md). On a CPU
+//! backend a tensor's buffer is host memory, and moving it into and out of
+//! `TensorData` is free when the buffer is unshared (one copy otherwise), so
+//! these functions read it, run one fused pass over it (rows split across
+//! rayon's current pool), and hand the result back. On any other device they
+//! are burn's own ops: nothing here reaches a GPU's memory from the host.
+
+use burn::tensor::activation::{silu as burn_silu, softmax};
+use burn::tensor::{Bool, DType, Device, Tensor, TensorData};
+use rayon::prelude::*;
+
+/// Elements per rayon task of an elementwise pass.
+const CHUNK: usize = 1 << 14;
+
+/// Whether `device` (or the device an autodiff device wraps) is a CPU backend.
+fn on_cpu(device: &Device) -> bool {
+    let plain = device.clone().without_autodiff();
+    plain == Device::flex() || plain == ndarray()
+}
+
+#[allow(deprecated)] // burn 0.22 deprecates ndarray; forefly still offers it.
+fn ndarray() -> Device {
+    Device::ndarray()
+}
+
+/// `e^x` in single precision, without branches, so that a loop of it
+/// vectorises: Cody-Waite reduction `x = n ln 2 + r`, `|r| <= ln 2 / 2`,
+/// Cephes' degree-6 polynomial for `e^r` (within 2.5e-7 of libm's `expf`,
+/// relative), and `2^n` built in the exponent bits (as `2^(n/2) 2^(n - n/2)`,
+/// so that `n = 128` near `ln(f32::MAX)` stays finite). Below -87.3, where
+/// `e^x` leaves `f32`'s normal range, it is 0 (no subnormals, which are slow
+/// in the arithmetic that follows); above `ln(f32::MAX)` it is infinite; NaN
+/// stays NaN.
+#[inline(always)]
+pub(crate) fn exp(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    const LN_MAX: f32 = 88.722_84;
+    // Adding and subtracting 1.5 * 2^23 rounds to the nearest integer.
+    const ROUND: f32 = 12_582_912.0;
+    let c = x.clamp(-87.3, LN_MAX);
+    let t = c * LOG2E + ROUND;
+    let n = t - ROUND;
+    let r = c - n * LN2_HI - n * LN2_LO;
+    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 1.666_666_5e-1)
+        * r
+        + 0.5;
+    // The integer n sits in the low mantissa bits of t (integer ops only).
+    let n = t.to_bits() as i32 - ROUND.to_bits() as i32;
+    let half = n >> 1;
+    let pow2 = |k: i32| f32::from_bits(((k + 127) as u32) << 23);
+    let e = (p * r * r + r + 1.0) * pow2(half) * pow2(n - half);
+    if x < -87.3 {
+        0.0
+    } else if x > LN_MAX {
+        f32::INFINITY
+    } else if x.is_nan() {
+        x
+    } else {
+        e
+    }
+}
+
+/// Runs `f` compiled for the widest vector instructions this CPU has
+/// (pulp's run-time dispatch: AVX2 and FMA where present, else the
+/// baseline), so that the loops in it vectorise 8 lanes wide.
+#[inline(always)]
+fn vectorized(f: impl FnOnce()) {
+    pulp::Arch::new().dispatch(f);
+}
+
+/// The logistic function `1 / (1 + e^-x)`.
+#[inline(always)]
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + exp(-x))
+}
+
+/// The host buffer of an `f32` tensor on a CPU backend: moved out without a
+/// copy when the buffer is unshared and contiguous.
+fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("an f32 tensor of a CPU backend has its f32 values in host memory")
+}
+
+/// `values` as a tensor of `shape` on `device` (untracked).
+fn tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(values, shape), device)
+}
+
+/// SiLU, `x sigmoid(x)` (SwiGLU's gate, Sec. 3.4's Llama). On a CPU backend
+/// one host pass computes the value and, on a recorded graph, the derivative
+/// `c = s + x s (1 - s)`, attached as `y + c z` with `z = x - x.detach()`:
+/// value `y` exactly (`z` is 0), gradient `c`. One `exp` per element instead
+/// of burn-autodiff's two (its sigmoid recomputes the forward in the
+/// backward).
+///
+/// # Shapes
+/// - x: any -> the same
+pub(crate) fn silu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let device = x.device();
+    if !on_cpu(&device) || x.dtype() != DType::F32 {
+        return burn_silu(x);
+    }
+    let shape = x.dims();
+    if !x.is_tracked() {
+        let mut y = host(x);
+        y.par_chunks_mut(CHUNK).for_each(|chunk| {
+            vectorized(|| {
+                for v in chunk {
+                    *v *= sigmoid(*v);
+                }
+            })
+        });
+        return tensor(y, shape, &device);
+    }
+    let mut y = host(x.clone().inner());
+    let mut c = vec![0.0f32; y.len()];
+    y.par_chunks_mut(CHUNK)
+        .zip(c.par_chunks_mut(CHUNK))
+        .for_each(|(ys, cs)| {
+            vectorized(|| {
+                for (v, d) in ys.iter_mut().zip(cs) {
+                    let s = sigmoid(*v);
+                    let out = *v * s;
+                    *d = s + out * (1.0 - s);
+                    *v = out;
+                }
+            })
+        });
+    let (y, c) = (tensor(y, shape, &device), tensor(c, shape, &device));
+    let z = x.clone() - x.detach();
+    y + z * c
+}
+
+/// `softmax(mask_fill(scores, masked, -inf))` over the last axis, off the
+/// graph: on a CPU backend each row in one host pass (max, then `exp` and
+/// sum, then the division), rows split across rayon's current pool; a row
+/// whose every entry is masked is all zeros. Elsewhere burn's fused softmax.
+///
+/// # Shapes
+/// - scores: `[B, H, L, L]` (untracked); masked: broadcastable to it ->
+///   `[B, H, L, L]`
+pub(crate) fn masked_softmax_untracked(scores: Tensor<4>, masked: Tensor<4, Bool>) -> Tensor<4> {
+    let filled = scores.mask_fill(masked, f32::NEG_INFINITY);
+    let device = filled.device();
+    if !on_cpu(&device) || filled.dtype() != DType::F32 {
+        return softmax(filled, 3);
+    }
+    let shape = filled.dims();
+    let mut p = host(filled);
+    let row = shape[3].max(1);
+    let rows_per_task = (CHUNK / row).max(1);
+    p.par_chunks_mut(rows_per_task * row).for_each(|rows| {
+        let mut scratch = Vec::with_capacity(row);
+        vectorized(|| {
+            for r in rows.chunks_mut(row) {
+                softmax_row(r, &mut scratch);
+            }
+        })
+    });
+    tensor(p, shape, &device)
+}
+
+/// Softmax of one row in place; `-inf` entries get exactly 0. The max runs
+/// over eight interleaved lanes (exact in any order), the exp and the
+/// division vectorise. The sum runs over the nonzero exponentials packed
+/// into `scratch` in row order, in eight interleaved lanes: a masked key
+/// (an exact 0) changes no lane wherever it sits, so padding keys anywhere in
+/// a sequence leaves every other probability bit for bit the same, what
+/// `Llama`'s padding promises (lanes over the row itself would regroup the
+/// terms when padding shifts them).
+fn softmax_row(r: &mut [f32], scratch: &mut Vec<f32>) {
+    let max = row_max(r);
+    if max == f32::NEG_INFINITY {
+        r.fill(0.0);
+        return;
+    }
+    for v in r.iter_mut() {
+        *v = exp(*v - max);
+    }
+    scratch.clear();
+    scratch.resize(r.len(), 0.0);
+    let mut n = 0;
+    for &v in r.iter() {
+        scratch[n] = v;
+        n += usize::from(v != 0.0);
+    }
+    let inv = 1.0 / lanes(&scratch[..n], 0.0, |a, b| a + b);
+    for v in r.iter_mut() {
+        *v *= inv;
+    }
+}
+
+/// The maximum of `r`.
+#[inline(always)]
+fn row_max(r: &[f32]) -> f32 {
+    lanes(r, f32::NEG_INFINITY, f32::max)
+}
+
+/// `r` folded by `f` over eight interleaved lanes, then across them.
+#[inline(always)]
+fn lanes(r: &[f32], init: f32, f: impl Fn(f32, f32) -> f32 + Copy) -> f32 {
+    let mut acc = [init; 8];
+    let mut blocks = r.chunks_exact(8);
+    for block in &mut blocks {
+        for (a, &v) in acc.iter_mut().zip(block) {
+            *a = f(*a, v);
+        }
+    }
+    let tail = blocks.remainder().iter().fold(init, |a, &v| f(a, v));
+    acc.iter().fold(tail, |a, &v| f(a, v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::DeviceChoice;
+    use burn::tensor::Distribution;
+
+    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+        t.into_data().convert::<f32>().try_to_vec().expect("f32")
+    }
+
+    #[test]
+    fn exp_is_within_two_ulps_of_libm_over_the_normal_range() {
+        let mut worst = 0.0f64;
+        let mut x = -87.0f32;
+        while x < 88.72 {
+            let (a, want) = (exp(x), x.exp());
+            worst = worst.max(((a - want) / want).abs() as f64);
+            x += 0.0137;
+        }
+        assert!(worst <= 2.5e-7, "worst relative error {worst:e}");
+        assert_eq!(exp(0.0), 1.0);
+        assert!(exp(88.72).is_finite());
+        assert_eq!(exp(f32::NEG_INFINITY), 0.0);
+        assert_eq!(exp(-100.0), 0.0);
+        assert_eq!(exp(100.0), f32::INFINITY);
+        assert!(exp(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn silu_value_and_gradient_match_burns_on_both_cpu_backends() {
+        for choice in [DeviceChoice::Flex, DeviceChoice::Ndarray] {
+            let device = choice.device().expect("cpu").autodiff();
+            let x = Tensor::<3>::random([3, 7, 33], Distribution::Normal(0.0, 4.0), &device);
+            let w = Tensor::<3>::random([3, 7, 33], Distribution::Normal(0.0, 1.0), &device);
+            let run = |f: fn(Tensor<3>) -> Tensor<3>| {
+                let leaf = x.clone().detach().require_grad();
+                let y = f(leaf.clone());
+                let grads = (y.clone() * w.clone()).sum().backward();
+                (
+                    values(y.inner()),
+                    values(leaf.grad(&grads).expect("a gradient")),
+                )
+            };
+            let (y, g) = run(silu);
+            let (y_ref, g_ref) = run(burn_silu);
+            for (k, (a, r)) in y.iter().zip(&y_ref).enumerate() {
+                assert!(
+                    (a - r).abs() <= 2e-6 * r.abs().max(1.0),
+                    "{choice:?} value {k}: {a} vs {r}"
+                );
+            }
+            for (k, (a, r)) in g.iter().zip(&g_ref).enumerate() {
+                assert!(
+                    (a - r).abs() <= 1e-5 * r.abs().max(1.0),
+                    "{choice:?} gradient {k}: {a} vs {r}"
+                );
+            }
+            // Off the graph: the value alone.
+            let plain = values(silu(x.clone().inner()));
+            assert_eq!(plain, y);
+        }
+    }
+
+    #[test]
+    fn softmax_rows_sum_to_one_and_masked_rows_are_zero() {
+        let mut r = [0.0f32, f32::NEG_INFINITY, 1.0, 2.0];
+        softmax_row(&mut r, &mut Vec::new());
+        let e = [1.0f32, 0.0, 1.0f32.exp(), 2.0f32.exp()];
+        let sum: f32 = e.iter().sum();
+        for (a, w) in r.iter().zip(e) {
+            assert!((a - w / sum).abs() <= 1e-7, "{r:?}");
+        }
+        assert_eq!(r[1], 0.0);
+        // A masked key anywhere leaves the other probabilities bit for bit.
+        let keys: Vec<f32> = (0..37)
+            .map(|k| ((k * 7919 % 101) as f32 - 50.0) / 9.0)
+            .collect();
+        let mut plain = keys.clone();
+        softmax_row(&mut plain, &mut Vec::new());
+        for at in [0, 5, 8, 17, 37] {
+            let mut padded = keys.clone();
+            padded.insert(at, f32::NEG_INFINITY);
+            softmax_row(&mut padded, &mut Vec::new());
+            assert_eq!(padded.remove(at), 0.0);
+            assert_eq!(padded, plain, "padding at {at}");
+        }
+        let mut all = [f32::NEG_INFINITY; 3];
+        softmax_row(&mut all, &mut Vec::new());
+        assert_eq!(all, [0.0; 3]);
+    }
+}
