@@ -161,43 +161,50 @@ pub(crate) fn masked_softmax_untracked(scores: Tensor<4>, masked: Tensor<4, Bool
     let row = shape[3].max(1);
     let rows_per_task = (CHUNK / row).max(1);
     p.par_chunks_mut(rows_per_task * row).for_each(|rows| {
-        let mut scratch = Vec::with_capacity(row);
         vectorized(|| {
-            for r in rows.chunks_mut(row) {
-                softmax_row(r, &mut scratch);
+            for block in rows.chunks_mut(ROWS * row) {
+                softmax_rows(block, row);
             }
         })
     });
     tensor(p, shape, &device)
 }
 
-/// Softmax of one row in place; `-inf` entries get exactly 0. The max runs
-/// over eight interleaved lanes (exact in any order), the exp and the
-/// division vectorise. The sum runs over the nonzero exponentials packed
-/// into `scratch` in row order, in eight interleaved lanes: a masked key
-/// (an exact 0) changes no lane wherever it sits, so padding keys anywhere in
-/// a sequence leaves every other probability bit for bit the same, what
-/// `Llama`'s padding promises (lanes over the row itself would regroup the
-/// terms when padding shifts them).
-fn softmax_row(r: &mut [f32], scratch: &mut Vec<f32>) {
-    let max = row_max(r);
-    if max == f32::NEG_INFINITY {
-        r.fill(0.0);
-        return;
+/// Rows softmaxed together by [`softmax_rows`].
+const ROWS: usize = 8;
+
+/// Softmax of each row of `len` entries of `block` (at most [`ROWS`] rows),
+/// in place; `-inf` entries get exactly 0 and a row of them all zeros. The
+/// max and the exp run along each row (the max over eight interleaved lanes,
+/// exact in any order). Each row's sum runs in row order, as a sequential
+/// sum does, so a masked key adds an exact 0 wherever it sits and padding
+/// keys anywhere in a sequence leaves every other probability bit for bit the
+/// same (what `Llama`'s padding promises; lanes along a row would regroup the
+/// terms when padding shifts them); the rows' sums advance together, one
+/// independent chain per row, instead of one chain at a time.
+fn softmax_rows(block: &mut [f32], len: usize) {
+    let n = block.len() / len;
+    let mut live = [false; ROWS];
+    for (r, row) in block.chunks_mut(len).enumerate() {
+        let max = row_max(row);
+        live[r] = max != f32::NEG_INFINITY;
+        for v in row.iter_mut() {
+            *v = if live[r] { exp(*v - max) } else { 0.0 };
+        }
     }
-    for v in r.iter_mut() {
-        *v = exp(*v - max);
+    let mut sum = [0.0f32; ROWS];
+    for j in 0..len {
+        for (r, s) in sum.iter_mut().enumerate().take(n) {
+            *s += block[r * len + j];
+        }
     }
-    scratch.clear();
-    scratch.resize(r.len(), 0.0);
-    let mut n = 0;
-    for &v in r.iter() {
-        scratch[n] = v;
-        n += usize::from(v != 0.0);
-    }
-    let inv = 1.0 / lanes(&scratch[..n], 0.0, |a, b| a + b);
-    for v in r.iter_mut() {
-        *v *= inv;
+    for (r, row) in block.chunks_mut(len).enumerate() {
+        if live[r] {
+            let inv = 1.0 / sum[r];
+            for v in row.iter_mut() {
+                *v *= inv;
+            }
+        }
     }
 }
 
@@ -287,7 +294,7 @@ mod tests {
     #[test]
     fn softmax_rows_sum_to_one_and_masked_rows_are_zero() {
         let mut r = [0.0f32, f32::NEG_INFINITY, 1.0, 2.0];
-        softmax_row(&mut r, &mut Vec::new());
+        softmax_rows(&mut r, 4);
         let e = [1.0f32, 0.0, 1.0f32.exp(), 2.0f32.exp()];
         let sum: f32 = e.iter().sum();
         for (a, w) in r.iter().zip(e) {
@@ -299,16 +306,29 @@ mod tests {
             .map(|k| ((k * 7919 % 101) as f32 - 50.0) / 9.0)
             .collect();
         let mut plain = keys.clone();
-        softmax_row(&mut plain, &mut Vec::new());
+        softmax_rows(&mut plain, 37);
         for at in [0, 5, 8, 17, 37] {
             let mut padded = keys.clone();
             padded.insert(at, f32::NEG_INFINITY);
-            softmax_row(&mut padded, &mut Vec::new());
+            softmax_rows(&mut padded, 38);
             assert_eq!(padded.remove(at), 0.0);
             assert_eq!(padded, plain, "padding at {at}");
         }
         let mut all = [f32::NEG_INFINITY; 3];
-        softmax_row(&mut all, &mut Vec::new());
+        softmax_rows(&mut all, 3);
         assert_eq!(all, [0.0; 3]);
+        // Rows of a block are softmaxed as if alone.
+        let mut block: Vec<f32> = keys
+            .iter()
+            .chain(&[f32::NEG_INFINITY; 37])
+            .copied()
+            .collect();
+        block.extend(keys.iter().rev());
+        softmax_rows(&mut block, 37);
+        let mut rev: Vec<f32> = keys.iter().rev().copied().collect();
+        softmax_rows(&mut rev, 37);
+        assert_eq!(block[..37], plain[..]);
+        assert_eq!(block[37..74], [0.0; 37]);
+        assert_eq!(block[74..], rev[..]);
     }
 }
