@@ -27,8 +27,8 @@ pub(crate) struct Args {
     /// Backends, comma-separated (flex, ndarray, wgpu).
     #[arg(long, default_value = "flex,ndarray")]
     devices: String,
-    /// Samples per batch.
-    #[arg(long, default_value_t = 8)]
+    /// Samples per batch (by default `cargo xtask train`'s, 16).
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().batch)]
     batch: usize,
     /// Seconds per measurement (after one warm-up call).
     #[arg(long, default_value_t = 3.0)]
@@ -41,8 +41,10 @@ pub(crate) struct Args {
     threads: usize,
     /// Replicas for burn: each batch split in this many equal parts, each
     /// run on its own thread by a replica of the model, the gradients summed
-    /// (burn's `GradientsAccumulator`) before one optimizer step.
-    #[arg(long, default_value_t = 1)]
+    /// (burn's `GradientsAccumulator`) before one optimizer step (by default
+    /// `cargo xtask train`'s, 2: both cores of a 2-core CPU; 1 measures
+    /// burn's single-replica step, whose elementwise ops run on one thread).
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().replicas)]
     replicas: usize,
     /// Devices the replicas run on instead of each of --devices in turn
     /// (replica k on the k-th, cycling; the first is the main device, where
