@@ -176,7 +176,8 @@ const ROWS: usize = 8;
 /// Softmax of each row of `len` entries of `block` (at most [`ROWS`] rows),
 /// in place; `-inf` entries get exactly 0 and a row of them all zeros. The
 /// max and the exp run along each row (the max over eight interleaved lanes,
-/// exact in any order). Each row's sum runs in row order, as a sequential
+/// exact in any order), and a row's masked tail (a causal row's future keys)
+/// is set to 0 without either. Each row's sum runs in row order, as a sequential
 /// sum does, so a masked key adds an exact 0 wherever it sits and padding
 /// keys anywhere in a sequence leaves every other probability bit for bit the
 /// same (what `Llama`'s padding promises; lanes along a row would regroup the
@@ -184,28 +185,51 @@ const ROWS: usize = 8;
 /// independent chain per row, instead of one chain at a time.
 fn softmax_rows(block: &mut [f32], len: usize) {
     let n = block.len() / len;
-    let mut live = [false; ROWS];
+    // Each row's masked tail (a causal row's future keys) is 0 without an
+    // exp, and leaves the sums: an exact 0 added at the end changes none.
+    let mut ends = [0usize; ROWS];
     for (r, row) in block.chunks_mut(len).enumerate() {
-        let max = row_max(row);
-        live[r] = max != f32::NEG_INFINITY;
-        for v in row.iter_mut() {
-            *v = if live[r] { exp(*v - max) } else { 0.0 };
+        let end = live_len(row);
+        ends[r] = end;
+        let (live, tail) = row.split_at_mut(end);
+        tail.fill(0.0);
+        let max = row_max(live);
+        for v in live.iter_mut() {
+            *v = exp(*v - max);
         }
     }
+    let reach = ends.iter().take(n).copied().max().unwrap_or(0);
     let mut sum = [0.0f32; ROWS];
-    for j in 0..len {
+    for j in 0..reach {
         for (r, s) in sum.iter_mut().enumerate().take(n) {
             *s += block[r * len + j];
         }
     }
     for (r, row) in block.chunks_mut(len).enumerate() {
-        if live[r] {
+        if ends[r] > 0 {
             let inv = 1.0 / sum[r];
-            for v in row.iter_mut() {
+            for v in &mut row[..ends[r]] {
                 *v *= inv;
             }
         }
     }
+}
+
+/// The length of `row` without its trailing `-inf` entries (0 when all are).
+fn live_len(row: &[f32]) -> usize {
+    let masked = |v: &f32| *v == f32::NEG_INFINITY;
+    let mut end = row.len();
+    while end >= 8
+        && row[end - 8..end]
+            .iter()
+            .fold(true, |all, v| all & masked(v))
+    {
+        end -= 8;
+    }
+    while end > 0 && masked(&row[end - 1]) {
+        end -= 1;
+    }
+    end
 }
 
 /// The maximum of `r`.
