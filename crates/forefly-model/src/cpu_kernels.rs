@@ -39,7 +39,7 @@ fn ndarray() -> Device {
 /// in the arithmetic that follows); above `ln(f32::MAX)` it is infinite; NaN
 /// stays NaN.
 #[inline(always)]
-pub(crate) fn exp(x: f32) -> f32 {
+fn exp(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
@@ -185,8 +185,6 @@ const ROWS: usize = 8;
 /// independent chain per row, instead of one chain at a time.
 fn softmax_rows(block: &mut [f32], len: usize) {
     let n = block.len() / len;
-    // Each row's masked tail (a causal row's future keys) is 0 without an
-    // exp, and leaves the sums: an exact 0 added at the end changes none.
     let mut ends = [0usize; ROWS];
     for (r, row) in block.chunks_mut(len).enumerate() {
         let end = live_len(row);
@@ -232,24 +230,22 @@ fn live_len(row: &[f32]) -> usize {
     end
 }
 
-/// The maximum of `r`.
+/// The maximum of `r`, over eight interleaved lanes (so that it vectorises),
+/// then across them.
 #[inline(always)]
 fn row_max(r: &[f32]) -> f32 {
-    lanes(r, f32::NEG_INFINITY, f32::max)
-}
-
-/// `r` folded by `f` over eight interleaved lanes, then across them.
-#[inline(always)]
-fn lanes(r: &[f32], init: f32, f: impl Fn(f32, f32) -> f32 + Copy) -> f32 {
-    let mut acc = [init; 8];
+    let mut acc = [f32::NEG_INFINITY; 8];
     let mut blocks = r.chunks_exact(8);
     for block in &mut blocks {
         for (a, &v) in acc.iter_mut().zip(block) {
-            *a = f(*a, v);
+            *a = a.max(v);
         }
     }
-    let tail = blocks.remainder().iter().fold(init, |a, &v| f(a, v));
-    acc.iter().fold(tail, |a, &v| f(a, v))
+    let tail = blocks
+        .remainder()
+        .iter()
+        .fold(f32::NEG_INFINITY, |a, &v| a.max(v));
+    acc.iter().fold(tail, |a, &v| a.max(v))
 }
 
 #[cfg(test)]
