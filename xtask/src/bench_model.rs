@@ -5,7 +5,6 @@
 //! ratios. The visual encoder is frozen, so its features are inputs here, as
 //! a training loop caches them.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -17,6 +16,10 @@ use forefly_losses::{LossBatch, Objective};
 use forefly_model::{DeviceChoice, DeviceSpec, ForeFly, ForeFlyConfig, ForeFlyInput, Preset};
 
 use crate::cli::cpu_seconds;
+
+mod torch;
+
+use torch::{Figure as Rate, median, ratio_cell};
 
 #[derive(clap::Args, Debug)]
 #[command(allow_negative_numbers = true)]
@@ -52,16 +55,11 @@ pub(crate) struct Args {
     /// gather between two distinct devices.
     #[arg(long, value_delimiter = ',')]
     spread: Vec<DeviceSpec>,
-}
-
-/// A throughput, the cores it kept busy and, for train steps with replicas,
-/// the time of the gradient gather.
-#[derive(Debug, Clone, Copy)]
-struct Rate {
-    /// Calls per second.
-    per_s: f64,
-    /// Process CPU time over wall time while measuring (`NaN` if unknown).
-    cores: f64,
+    /// Rounds per preset, PyTorch and burn measured alternately in each, so
+    /// that the machine's drift over a run reaches both alike: rates are the
+    /// rounds' medians, ratios the median of the rounds' own ratios.
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
 }
 
 /// Calls `f` once, then as often as fits in `seconds` (at least 3 times).
@@ -177,13 +175,14 @@ impl Chunk {
 
 /// Forward passes and train steps per second with `args.replicas` threads
 /// sharing each batch, replica `k` on `spread[k % len]` (the first is the
-/// main device), and the mean replica scatter and gradient gather per step,
-/// milliseconds (`NaN` with one replica).
+/// main device), and the mean replica scatter, gradient gather (`NaN` with
+/// one replica) and optimizer step per train step, milliseconds: the
+/// serial parts of a step, which leave the other cores idle.
 fn measure(
     cfg: &ForeFlyConfig,
     spread: &[DeviceSpec],
     args: &Args,
-) -> Result<(Rate, Rate, [f64; 2])> {
+) -> Result<(Rate, Rate, [f64; 3])> {
     let plain: Vec<Device> = spread
         .iter()
         .map(|s| s.device())
@@ -200,12 +199,17 @@ fn measure(
     let xs: Vec<(ForeFlyInput, ForeFly)> = (0..r)
         .map(|k| (input(cfg, b, on(k)), model.clone().to_device(on(k))))
         .collect();
+    // Each replica's forward on a rayon pool of its own, as the closed-loop
+    // forward runs its parts (and the training its replicas).
+    let pools = forefly_train::thread_pools(r)?;
     let forward = rate(args.seconds, || {
         std::thread::scope(|scope| {
-            for (x, m) in &xs {
+            for ((x, m), pool) in xs.iter().zip(pools.iter()) {
                 scope.spawn(move || {
-                    let out = m.forward(x.clone());
-                    let _: f32 = out.action.magnitude.sum().into_scalar();
+                    pool.install(|| {
+                        let out = m.forward(x.clone());
+                        let _: f32 = out.action.magnitude.sum().into_scalar();
+                    })
                 });
             }
         });
@@ -222,7 +226,8 @@ fn measure(
         .init();
     let weight = 1.0 / r as f32;
     let mut slot = Some(model);
-    let (mut scatter_s, mut gather_s, mut steps) = (0.0, 0.0, 0u32);
+    let (mut scatter_s, mut gather_s, mut optim_s, mut steps) = (0.0, 0.0, 0.0, 0u32);
+    let mut optim_steps = 0u32;
     let mut failed = None;
     let train = rate(args.seconds, || {
         let m = slot.take().expect("model is put back after every step");
@@ -244,60 +249,36 @@ fn measure(
                 }
             }
         };
+        let clock = Instant::now();
         slot = Some(optim.step(1e-4, m, grads));
+        optim_s += clock.elapsed().as_secs_f64();
+        optim_steps += 1;
     });
     if let Some(e) = failed {
         return Err(e.into());
     }
     drop(slot.context("model lost")?);
-    let ms = |s: f64| {
-        if steps == 0 {
+    let ms = |s: f64, n: u32| {
+        if n == 0 {
             f64::NAN
         } else {
-            1e3 * s / f64::from(steps)
+            1e3 * s / f64::from(n)
         }
     };
-    Ok((forward, train, [ms(scatter_s), ms(gather_s)]))
+    Ok((
+        forward,
+        train,
+        [
+            ms(scatter_s, steps),
+            ms(gather_s, steps),
+            ms(optim_s, optim_steps),
+        ],
+    ))
 }
 
-/// The PyTorch figures, or why there are none.
-fn torch(args: &Args, preset: &str) -> std::result::Result<(Rate, Rate, String), String> {
-    if args.python == "none" {
-        return Err("skipped (--python none)".into());
-    }
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scripts/bench_model_torch.py");
-    let out = std::process::Command::new(&args.python)
-        .arg(&script)
-        .args(["--preset", preset])
-        .args(["--batch", &args.batch.to_string()])
-        .args(["--threads", &args.threads.to_string()])
-        .args(["--seconds", &args.seconds.to_string()])
-        .output()
-        .map_err(|e| format!("{}: {e}", args.python))?;
-    if !out.status.success() {
-        let err = String::from_utf8_lossy(&out.stderr);
-        let last = err.lines().last().unwrap_or("").to_string();
-        return Err(format!("not available ({last})"));
-    }
-    let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).map_err(|e| format!("bad output: {e}"))?;
-    let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
-    let cores = |k: &str| num(k).unwrap_or(f64::NAN);
-    match (num("forward_per_s"), num("train_steps_per_s")) {
-        (Some(f), Some(t)) => Ok((
-            Rate {
-                per_s: f,
-                cores: cores("forward_cores"),
-            },
-            Rate {
-                per_s: t,
-                cores: cores("train_cores"),
-            },
-            v["torch"].as_str().unwrap_or("?").to_string(),
-        )),
-        _ => Err("output lacks forward_per_s / train_steps_per_s".into()),
-    }
-}
+/// A burn row's figures over the rounds: forward, train and the serial
+/// parts' milliseconds.
+type Measured = (Rate, Rate, [f64; 3]);
 
 pub(crate) fn run(args: &Args) -> Result<()> {
     let rows: Vec<Vec<DeviceSpec>> = if args.spread.is_empty() {
@@ -312,54 +293,89 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     } else {
         vec![args.spread.clone()]
     };
+    let rounds = args.rounds.max(1);
     println!(
-        "| preset | backend | forward batches/s | train steps/s | forward vs PyTorch | train vs PyTorch | cores busy (forward / train) | replicas / gradients ms per step |"
+        "| preset | backend | forward batches/s | train steps/s | forward vs PyTorch | train vs PyTorch | cores busy (forward / train) | replicas / gradients / optimizer ms per step |"
     );
     println!("|---|---|---:|---:|---:|---:|---:|---:|");
     let mut notes = Vec::new();
     for name in args.presets.split(',').map(str::trim) {
         let cfg = preset(name)?;
-        eprintln!("{name}: PyTorch reference ...");
-        let reference = torch(args, name);
-        match &reference {
-            Ok((f, t, version)) => {
-                println!(
-                    "| {name} | PyTorch {version} CPU, {} threads | {:.2} | {:.2} | 1.00 | 1.00 | {:.2} / {:.2} | - |",
-                    args.threads, f.per_s, t.per_s, f.cores, t.cores
-                );
+        let mut reference: Vec<Option<torch::Reference>> = Vec::new();
+        let mut ours: Vec<Vec<Measured>> = vec![Vec::new(); rows.len()];
+        for round in 1..=rounds {
+            eprintln!("{name}, round {round} of {rounds}: PyTorch ...");
+            let call = torch::Call {
+                python: &args.python,
+                preset: name,
+                batch: args.batch,
+                threads: args.threads,
+                seconds: args.seconds,
+            };
+            match torch::reference(&call) {
+                Ok(r) => reference.push(Some(r)),
+                Err(why) => {
+                    if round == 1 {
+                        notes.push(format!("{name}: PyTorch {why}"));
+                    }
+                    reference.push(None);
+                }
             }
-            Err(why) => notes.push(format!("{name}: PyTorch {why}")),
+            for (spread, row) in rows.iter().zip(&mut ours) {
+                eprintln!("{name}, round {round} of {rounds}: {} ...", label(spread));
+                row.push(measure(&cfg, spread, args)?);
+            }
         }
-        for spread in &rows {
-            let label: Vec<String> = spread.iter().map(ToString::to_string).collect();
-            let label = label.join(",");
-            eprintln!("{name}: {label} ...");
-            let (f, t, [scatter_ms, gather_ms]) = measure(&cfg, spread, args)?;
-            let ratio =
-                |x: f64, r: Option<f64>| r.map_or("-".to_string(), |r| format!("{:.2}", x / r));
+        let took: Vec<&torch::Reference> = reference.iter().flatten().collect();
+        let med =
+            |f: &dyn Fn(&torch::Reference) -> f64| median(took.iter().map(|r| f(r)).collect());
+        if let Some(first) = took.first() {
+            println!(
+                "| {name} | PyTorch {} CPU, {} threads | {:.2} | {:.2} | 1.00 | 1.00 | {:.2} / {:.2} | - |",
+                first.version,
+                args.threads,
+                med(&|r| r.forward.per_s),
+                med(&|r| r.train.per_s),
+                med(&|r| r.forward.cores),
+                med(&|r| r.train.cores),
+            );
+        }
+        let ref_forward: Vec<Option<f64>> = reference
+            .iter()
+            .map(|r| r.as_ref().map(|r| r.forward.per_s))
+            .collect();
+        let ref_train: Vec<Option<f64>> = reference
+            .iter()
+            .map(|r| r.as_ref().map(|r| r.train.per_s))
+            .collect();
+        for (spread, row) in rows.iter().zip(&ours) {
+            let col = |f: &dyn Fn(&Measured) -> f64| -> Vec<f64> { row.iter().map(f).collect() };
+            let (forward, train) = (col(&|m| m.0.per_s), col(&|m| m.1.per_s));
+            let ms = |k: usize| median(col(&|m| m.2[k]));
             let replicas = match args.replicas {
                 0 | 1 => String::new(),
                 n => format!(", {n} replicas"),
             };
-            let gather = if gather_ms.is_nan() {
-                "-".to_string()
+            let serial = if ms(1).is_nan() {
+                format!("- / - / {:.2}", ms(2))
             } else {
-                format!("{scatter_ms:.2} / {gather_ms:.2}")
+                format!("{:.2} / {:.2} / {:.2}", ms(0), ms(1), ms(2))
             };
             println!(
-                "| {name} | {label}{replicas} | {:.2} | {:.2} | {} | {} | {:.2} / {:.2} | {gather} |",
-                f.per_s,
-                t.per_s,
-                ratio(f.per_s, reference.as_ref().ok().map(|r| r.0.per_s)),
-                ratio(t.per_s, reference.as_ref().ok().map(|r| r.1.per_s)),
-                f.cores,
-                t.cores,
+                "| {name} | {}{replicas} | {:.2} | {:.2} | {} | {} | {:.2} / {:.2} | {serial} |",
+                label(spread),
+                median(forward.clone()),
+                median(train.clone()),
+                ratio_cell(&forward, &ref_forward),
+                ratio_cell(&train, &ref_train),
+                median(col(&|m| m.0.cores)),
+                median(col(&|m| m.1.cores)),
             );
         }
     }
     println!();
     println!(
-        "batch {} ({} per replica), {} s per figure, same run; cores busy = process CPU time / wall time",
+        "batch {} ({} per replica), {} s per figure, {rounds} rounds with PyTorch and burn alternated: rates are the rounds' medians, ratios the median of the rounds' ratios (their range in brackets); cores busy = process CPU time / wall time",
         args.batch,
         args.batch / args.replicas.max(1),
         args.seconds
@@ -368,4 +384,10 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         println!("{n}");
     }
     Ok(())
+}
+
+/// A row's devices, comma-separated.
+fn label(spread: &[DeviceSpec]) -> String {
+    let names: Vec<String> = spread.iter().map(ToString::to_string).collect();
+    names.join(",")
 }

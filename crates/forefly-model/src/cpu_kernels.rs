@@ -19,6 +19,19 @@ use rayon::prelude::*;
 /// Elements per rayon task of an elementwise pass.
 const CHUNK: usize = 1 << 14;
 
+/// `f` over `buf` in pieces of `piece` elements, split across rayon's
+/// current pool; a buffer of one piece runs on the calling thread (from a
+/// thread outside the pool, rayon would hand even one task to a pool worker
+/// and wait for it: a wake-up per call that costs more than the small
+/// tensors of the tiny preset take to compute).
+fn pieces(buf: &mut [f32], piece: usize, f: impl Fn(&mut [f32]) + Sync + Send) {
+    if buf.len() <= piece {
+        f(buf);
+    } else {
+        buf.par_chunks_mut(piece).for_each(f);
+    }
+}
+
 /// Whether `device` (or the device an autodiff device wraps) is a CPU backend.
 fn on_cpu(device: &Device) -> bool {
     let plain = device.clone().without_autodiff();
@@ -114,7 +127,7 @@ pub(crate) fn silu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     let shape = x.dims();
     if !x.is_tracked() {
         let mut y = host(x);
-        y.par_chunks_mut(CHUNK).for_each(|chunk| {
+        pieces(&mut y, CHUNK, |chunk| {
             vectorized(|| {
                 for v in chunk {
                     *v *= sigmoid(*v);
@@ -125,18 +138,23 @@ pub(crate) fn silu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     }
     let mut y = host(x.clone().inner());
     let mut c = vec![0.0f32; y.len()];
-    y.par_chunks_mut(CHUNK)
-        .zip(c.par_chunks_mut(CHUNK))
-        .for_each(|(ys, cs)| {
-            vectorized(|| {
-                for (v, d) in ys.iter_mut().zip(cs) {
-                    let s = sigmoid(*v);
-                    let out = *v * s;
-                    *d = s + out * (1.0 - s);
-                    *v = out;
-                }
-            })
-        });
+    let pass = |(ys, cs): (&mut [f32], &mut [f32])| {
+        vectorized(|| {
+            for (v, d) in ys.iter_mut().zip(cs) {
+                let s = sigmoid(*v);
+                let out = *v * s;
+                *d = s + out * (1.0 - s);
+                *v = out;
+            }
+        })
+    };
+    if y.len() <= CHUNK {
+        pass((&mut y, &mut c));
+    } else {
+        y.par_chunks_mut(CHUNK)
+            .zip(c.par_chunks_mut(CHUNK))
+            .for_each(pass);
+    }
     let (y, c) = (tensor(y, shape, &device), tensor(c, shape, &device));
     let z = x.clone() - x.detach();
     y + z * c
@@ -160,7 +178,7 @@ pub(crate) fn masked_softmax_untracked(scores: Tensor<4>, masked: Tensor<4, Bool
     let mut p = host(filled);
     let row = shape[3].max(1);
     let rows_per_task = (CHUNK / row).max(1);
-    p.par_chunks_mut(rows_per_task * row).for_each(|rows| {
+    pieces(&mut p, rows_per_task * row, |rows| {
         vectorized(|| {
             for block in rows.chunks_mut(ROWS * row) {
                 softmax_rows(block, row);

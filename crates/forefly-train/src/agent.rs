@@ -171,7 +171,7 @@ pub fn fly_timed(
     let pools = if threads > 1 {
         thread_pools(threads.min(16))?
     } else {
-        Vec::new()
+        Vec::new().into()
     };
     let mut out: Vec<Option<Rollout>> = vec![None; specs.len()];
     let mut queue = specs.iter().enumerate();

@@ -78,7 +78,7 @@ pub use guidance::{
 };
 pub use observer::{Flow, Observer, Silent};
 pub use open_loop::{DETOUR_DEG, DETOUR_FROM_M, OpenLoop, TURN_DEG, open_loop};
-pub use parallel::{ParallelGrads, parallel_grads, replica, replica_on};
+pub use parallel::{ParallelGrads, parallel_grads, replica, replica_on, thread_pools};
 pub use phase::{Phase, UnknownPhase};
 pub use pipeline::{CHECKPOINTS_DIR, LAST_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
 pub use prepare::{ENCODER_FILE, FEATURES_DIR, Prepared};

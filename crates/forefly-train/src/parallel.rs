@@ -7,6 +7,7 @@
 //! from our stage loop. burn's collective all-reduce (its DDP strategy) is
 //! not used: burn 0.22.1 implements it for CUDA only (docs/scale.md).
 
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
 use burn::module::Module;
@@ -41,11 +42,20 @@ pub fn replica_on(model: &ForeFly, device: &Device) -> ForeFly {
 /// one global pool the parts' kernels queue on the same threads, and on two
 /// cores four threads (two parts, two pool workers) contend for them,
 /// spinning and switching; with a pool of its own, each part runs its
-/// kernels on its own cores.
-pub(crate) fn thread_pools(parts: usize) -> Result<Vec<rayon::ThreadPool>> {
+/// kernels on its own cores. The training replicas and the closed-loop
+/// forward run their parts on these. Built once per count of parts and kept
+/// for the process (a training step used to build and tear down its pools,
+/// so each step's kernels ran on new threads with empty allocator caches).
+pub fn thread_pools(parts: usize) -> Result<Arc<[rayon::ThreadPool]>> {
+    static POOLS: Mutex<Vec<(usize, Arc<[rayon::ThreadPool]>)>> = Mutex::new(Vec::new());
+    let parts = parts.max(1);
+    let mut built = POOLS.lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some((_, pools)) = built.iter().find(|(n, _)| *n == parts) {
+        return Ok(Arc::clone(pools));
+    }
     let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-    let threads = (cores / parts.max(1)).max(1);
-    (0..parts)
+    let threads = (cores / parts).max(1);
+    let pools: Arc<[rayon::ThreadPool]> = (0..parts)
         .map(|_| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -54,7 +64,10 @@ pub(crate) fn thread_pools(parts: usize) -> Result<Vec<rayon::ThreadPool>> {
                     reason: e.to_string(),
                 })
         })
-        .collect()
+        .collect::<Result<Vec<_>>>()?
+        .into();
+    built.push((parts, Arc::clone(&pools)));
+    Ok(pools)
 }
 
 /// What the replicas of one step give back.
@@ -104,7 +117,7 @@ pub fn parallel_grads<T: Send>(
     let scatter_s = clock.elapsed().as_secs_f64();
     let pools = thread_pools(parts)?;
     let outputs: Vec<(T, GradientsParams)> = crate::striped::scoped_parts(
-        replicas.into_iter().zip(&pools).enumerate(),
+        replicas.into_iter().zip(pools.iter()).enumerate(),
         "a training replica",
         |(k, ((replica, device), pool))| Ok(pool.install(|| part(k, &replica, device))),
     )?;
