@@ -59,7 +59,9 @@ pub struct RunConfig {
     pub perturbed_episodes: usize,
     /// Standard deviation of the yaw added to the perturbed flights' actions, degrees.
     pub perturb_deg: f64,
-    /// Encoder pretraining steps (64 views each).
+    /// Encoder pretraining steps (64 views each). 1,200 by default: over
+    /// three seeds ahead of 300 on held-out training episodes, with fewer
+    /// collisions (docs/results.md, sixteenth pass).
     pub pretrain_steps: usize,
     /// DAgger rounds after the two stages.
     pub dagger_rounds: usize,
@@ -145,7 +147,7 @@ impl Default for RunConfig {
             direction_weight: 4.0,
             perturbed_episodes: 200,
             perturb_deg: 20.0,
-            pretrain_steps: 300,
+            pretrain_steps: 1200,
             dagger_rounds: 0,
             dagger_episodes: 60,
             dagger_max_deviation_m: 25.0,

@@ -71,8 +71,10 @@ pub(crate) struct RunArgs {
     /// Standard deviation of that yaw, degrees.
     #[arg(long, default_value_t = 20.0)]
     pub(crate) perturb_deg: f64,
-    /// Encoder pretraining steps (64 views each).
-    #[arg(long, default_value_t = 300)]
+    /// Encoder pretraining steps (64 views each; 1,200 by default: over
+    /// three seeds ahead of 300 on held-out training episodes, with fewer
+    /// collisions, docs/results.md)
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().pretrain_steps)]
     pub(crate) pretrain_steps: usize,
     /// DAgger rounds after the two stages (0 by default: on the held-out
     /// training episodes they lowered SR, docs/results.md).
