@@ -303,15 +303,15 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         let cfg = preset(name)?;
         let mut reference: Vec<Option<torch::Reference>> = Vec::new();
         let mut ours: Vec<Vec<Measured>> = vec![Vec::new(); rows.len()];
+        let call = torch::Call {
+            python: &args.python,
+            preset: name,
+            batch: args.batch,
+            threads: args.threads,
+            seconds: args.seconds,
+        };
         for round in 1..=rounds {
             eprintln!("{name}, round {round} of {rounds}: PyTorch ...");
-            let call = torch::Call {
-                python: &args.python,
-                preset: name,
-                batch: args.batch,
-                threads: args.threads,
-                seconds: args.seconds,
-            };
             match torch::reference(&call) {
                 Ok(r) => reference.push(Some(r)),
                 Err(why) => {
