@@ -15,13 +15,10 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::error::{DataError, Result, create, field, io};
-use crate::frames::Frames;
+use crate::frames::{Frames, MAX_IMAGE_SIDE, VIEWS};
 
 /// The format tag of `episode.json`.
 pub const EPISODE_FORMAT: &str = "forefly-episode/1";
-
-/// The five views, in the order of the `V` axis of the frame tensors.
-pub const VIEWS: [&str; 5] = ["front", "rear", "left", "right", "down"];
 
 /// A pose: position in metres (world frame, `z` up) and yaw in radians
 /// (counter-clockwise from `+x`).
@@ -165,7 +162,7 @@ impl EpisodeMeta {
                 ));
             }
         }
-        let max = crate::MAX_IMAGE_SIDE;
+        let max = MAX_IMAGE_SIDE;
         if self.width == 0 || self.height == 0 || self.width > max || self.height > max {
             return Err(field(
                 path,
@@ -358,4 +355,55 @@ pub fn read_dataset(dir: &Path) -> Result<Vec<EpisodeData>> {
             Ok(ep)
         })
         .collect()
+}
+impl Frames {
+    /// Checks the sizes against each other and against the metadata.
+    pub fn check(&self, path: &Path, meta: &EpisodeMeta) -> Result<()> {
+        let bad = |tensor: &str, reason: String| DataError::Tensor {
+            path: path.to_path_buf(),
+            tensor: tensor.into(),
+            reason,
+        };
+        if self.steps != meta.poses.len() {
+            return Err(bad(
+                "rgb",
+                format!(
+                    "{} steps, but episode.json has {} poses",
+                    self.steps,
+                    meta.poses.len()
+                ),
+            ));
+        }
+        if (self.width, self.height) != (meta.width, meta.height) {
+            return Err(bad(
+                "rgb",
+                format!(
+                    "images are {}x{}, episode.json says {}x{}",
+                    self.width, self.height, meta.width, meta.height
+                ),
+            ));
+        }
+        let pixels = self.steps * VIEWS.len() * self.height * self.width;
+        if self.rgb.len() != 3 * pixels {
+            return Err(bad(
+                "rgb",
+                format!(
+                    "{} bytes for shape {:?}",
+                    self.rgb.len(),
+                    self.shape(Some(3))
+                ),
+            ));
+        }
+        for (name, t) in [("depth", &self.depth), ("semantic", &self.semantic)] {
+            if let Some(t) = t
+                && t.len() != pixels
+            {
+                return Err(bad(
+                    name,
+                    format!("{} bytes for shape {:?}", t.len(), self.shape(None)),
+                ));
+            }
+        }
+        Ok(())
+    }
 }

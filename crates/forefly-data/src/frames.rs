@@ -8,8 +8,14 @@ use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
-use crate::episode::{EpisodeMeta, VIEWS};
 use crate::error::{DataError, Result};
+
+/// The five views, in the order of the `V` axis of the frame tensors.
+pub const VIEWS: [&str; 5] = ["front", "rear", "left", "right", "down"];
+
+/// The widest or tallest image decoded, pixels (as `episode.json`'s
+/// `width` and `height`).
+pub const MAX_IMAGE_SIDE: usize = 4096;
 
 /// All frames of an episode.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,60 +62,10 @@ impl Frames {
         &self.rgb[k..k + n]
     }
 
-    fn shape(&self, channels: Option<usize>) -> Vec<usize> {
+    pub(crate) fn shape(&self, channels: Option<usize>) -> Vec<usize> {
         let mut s = vec![self.steps, VIEWS.len(), self.height, self.width];
         s.extend(channels);
         s
-    }
-
-    /// Checks the sizes against each other and against the metadata.
-    pub fn check(&self, path: &Path, meta: &EpisodeMeta) -> Result<()> {
-        let bad = |tensor: &str, reason: String| DataError::Tensor {
-            path: path.to_path_buf(),
-            tensor: tensor.into(),
-            reason,
-        };
-        if self.steps != meta.poses.len() {
-            return Err(bad(
-                "rgb",
-                format!(
-                    "{} steps, but episode.json has {} poses",
-                    self.steps,
-                    meta.poses.len()
-                ),
-            ));
-        }
-        if (self.width, self.height) != (meta.width, meta.height) {
-            return Err(bad(
-                "rgb",
-                format!(
-                    "images are {}x{}, episode.json says {}x{}",
-                    self.width, self.height, meta.width, meta.height
-                ),
-            ));
-        }
-        let pixels = self.steps * VIEWS.len() * self.height * self.width;
-        if self.rgb.len() != 3 * pixels {
-            return Err(bad(
-                "rgb",
-                format!(
-                    "{} bytes for shape {:?}",
-                    self.rgb.len(),
-                    self.shape(Some(3))
-                ),
-            ));
-        }
-        for (name, t) in [("depth", &self.depth), ("semantic", &self.semantic)] {
-            if let Some(t) = t
-                && t.len() != pixels
-            {
-                return Err(bad(
-                    name,
-                    format!("{} bytes for shape {:?}", t.len(), self.shape(None)),
-                ));
-            }
-        }
-        Ok(())
     }
 
     /// Serialises to safetensors bytes.

@@ -25,11 +25,11 @@ mod traveluav;
 pub use dataset::{Dataset, DatasetEntry, DatasetLayout, TRAVELUAV_UNSEEN_MAPS};
 pub use episode::{
     DATASET_FORMAT, EPISODE_FORMAT, EpisodeData, EpisodeMeta, Manifest, MapRecord, PoseRecord,
-    TargetRecord, VIEWS, read_dataset, read_episode, read_manifest, write_episode, write_manifest,
+    TargetRecord, read_dataset, read_episode, read_manifest, write_episode, write_manifest,
 };
 pub use error::{DataError, Result};
-pub use frames::{DEPTH_RANGE_M, Frames, depth_byte};
+pub use frames::{DEPTH_RANGE_M, Frames, MAX_IMAGE_SIDE, VIEWS, depth_byte};
 pub use samples::{ActionLabel, Sample, SampleConfig, action_label, build_samples};
 pub use traveluav::{
-    CAMERA_FOLDERS, MAX_IMAGE_SIDE, decode_png_rgb, ned_quaternion_yaw, ned_to_zup, read_traveluav,
+    CAMERA_FOLDERS, decode_png_rgb, ned_quaternion_yaw, ned_to_zup, read_traveluav,
 };

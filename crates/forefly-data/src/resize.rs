@@ -5,8 +5,8 @@
 use image::imageops::{FilterType, resize};
 use image::{ImageBuffer, Luma, Rgb};
 
-use crate::episode::VIEWS;
 use crate::frames::Frames;
+use crate::frames::VIEWS;
 
 impl Frames {
     /// Every view resampled to `size x size` pixels: RGB and depth with a

@@ -23,6 +23,7 @@ use crate::episode::{
 };
 use crate::error::{DataError, Result, field, io};
 use crate::frames::Frames;
+use crate::frames::MAX_IMAGE_SIDE;
 
 /// The camera folders, in [`crate::VIEWS`] order.
 pub const CAMERA_FOLDERS: [&str; 5] = [
@@ -92,10 +93,6 @@ fn sorted_pngs(dir: &Path) -> Result<Vec<PathBuf>> {
     files.sort();
     Ok(files)
 }
-
-/// The widest or tallest image decoded, pixels (as `episode.json`'s
-/// `width` and `height`).
-pub const MAX_IMAGE_SIDE: usize = 4096;
 
 /// Decodes a PNG to 8-bit RGB (grey and alpha are converted); a side over
 /// [`MAX_IMAGE_SIDE`] is refused from the header, before decoding.

@@ -10,10 +10,12 @@
 
 mod action;
 mod batch;
+mod objective;
 mod term;
 mod world;
 
 pub use action::{ActionLoss, DirectionLoss};
 pub use batch::LossBatch;
-pub use term::{BatchCounts, LossTerm, Objective, TermValue};
+pub use objective::Objective;
+pub use term::{BatchCounts, LossTerm, TermValue};
 pub use world::{WorldLoss, horizon_loss};

@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use forefly_agent::AgentError;
+
 /// Everything that can go wrong preparing data for or running training.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -87,7 +89,7 @@ pub enum TrainError {
     GuidanceDims {
         /// The width the network reads.
         got: usize,
-        /// [`crate::GUIDANCE_DIMS`].
+        /// [`forefly_agent::GUIDANCE_DIMS`].
         expected: usize,
     },
     /// An encoder that reads depth was given frames without it.
@@ -172,7 +174,7 @@ pub enum TrainError {
         /// What serde said.
         reason: String,
     },
-    /// A baseline policy name is not one of [`crate::Baseline::ALL`].
+    /// A baseline policy name is not one of [`forefly_agent::Baseline::ALL`].
     #[error("unknown policy {name:?}: expected random, fixed, bearing or expert")]
     UnknownPolicy {
         /// The name given.
@@ -203,6 +205,60 @@ pub enum TrainError {
     /// The model crate refused something.
     #[error(transparent)]
     Model(#[from] forefly_model::ModelError),
+}
+
+/// The agent crate's errors as this crate's variants of the same name, so
+/// a caller matching on [`TrainError`] sees the same error whichever crate
+/// the failing piece now lives in.
+impl From<AgentError> for TrainError {
+    fn from(e: AgentError) -> Self {
+        match e {
+            AgentError::Io { path, source } => Self::Io { path, source },
+            AgentError::Cache { path, reason } => Self::Cache { path, reason },
+            AgentError::FrameSize {
+                width,
+                height,
+                expected,
+            } => Self::FrameSize {
+                width,
+                height,
+                expected,
+            },
+            AgentError::FeatureShape {
+                values,
+                steps,
+                d,
+                expected,
+            } => Self::FeatureShape {
+                values,
+                steps,
+                d,
+                expected,
+            },
+            AgentError::Mismatch {
+                episode,
+                what,
+                expected,
+                got,
+            } => Self::Mismatch {
+                episode,
+                what,
+                expected,
+                got,
+            },
+            AgentError::GuidanceDims { got, expected } => Self::GuidanceDims { got, expected },
+            AgentError::MissingDepth { channels } => Self::MissingDepth { channels },
+            AgentError::Readback { what, reason } => Self::Readback { what, reason },
+            AgentError::Episode { episode, source } => Self::Episode { episode, source },
+            AgentError::UnknownPolicy { name } => Self::UnknownPolicy { name },
+            AgentError::WorkerPanicked { what } => Self::WorkerPanicked { what },
+            AgentError::ThreadPool { reason } => Self::ThreadPool { reason },
+            AgentError::Metrics(e) => Self::Metrics(e),
+            AgentError::Data(e) => Self::Data(e),
+            AgentError::Sim(e) => Self::Sim(e),
+            AgentError::Model(e) => Self::Model(e),
+        }
+    }
 }
 
 /// Result alias of this crate.

@@ -5,6 +5,14 @@
 //! with FGAR, DAgger rounds, closed-loop evaluation beside the baselines)
 //! from a plain [`RunConfig`], telling an [`Observer`] how it goes.
 //!
+//! The crate is in three folders that import only downward: `data/`
+//! (demonstrations, their perturbed flights, recorded datasets, DAgger's
+//! relabelling, the rare-state classifiers) -> `fit/` (the stage loop,
+//! schedule, weight average, parallel gradients, checkpoints, pretraining,
+//! open-loop diagnostics) -> `run/` (the [`Run`] and its phases). The
+//! policy you fly (features, guidance, batches, closed-loop flights,
+//! baselines, evaluation) is the `forefly-agent` crate, re-exported here.
+//!
 //! The pieces are public for pipelines of one's own: [`Run`]'s phases,
 //! [`render_demonstrations`], the feature cache ([`EpisodeFeatures`]), batches
 //! with no input after `t` ([`make_batch`], shaped by [`BatchShape`]), the
@@ -26,66 +34,44 @@
 //! # Ok::<(), forefly_train::TrainError>(())
 //! ```
 
-mod agent;
-mod average;
-mod baseline;
-mod batch;
-mod bearing;
-mod checkpoint;
-mod dagger;
-mod demo;
-mod demonstrations;
-mod devices;
+mod data;
 mod error;
-mod evaluate;
-mod features;
-mod guidance;
+mod fit;
 mod observer;
-mod open_loop;
-mod parallel;
-mod perturbed;
 mod phase;
-mod pipeline;
-mod prepare;
-mod pretrain;
-mod recorded;
 mod run;
-mod run_config;
-mod run_log;
-mod schedule;
-mod stage;
-mod striped;
 
-pub use agent::{FlightConfig, FlightTimes, Rollout, corrected_demo, fly, fly_timed};
-pub use average::WeightAverage;
-pub use baseline::Baseline;
-pub use batch::{BatchShape, EpisodeView, TrainBatch, make_batch};
-pub use bearing::BearingPolicy;
-pub use checkpoint::{
-    LATEST_FILE, Progress, Resumed, latest_checkpoint, load_train_checkpoint, read_progress,
+pub use data::demo::Demo;
+pub use data::demonstrations::{
+    DemonstrationSet, demonstration, render_demonstrations, write_dataset,
+};
+pub use data::rare::{DETOUR_DEG, DETOUR_FROM_M, TURN_DEG};
+pub use data::recorded::{DATA_FILE, DataPlan, DataRecord, PRETRAIN_MAX_EPISODES};
+pub use data::relabel::corrected_demo;
+pub use error::{Result, TrainError};
+pub use fit::average::WeightAverage;
+pub use fit::checkpoint::{
+    LATEST_FILE, Resumed, latest_checkpoint, load_train_checkpoint, read_progress,
     save_train_checkpoint,
 };
-pub use demo::Demo;
-pub use demonstrations::{DemonstrationSet, demonstration, render_demonstrations, write_dataset};
-pub use devices::Devices;
-pub use error::{Result, TrainError};
-pub use evaluate::{
-    EvalSet, PolicyReport, evaluate_baseline, evaluate_model, report, write_policy_episodes,
-};
-pub use features::{EpisodeFeatures, FEATURES_KEY};
-pub use guidance::{
-    GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, guidance, start_bearing,
+pub use fit::devices::Devices;
+pub use fit::open_loop::{OpenLoop, evaluate_recorded, open_loop};
+pub use fit::parallel::{ParallelGrads, parallel_grads, replica, replica_on};
+pub use fit::pretrain::{PretrainConfig, PretrainLog, pretrain_encoder};
+pub use fit::schedule::Schedule;
+pub use fit::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
+pub use forefly_agent::{
+    Baseline, BatchShape, BearingPolicy, EpisodeFeatures, EpisodeView, EvalSet, FEATURES_KEY,
+    FlightConfig, FlightTimes, GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig,
+    PolicyReport, Rollout, TrainBatch, fly, fly_timed, guidance, make_batch, report, start_bearing,
+    thread_pools, write_policy_episodes,
 };
 pub use observer::{Flow, Observer, Silent};
-pub use open_loop::{DETOUR_DEG, DETOUR_FROM_M, OpenLoop, TURN_DEG, open_loop};
-pub use parallel::{ParallelGrads, parallel_grads, replica, replica_on, thread_pools};
-pub use phase::{Phase, UnknownPhase};
-pub use pipeline::{CHECKPOINTS_DIR, LAST_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
-pub use prepare::{ENCODER_FILE, FEATURES_DIR, Prepared};
-pub use pretrain::{PretrainConfig, PretrainLog, pretrain_encoder};
-pub use recorded::{DATA_FILE, DataPlan, DataRecord, PRETRAIN_MAX_EPISODES, evaluate_recorded};
-pub use run::{LOG_FILE, RESULTS_FILE, RunOutcome, train_and_evaluate};
-pub use run_config::RunConfig;
-pub use run_log::RunLog;
-pub use schedule::Schedule;
-pub use stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
+pub use phase::{Phase, Progress, UnknownPhase};
+pub use run::base::{CHECKPOINTS_DIR, LAST_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
+pub use run::cache::{ENCODER_FILE, FEATURES_DIR};
+pub use run::evaluate::{evaluate_baseline, evaluate_model};
+pub use run::prepare::Prepared;
+pub use run::run_config::RunConfig;
+pub use run::run_log::RunLog;
+pub use run::train::{LOG_FILE, RESULTS_FILE, RunOutcome, train_and_evaluate};

@@ -1,7 +1,7 @@
 //! What a run tells whoever started it: progress of its tasks, lines worth
 //! reading, and checkpoints, at which the observer may stop the run.
 
-use crate::checkpoint::Progress;
+use crate::phase::Progress;
 
 /// Whether a run goes on after a checkpoint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -91,6 +91,17 @@ impl From<Phase> for String {
     }
 }
 
+/// Where a run stands: the phase (stage or DAgger round) and the next step.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Progress {
+    /// The phase (written `stage1`, `stage2`, `dagger1`, ...).
+    pub phase: Phase,
+    /// The next step to run within the phase.
+    pub step: usize,
+    /// Whether the phase is finished.
+    pub done: bool,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

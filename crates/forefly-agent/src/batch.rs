@@ -21,7 +21,7 @@ use forefly_model::{
     ForeFly, ForeFlyConfig, ForeFlyInput, TOKENS_PER_VIEW, TrajectoryEncoder, body_frame_history,
 };
 
-use crate::error::{Result, TrainError};
+use crate::error::{AgentError, Result};
 use crate::features::EpisodeFeatures;
 use crate::guidance::{GUIDANCE_DIMS, GuidanceConfig, guidance, rotate_yaw, start_bearing};
 
@@ -103,7 +103,7 @@ impl BatchShape {
                 down_fov_deg: forefly_sim::EnvConfig::default().camera.fov_deg,
             }),
             got => {
-                return Err(TrainError::GuidanceDims {
+                return Err(AgentError::GuidanceDims {
                     got,
                     expected: GUIDANCE_DIMS,
                 });

@@ -8,15 +8,15 @@
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
+use forefly_agent::{BatchShape, EpisodeView, make_batch};
 use forefly_data::Sample;
 use forefly_losses::{BatchCounts, Objective, TermValue};
 use forefly_model::ForeFly;
 use forefly_sim::Rng;
 
-use crate::batch::{BatchShape, EpisodeView, make_batch};
 use crate::error::{Result, TrainError};
-use crate::parallel::parallel_grads;
-use crate::schedule::Schedule;
+use crate::fit::parallel::parallel_grads;
+use crate::fit::schedule::Schedule;
 
 /// Every sample of a set of demonstrations.
 #[derive(Debug, Clone)]
@@ -42,7 +42,7 @@ impl<'a> TrainSet<'a> {
     }
 
     /// Every sample of `demos`.
-    pub fn from_demos(demos: impl IntoIterator<Item = &'a crate::demo::Demo>) -> Self {
+    pub fn from_demos(demos: impl IntoIterator<Item = &'a crate::data::demo::Demo>) -> Self {
         let (episodes, samples) = demos
             .into_iter()
             .map(|d| (d.view(), d.samples.clone()))
@@ -77,7 +77,7 @@ impl<'a> TrainSet<'a> {
     /// the turns are what a policy learns last and misses in closed loop;
     /// `times <= 1` leaves the set as it is.
     pub fn with_turns_repeated(self, times: usize) -> Self {
-        self.repeat_where(times, crate::open_loop::turn_states)
+        self.repeat_where(times, crate::data::rare::turn_states)
     }
 
     /// The same set with every detour state (a label more than
@@ -89,7 +89,7 @@ impl<'a> TrainSet<'a> {
     /// wrong at these, where the learned policy's collisions happen;
     /// `times <= 1` leaves the set as it is.
     pub fn with_detours_repeated(self, times: usize) -> Self {
-        self.repeat_where(times, crate::open_loop::detour_states)
+        self.repeat_where(times, crate::data::rare::detour_states)
     }
 
     /// Appends `times - 1` more draws of every state `pick` marks (one flag

@@ -1,11 +1,11 @@
 //! The configuration of a whole run: what `cargo xtask train` takes as
 //! flags, as a plain serde value a library user fills in.
 
+use forefly_agent::GUIDANCE_DIMS;
 use forefly_model::{ForeFlyConfig, Preset};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError};
-use crate::guidance::GUIDANCE_DIMS;
 
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
@@ -113,7 +113,7 @@ pub struct RunConfig {
     /// Evaluate closed loop after training.
     pub evaluate: bool,
     /// Give the model TravelUAV's navigation aids as a guidance token
-    /// ([`crate::guidance`]) and read its history and actions in the
+    /// ([`forefly_agent`]) and read its history and actions in the
     /// target-aligned start frame; `false`: instruction and views alone, in
     /// the body frame.
     pub guidance: bool,

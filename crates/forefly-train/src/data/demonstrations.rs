@@ -121,7 +121,7 @@ pub fn render_demonstrations<T: Send>(
         .flat_map(|&s| (0..set.per_split).map(move |k| (s, set.first + k)))
         .collect();
     observer.task("gen-data", jobs.len(), 0);
-    let out = crate::striped::striped_map(
+    let out = crate::data::striped::striped_map(
         &jobs,
         set.threads,
         "demonstration rendering",

@@ -12,14 +12,13 @@ use forefly_data::{ActionLabel, PoseRecord, Sample, SampleConfig};
 use forefly_memory::{DualMemory, FrameTokens};
 use forefly_metrics::Episode;
 use forefly_model::{ForeFly, InstructionTokenizer};
-use forefly_sim::{Action, Env, EnvConfig, EpisodeSpec, Expert, Pose, SimEnv};
+use forefly_sim::{Action, Env, EnvConfig, EpisodeSpec, SimEnv};
 use nalgebra::Vector3;
 
 use crate::batch::{BatchShape, EpisodeView, make_batch};
-use crate::demo::{Demo, pose_records};
-use crate::error::{Result, TrainError};
+use crate::error::{AgentError, Result};
 use crate::features::{EpisodeFeatures, encode_views};
-use crate::parallel::thread_pools;
+use crate::pools::{scoped_parts, thread_pools};
 
 /// One closed-loop episode of the model.
 #[derive(Debug, Clone)]
@@ -50,8 +49,8 @@ struct Running {
     depth: Vec<u8>,
 }
 
-fn memory_error(episode: &str, e: forefly_memory::MemoryError) -> TrainError {
-    TrainError::Data(forefly_data::DataError::Memory {
+fn memory_error(episode: &str, e: forefly_memory::MemoryError) -> AgentError {
+    AgentError::Data(forefly_data::DataError::Memory {
         episode: episode.to_owned(),
         source: e,
     })
@@ -61,7 +60,7 @@ fn host<const N: usize>(t: burn::tensor::Tensor<N>, what: &'static str) -> Resul
     t.into_data()
         .convert::<f32>()
         .try_to_vec()
-        .map_err(|e| TrainError::Readback {
+        .map_err(|e| AgentError::Readback {
             what,
             reason: format!("{e:?}"),
         })
@@ -280,8 +279,8 @@ pub fn fly_timed(
     Ok((out.into_iter().flatten().collect(), times))
 }
 
-fn missing_features(id: &str) -> TrainError {
-    TrainError::Mismatch {
+fn missing_features(id: &str) -> AgentError {
+    AgentError::Mismatch {
         episode: id.to_owned(),
         what: "encoded frames",
         expected: 1,
@@ -316,7 +315,7 @@ fn act(
     if items.len() <= per {
         return one(items);
     }
-    let parts = crate::striped::scoped_parts(
+    let parts = scoped_parts(
         items.chunks(per).zip(pools),
         "a closed-loop forward",
         |(part, pool)| pool.install(|| one(part)),
@@ -349,7 +348,7 @@ fn step_worlds(running: &mut [Running], actions: &[Action], threads: usize) -> R
     if running.len() <= per {
         return step(running, actions);
     }
-    let parts = crate::striped::scoped_parts(
+    let parts = scoped_parts(
         running.chunks_mut(per).zip(actions.chunks(per)),
         "a closed-loop world step",
         |(part, acts)| step(part, acts),
@@ -363,7 +362,7 @@ fn step_worlds(running: &mut [Running], actions: &[Action], threads: usize) -> R
 
 impl Running {
     fn observe(&mut self, obs: &forefly_sim::Observation) -> Result<()> {
-        let views = obs.views.as_ref().ok_or_else(|| TrainError::Mismatch {
+        let views = obs.views.as_ref().ok_or_else(|| AgentError::Mismatch {
             episode: self.spec.id.clone(),
             what: "rendered views",
             expected: 5,
@@ -423,114 +422,16 @@ impl Running {
     }
 }
 
-/// DAgger (the paper's TravelUAV-DA baseline): the states `rollout` visited,
-/// each labelled with the expert's action from there (re-planned from that
-/// pose to the episode's goal). The corrected episode ends at the first state
-/// farther than `max_deviation_m` (horizontally) from the ground-truth route,
-/// where the way back cannot be read from what the agent sees, or that the
-/// planner cannot route from (inside an obstacle's clearance, say); the count
-/// kept is `demo.samples.len()`.
-pub fn corrected_demo(
-    rollout: &Rollout,
-    env: &mut SimEnv,
-    sample: &SampleConfig,
-    max_deviation_m: f64,
-) -> Result<Demo> {
-    let world = env.world(&rollout.spec)?;
-    let goal = rollout
-        .spec
-        .gt_path
-        .last()
-        .copied()
-        .unwrap_or(rollout.spec.target.position);
-    let expert = Expert::new(&world.city, &world.occupancy, &goal, &world.planner)?;
-    let mut labels = Vec::with_capacity(rollout.poses.len());
-    for p in &rollout.poses {
-        if route_deviation_m(&rollout.spec.gt_path, p.position) > max_deviation_m {
-            break;
-        }
-        let pose = Pose {
-            position: p.point(),
-            yaw_rad: p.yaw_rad,
-        };
-        let Ok(a) = expert.action(&pose) else {
-            break;
-        };
-        labels.push(expert_label(&a));
-    }
-    let kept = labels.len();
-    if kept == 0 {
-        return Err(TrainError::Mismatch {
-            episode: rollout.spec.id.clone(),
-            what: "states the expert can label",
-            expected: rollout.poses.len(),
-            got: 0,
-        });
-    }
-    let features = rollout.features.truncated(kept);
-    Demo::corrected(
-        &format!("{}-dagger", rollout.spec.id),
-        rollout.tokens.clone(),
-        &rollout.poses[..kept],
-        point(rollout.spec.target.position),
-        features,
-        &labels,
-        sample,
-    )
-}
-
-/// The label of an expert action: its unit body-frame direction and
-/// magnitude, or the stop.
-pub(crate) fn expert_label(a: &Action) -> ActionLabel {
-    let m = a.direction.norm();
-    if a.magnitude_m > 0.0 && m > 0.0 {
-        let d = a.direction / m;
-        ActionLabel {
-            direction: [d.x, d.y, d.z],
-            magnitude_m: a.magnitude_m,
-        }
-    } else {
-        ActionLabel::STOP
-    }
-}
-
 fn point(p: nalgebra::Point3<f64>) -> [f64; 3] {
     [p.x, p.y, p.z]
 }
 
-/// Horizontal distance (metres) from `p` to the polyline `path`.
-pub(crate) fn route_deviation_m(path: &[nalgebra::Point3<f64>], p: [f64; 3]) -> f64 {
-    let q = nalgebra::Vector2::new(p[0], p[1]);
-    let seg = |a: nalgebra::Vector2<f64>, b: nalgebra::Vector2<f64>| {
-        let ab = b - a;
-        let t = if ab.norm_squared() > 0.0 {
-            ((q - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (q - (a + ab * t)).norm()
-    };
-    match path {
-        [] => f64::INFINITY,
-        [a] => seg(a.xy().coords, a.xy().coords),
-        _ => path
-            .windows(2)
-            .map(|w| seg(w[0].xy().coords, w[1].xy().coords))
-            .fold(f64::INFINITY, f64::min),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use nalgebra::Point3;
-
-    #[test]
-    fn deviation_is_the_horizontal_distance_to_the_route() {
-        let path = [Point3::new(0.0, 0.0, 30.0), Point3::new(100.0, 0.0, 30.0)];
-        assert_eq!(route_deviation_m(&path, [50.0, 7.0, 0.0]), 7.0);
-        assert_eq!(route_deviation_m(&path, [-3.0, 4.0, 90.0]), 5.0);
-        assert_eq!(route_deviation_m(&path[..1], [3.0, 4.0, 0.0]), 5.0);
-        assert_eq!(route_deviation_m(&[], [3.0, 4.0, 0.0]), f64::INFINITY);
-    }
+/// The pose records of a flight's states: `positions[k]` (metres) with
+/// `yaws[k]` (radians), in order.
+pub fn pose_records(positions: &[[f64; 3]], yaws: &[f64]) -> Vec<PoseRecord> {
+    positions
+        .iter()
+        .zip(yaws)
+        .map(|(&position, &yaw_rad)| PoseRecord { position, yaw_rad })
+        .collect()
 }

@@ -8,15 +8,15 @@
 //! states they have no latent targets: what followed them came from the
 //! noisy action, not from the label.
 
+use forefly_agent::EpisodeFeatures;
 use forefly_data::{ActionLabel, Frames, PoseRecord, SampleConfig, VIEWS};
 use forefly_model::{InstructionTokenizer, VisualEncoder};
 use forefly_sim::{Action, CameraConfig, Env, EnvConfig, EpisodeSpec, Expert, Rng, SimEnv};
 use nalgebra::{Rotation3, Vector3};
 
-use crate::agent::{expert_label, route_deviation_m};
-use crate::demo::Demo;
+use crate::data::demo::Demo;
+use crate::data::relabel::{expert_label, route_deviation_m};
 use crate::error::{Result, TrainError};
-use crate::features::EpisodeFeatures;
 
 /// The step-to-step correlation of the added yaw in a run
 /// ([`PerturbConfig::correlation`]): a drift over about ten steps (30 m).

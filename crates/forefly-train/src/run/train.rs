@@ -18,22 +18,21 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
+use forefly_agent::Baseline;
+use forefly_agent::{EvalSet, PolicyReport, write_policy_episodes};
 use forefly_model::{DeviceChoice, ForeFly, Preset};
 use serde_json::{Value, json};
 
-use crate::baseline::Baseline;
-use crate::checkpoint::LATEST_FILE;
-use crate::devices::Devices;
 use crate::error::{Result, TrainError, io};
-use crate::evaluate::{
-    EvalSet, PolicyReport, evaluate_baseline, evaluate_model, write_policy_episodes,
-};
+use crate::fit::checkpoint::LATEST_FILE;
+use crate::fit::devices::Devices;
 use crate::observer::Observer;
 use crate::phase::Phase;
-use crate::pipeline::{CHECKPOINTS_DIR, LAST_DIR, NO_DAGGER_DIR, Run};
-use crate::prepare::ENCODER_FILE;
-use crate::run_config::RunConfig;
-use crate::run_log::RunLog;
+use crate::run::base::{CHECKPOINTS_DIR, LAST_DIR, NO_DAGGER_DIR, Run};
+use crate::run::cache::ENCODER_FILE;
+use crate::run::evaluate::{evaluate_baseline, evaluate_model};
+use crate::run::run_config::RunConfig;
+use crate::run::run_log::RunLog;
 
 /// The run's log file in a run folder.
 pub const LOG_FILE: &str = "train.jsonl";

@@ -1,8 +1,7 @@
 //! Work spread over threads: jobs in stripes (job `j` to worker `j %
 //! threads`), each worker with its own state (a world cache, say), results
 //! back in job order: the pool behind demonstration rendering and perturbed
-//! flights; and parts on a scoped thread each (a closed-loop batch's
-//! halves, the training replicas).
+//! flights (parts on a scoped thread each: [`forefly_agent::scoped_parts`]).
 
 use crate::error::{Result, TrainError};
 
@@ -49,32 +48,6 @@ where
     Ok(out.into_iter().map(|(_, t)| t).collect())
 }
 
-/// Runs `f(part)` for every part on a scoped thread of its own and returns
-/// the results in part order, or the first error; every thread is joined
-/// (a part's panic is [`TrainError::WorkerPanicked`] naming `what`).
-pub(crate) fn scoped_parts<P, T>(
-    parts: impl IntoIterator<Item = P>,
-    what: &'static str,
-    f: impl Fn(P) -> Result<T> + Sync,
-) -> Result<Vec<T>>
-where
-    P: Send,
-    T: Send,
-{
-    let results: Vec<Result<T>> = std::thread::scope(|scope| {
-        let f = &f;
-        let handles: Vec<_> = parts
-            .into_iter()
-            .map(|p| scope.spawn(move || f(p)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().unwrap_or(Err(TrainError::WorkerPanicked { what })))
-            .collect()
-    });
-    results.into_iter().collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,30 +92,5 @@ mod tests {
             },
         );
         assert!(matches!(err, Err(TrainError::EmptyTrainSet)));
-    }
-
-    #[test]
-    fn scoped_parts_keep_part_order_and_join_every_thread() {
-        let mut data: Vec<u32> = (0..10).collect();
-        let sums = scoped_parts(data.chunks_mut(3), "test", |part| {
-            part.iter_mut().for_each(|x| *x *= 2);
-            Ok(part.iter().sum::<u32>())
-        })
-        .expect("no error");
-        assert_eq!(sums, vec![6, 24, 42, 18]);
-        assert_eq!(data, (0..10).map(|x| 2 * x).collect::<Vec<_>>());
-        // A panic in one part and an error in another: every thread is
-        // joined, the first part's failure in part order comes back.
-        let out = scoped_parts(0..4u32, "a test part", |k| match k {
-            1 => panic!("part 1"),
-            3 => Err(TrainError::EmptyTrainSet),
-            _ => Ok(k),
-        });
-        assert!(matches!(
-            out,
-            Err(TrainError::WorkerPanicked {
-                what: "a test part"
-            })
-        ));
     }
 }

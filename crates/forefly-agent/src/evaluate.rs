@@ -11,10 +11,9 @@ use forefly_metrics::{
 use forefly_model::{ForeFly, InstructionTokenizer};
 use forefly_sim::{EnvConfig, EpisodeSpec, PlannerConfig, Purpose, SimEnv, WorldCache};
 
-use crate::agent::{FlightConfig, fly};
 use crate::baseline::Baseline;
-use crate::error::{Result, TrainError, io};
-use crate::observer::Observer;
+use crate::error::{AgentError, Result, io};
+use crate::flight::{FlightConfig, fly};
 
 /// The evaluation episodes: the first `per_split` of each split's held-out
 /// stream (never a training demonstration: see `forefly_sim::episode_slot`).
@@ -57,55 +56,50 @@ impl EvalSet {
 }
 
 /// Flies `model` (on the plain `device`) on every episode of `specs` (an
-/// [`EvalSet`]'s, or held-out training episodes to tune on); the observer's
-/// task is `task`, one unit per episode.
+/// [`EvalSet`]'s, or held-out training episodes to tune on) and returns
+/// their records in the order of `specs`; `on_done` is called after each
+/// finished episode (in the order they finish), to show progress.
 pub fn evaluate_model(
     model: &ForeFly,
     tokenizer: &InstructionTokenizer,
     specs: &[EpisodeSpec],
     device: &Device,
-    observer: &dyn Observer,
-    task: &str,
+    mut on_done: impl FnMut(&Episode),
 ) -> Result<Vec<Episode>> {
-    observer.task(task, specs.len(), 0);
     let rollouts = fly(
         model,
         tokenizer,
         specs,
         &FlightConfig::for_model(model)?,
         device,
-        |_| observer.advance(None),
+        |r| on_done(&r.episode),
     )?;
-    observer.task_done();
     Ok(rollouts.into_iter().map(|r| r.episode).collect())
 }
 
 /// The episodes of a baseline on `specs` (`seed` drives the random one);
-/// the observer's task is the baseline's name.
+/// `on_done` is called after each episode.
 pub fn evaluate_baseline(
     baseline: Baseline,
     specs: &[EpisodeSpec],
     seed: u64,
-    observer: &dyn Observer,
+    mut on_done: impl FnMut(&Episode),
 ) -> Result<Vec<Episode>> {
     let mut config = EnvConfig::default();
     let mut policy = baseline.policy(seed, &config);
     config.render = policy.needs_views();
     let mut env = SimEnv::new(config)?;
-    observer.task(baseline.as_str(), specs.len(), 0);
     let mut out = Vec::with_capacity(specs.len());
     for spec in specs {
-        out.push(
-            forefly_sim::rollout(&mut env, policy.as_mut(), spec).map_err(|source| {
-                TrainError::Episode {
-                    episode: spec.id.clone(),
-                    source,
-                }
-            })?,
-        );
-        observer.advance(None);
+        let episode = forefly_sim::rollout(&mut env, policy.as_mut(), spec).map_err(|source| {
+            AgentError::Episode {
+                episode: spec.id.clone(),
+                source,
+            }
+        })?;
+        on_done(&episode);
+        out.push(episode);
     }
-    observer.task_done();
     Ok(out)
 }
 

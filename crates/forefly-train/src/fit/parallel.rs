@@ -7,12 +7,12 @@
 //! from our stage loop. burn's collective all-reduce (its DDP strategy) is
 //! not used: burn 0.22.1 implements it for CUDA only (docs/scale.md).
 
-use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
 use burn::module::Module;
 use burn::optim::{GradientsAccumulator, GradientsParams};
 use burn::tensor::Device;
+use forefly_agent::{scoped_parts, thread_pools};
 use forefly_model::ForeFly;
 
 use crate::error::{Result, TrainError};
@@ -34,40 +34,6 @@ pub fn replica(model: &ForeFly) -> ForeFly {
 /// there (`valid().to_device(..).train()`, no autodiff node is recorded).
 pub fn replica_on(model: &ForeFly, device: &Device) -> ForeFly {
     model.valid().to_device(&device.clone().inner()).train()
-}
-
-/// `parts` rayon pools, the machine's cores shared out between them (at
-/// least one thread each), for work split into parts on scoped threads.
-/// burn's CPU kernels split their work on the current rayon pool: with the
-/// one global pool the parts' kernels queue on the same threads, and on two
-/// cores four threads (two parts, two pool workers) contend for them,
-/// spinning and switching; with a pool of its own, each part runs its
-/// kernels on its own cores. The training replicas and the closed-loop
-/// forward run their parts on these. Built once per count of parts and kept
-/// for the process (a training step used to build and tear down its pools,
-/// so each step's kernels ran on new threads with empty allocator caches).
-pub fn thread_pools(parts: usize) -> Result<Arc<[rayon::ThreadPool]>> {
-    static POOLS: Mutex<Vec<(usize, Arc<[rayon::ThreadPool]>)>> = Mutex::new(Vec::new());
-    let parts = parts.max(1);
-    let mut built = POOLS.lock().unwrap_or_else(PoisonError::into_inner);
-    if let Some((_, pools)) = built.iter().find(|(n, _)| *n == parts) {
-        return Ok(Arc::clone(pools));
-    }
-    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-    let threads = (cores / parts).max(1);
-    let pools: Arc<[rayon::ThreadPool]> = (0..parts)
-        .map(|_| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .map_err(|e| TrainError::ThreadPool {
-                    reason: e.to_string(),
-                })
-        })
-        .collect::<Result<Vec<_>>>()?
-        .into();
-    built.push((parts, Arc::clone(&pools)));
-    Ok(pools)
 }
 
 /// What the replicas of one step give back.
@@ -116,10 +82,12 @@ pub fn parallel_grads<T: Send>(
         .collect();
     let scatter_s = clock.elapsed().as_secs_f64();
     let pools = thread_pools(parts)?;
-    let outputs: Vec<(T, GradientsParams)> = crate::striped::scoped_parts(
+    let outputs: Vec<(T, GradientsParams)> = scoped_parts(
         replicas.into_iter().zip(pools.iter()).enumerate(),
         "a training replica",
-        |(k, ((replica, device), pool))| Ok(pool.install(|| part(k, &replica, device))),
+        |(k, ((replica, device), pool))| {
+            Ok::<_, TrainError>(pool.install(|| part(k, &replica, device)))
+        },
     )?;
     let clock = Instant::now();
     let home = main.clone().inner();

@@ -5,59 +5,28 @@
 //! union. Every phase checkpoints as it goes, and a resumed run repeats the
 //! uninterrupted run's losses.
 
-use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
+use forefly_agent::BatchShape;
 use forefly_data::SampleConfig;
 use forefly_losses::{DirectionLoss, Objective};
 use forefly_model::{ForeFly, ForeFlyConfig, HeadStart, HeadVariant, save_checkpoint};
 use serde_json::json;
 
-use crate::average::WeightAverage;
-use crate::batch::BatchShape;
-use crate::checkpoint::{
-    Progress, latest_checkpoint, load_train_checkpoint, read_progress, save_train_checkpoint,
-};
-use crate::dagger::{dagger_round, read_round};
-use crate::demo::Demo;
-use crate::devices::Devices;
+use crate::data::demo::Demo;
 use crate::error::{Result, TrainError, io};
-use crate::observer::{Flow, Observer};
-use crate::open_loop::open_loop;
-use crate::phase::Phase;
-use crate::prepare::Prepared;
-use crate::run_config::RunConfig;
-use crate::run_log::RunLog;
-use crate::schedule::Schedule;
-use crate::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
-
-/// The trained model's folder in a run folder.
-pub const MODEL_DIR: &str = "model";
-/// Where the model is saved before the DAgger rounds (for the comparison).
-pub const NO_DAGGER_DIR: &str = "model-no-dagger";
-/// The last step's weights when the run's model is a weight average
-/// ([`RunConfig::ema_decay`]), in the run folder.
-pub const LAST_DIR: &str = "model-last";
-/// The training checkpoints' folder in a run folder.
-pub const CHECKPOINTS_DIR: &str = "checkpoints";
-
-/// One run: its configuration, devices, folder and observer. The phases are
-/// its methods ([`Run::prepare`], [`Run::train_model`]); the whole run is
-/// [`crate::train_and_evaluate`].
-#[derive(Clone, Copy)]
-pub struct Run<'a> {
-    /// What to run.
-    pub config: &'a RunConfig,
-    /// Where.
-    pub devices: &'a Devices,
-    /// The run folder.
-    pub out: &'a Path,
-    /// Continue from the folder's latest checkpoint.
-    pub resume: bool,
-    /// Who is told.
-    pub observer: &'a dyn Observer,
-}
+use crate::fit::average::WeightAverage;
+use crate::fit::checkpoint::{load_train_checkpoint, save_train_checkpoint};
+use crate::fit::open_loop::open_loop;
+use crate::fit::schedule::Schedule;
+use crate::fit::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
+use crate::observer::Flow;
+use crate::phase::{Phase, Progress};
+use crate::run::base::{CHECKPOINTS_DIR, LAST_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
+use crate::run::dagger::{dagger_round, read_round};
+use crate::run::prepare::Prepared;
+use crate::run::run_log::RunLog;
 
 /// The stage settings of a phase: `epochs` over `samples`, warm-up +
 /// cosine to `peak`.
@@ -88,31 +57,6 @@ fn stage_config(
 }
 
 impl Run<'_> {
-    /// The DAgger rounds this run flies: [`RunConfig::dagger_rounds`], or
-    /// none when the demonstrations cannot be flown in the built-in world
-    /// (recorded data that is not its own, [`Prepared::in_world`]).
-    pub fn dagger_rounds(&self, prep: &Prepared) -> usize {
-        if prep.in_world() {
-            self.config.dagger_rounds
-        } else {
-            0
-        }
-    }
-
-    /// The checkpoint a resumed run continues from, if any.
-    pub fn resume_point(&self) -> Result<Option<(PathBuf, Progress)>> {
-        if !self.resume {
-            return Ok(None);
-        }
-        match latest_checkpoint(&self.out.join(CHECKPOINTS_DIR))? {
-            Some(dir) => {
-                let p = read_progress(&dir)?;
-                Ok(Some((dir, p)))
-            }
-            None => Ok(None),
-        }
-    }
-
     /// Trains `model` through both stages and the DAgger rounds on `prep`,
     /// resuming from the run's latest checkpoint when [`Run::resume`]; saves
     /// the result in `out/model` (and the model before DAgger in

@@ -6,12 +6,11 @@
 
 use std::path::Path;
 
+use forefly_agent::{EpisodeFeatures, EpisodeView, pose_records};
 use forefly_data::{ActionLabel, PoseRecord, Sample, SampleConfig, build_samples};
 use serde::{Deserialize, Serialize};
 
-use crate::batch::EpisodeView;
 use crate::error::{Result, TrainError};
-use crate::features::EpisodeFeatures;
 
 /// An episode with everything a batch reads.
 #[derive(Debug, Clone)]
@@ -197,15 +196,6 @@ fn check_len(id: &str, poses: usize, features: &EpisodeFeatures) -> Result<()> {
         });
     }
     Ok(())
-}
-
-/// The poses of parallel position (metres) and yaw (radians) lists.
-pub(crate) fn pose_records(positions: &[[f64; 3]], yaws: &[f64]) -> Vec<PoseRecord> {
-    positions
-        .iter()
-        .zip(yaws)
-        .map(|(&position, &yaw_rad)| PoseRecord { position, yaw_rad })
-        .collect()
 }
 
 #[cfg(test)]

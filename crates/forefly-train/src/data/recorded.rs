@@ -11,17 +11,14 @@
 use std::path::{Path, PathBuf};
 
 use burn::tensor::Device;
-use forefly_data::{Dataset, DatasetLayout, EpisodeData, SampleConfig};
-use forefly_metrics::Split;
-use forefly_model::{ForeFly, InstructionTokenizer, VisualEncoder};
+use forefly_agent::{AgentError, EpisodeFeatures};
+use forefly_data::{DatasetLayout, EpisodeData, SampleConfig};
+use forefly_model::{InstructionTokenizer, VisualEncoder};
 use forefly_sim::{EpisodeSpec, PlannerConfig, WorldCache, parse_episode_id, sample_episode};
 use serde::{Deserialize, Serialize};
 
-use crate::demo::Demo;
+use crate::data::demo::Demo;
 use crate::error::{Result, TrainError, io};
-use crate::features::EpisodeFeatures;
-use crate::observer::Observer;
-use crate::open_loop::{OpenLoop, open_loop};
 
 /// What a run trained on, in its folder (`data.json`), beside `results.json`.
 pub const DATA_FILE: &str = "data.json";
@@ -157,11 +154,11 @@ pub(crate) fn recorded_demo(
         &resized
     };
     let features = EpisodeFeatures::encode(encoder, frames, device, 8).map_err(|e| match e {
-        TrainError::MissingDepth { channels } => TrainError::DataWithoutDepth {
+        AgentError::MissingDepth { channels } => TrainError::DataWithoutDepth {
             episode: ep.meta.id.clone(),
             channels,
         },
-        other => other,
+        other => other.into(),
     })?;
     Demo::expert(
         &ep.meta.id,
@@ -173,46 +170,6 @@ pub(crate) fn recorded_demo(
     )
 }
 
-/// Open-loop figures of `model` (plain device) on the episodes `indices` of
-/// `dataset`, per split (in [`Split::ALL`] order, splits without episodes
-/// left out) and over all of them (`"all"`). Each episode is read, encoded
-/// with the model's own `ψ` and scored; its frames are dropped before the next.
-pub fn evaluate_recorded(
-    model: &ForeFly,
-    tokenizer: &InstructionTokenizer,
-    dataset: &Dataset,
-    indices: &[usize],
-    device: &Device,
-    observer: &dyn Observer,
-) -> Result<Vec<(String, OpenLoop)>> {
-    let sample = SampleConfig::default();
-    let mut by_split: Vec<(Split, Vec<Demo>)> =
-        Split::ALL.iter().map(|&s| (s, Vec::new())).collect();
-    observer.task("open loop", indices.len(), 0);
-    for &i in indices {
-        let ep = dataset.read(i)?;
-        let demo = recorded_demo(&ep, &model.visual, tokenizer, device, &sample)?;
-        let split = ep.split();
-        if let Some((_, demos)) = by_split.iter_mut().find(|(s, _)| *s == split) {
-            demos.push(demo);
-        }
-        observer.advance(None);
-    }
-    observer.task_done();
-    let mut out = Vec::new();
-    for (split, demos) in &by_split {
-        if !demos.is_empty() {
-            out.push((
-                split.as_str().to_owned(),
-                open_loop(model, demos, device, 64)?,
-            ));
-        }
-    }
-    let all: Vec<Demo> = by_split.into_iter().flat_map(|(_, d)| d).collect();
-    out.push(("all".to_owned(), open_loop(model, &all, device, 64)?));
-    Ok(out)
-}
-
 /// Whether `layout`'s episodes can be flown in the built-in world at all
 /// (evaluation on its splits): only this workspace's episodes.
 pub(crate) fn flies_in_world(layout: DatasetLayout) -> bool {
@@ -222,6 +179,7 @@ pub(crate) fn flies_in_world(layout: DatasetLayout) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use forefly_metrics::Split;
 
     #[test]
     fn plans_hold_out_the_tail_and_keep_one_to_train() {

@@ -11,7 +11,7 @@ use forefly_data::{Frames, VIEWS};
 use forefly_model::{TOKENS_PER_VIEW, VisualEncoder};
 use safetensors::{Dtype, SafeTensors};
 
-use crate::error::{Result, TrainError};
+use crate::error::{AgentError, Result};
 
 /// The tensor name inside a feature file.
 pub const FEATURES_KEY: &str = "features";
@@ -40,7 +40,7 @@ impl EpisodeFeatures {
     ) -> Result<Self> {
         let size = encoder.image_size();
         if frames.height != size || frames.width != size {
-            return Err(TrainError::FrameSize {
+            return Err(AgentError::FrameSize {
                 width: frames.width,
                 height: frames.height,
                 expected: size,
@@ -71,7 +71,7 @@ impl EpisodeFeatures {
     pub fn from_values(steps: usize, d: usize, values: Vec<f32>) -> Result<Self> {
         let want = steps * VIEWS.len() * TOKENS_PER_VIEW * d;
         if steps == 0 || d == 0 || values.len() != want {
-            return Err(TrainError::FeatureShape {
+            return Err(AgentError::FeatureShape {
                 values: values.len(),
                 steps,
                 d,
@@ -89,7 +89,7 @@ impl EpisodeFeatures {
     }
 
     /// The first `steps` frames (all of them when `steps >= T`).
-    pub(crate) fn truncated(&self, steps: usize) -> Self {
+    pub fn truncated(&self, steps: usize) -> Self {
         let steps = steps.min(self.steps);
         let n = VIEWS.len() * TOKENS_PER_VIEW * self.d;
         Self {
@@ -133,7 +133,7 @@ impl EpisodeFeatures {
     pub fn save(&self, path: &Path, encoder: &str) -> Result<()> {
         let bytes: Vec<u8> = self.values.iter().flat_map(|v| v.to_le_bytes()).collect();
         let shape = vec![self.steps, VIEWS.len(), TOKENS_PER_VIEW, self.d];
-        let bad = |reason: String| TrainError::Cache {
+        let bad = |reason: String| AgentError::Cache {
             path: path.to_path_buf(),
             reason,
         };
@@ -149,11 +149,11 @@ impl EpisodeFeatures {
     /// `encoder` with width `d`.
     pub fn load(path: &Path, encoder: &str, d: usize) -> Result<Self> {
         let bytes =
-            forefly_metrics::read_regular_binary(path).map_err(|source| TrainError::Io {
+            forefly_metrics::read_regular_binary(path).map_err(|source| AgentError::Io {
                 path: path.to_path_buf(),
                 source,
             })?;
-        let bad = |reason: String| TrainError::Cache {
+        let bad = |reason: String| AgentError::Cache {
             path: path.to_path_buf(),
             reason,
         };
@@ -207,7 +207,7 @@ impl EpisodeFeatures {
 /// and, for an encoder of 4 channels, depth (`[count, H, W]` bytes,
 /// [`forefly_data::depth_byte`]) as the fourth; values in `[0, 1]`, laid
 /// out `[count, C, H, W]`.
-pub(crate) fn image_pixels(
+pub fn image_pixels(
     channels: usize,
     rgb: &[u8],
     depth: Option<&[u8]>,
@@ -217,7 +217,7 @@ pub(crate) fn image_pixels(
     let depth = match (channels, depth) {
         (3, _) => None,
         (_, Some(d)) => Some(d),
-        (_, None) => return Err(TrainError::MissingDepth { channels }),
+        (_, None) => return Err(AgentError::MissingDepth { channels }),
     };
     let mut out = Vec::with_capacity(count * channels * hw);
     for k in 0..count {
@@ -253,7 +253,7 @@ pub(crate) fn encode_views(
         .into_data()
         .convert::<f32>()
         .try_to_vec()
-        .map_err(|e| TrainError::Readback {
+        .map_err(|e| AgentError::Readback {
             what: "ψ features",
             reason: format!("{e:?}"),
         })
@@ -314,17 +314,17 @@ mod tests {
         assert!(stale.to_string().contains("stale"), "{stale}");
         assert!(matches!(
             EpisodeFeatures::load(&path, "enc-v1", 32),
-            Err(TrainError::Cache { .. })
+            Err(AgentError::Cache { .. })
         ));
         let bytes = std::fs::read(&path).expect("read");
         std::fs::write(&path, &bytes[..bytes.len() - 7]).expect("write");
         assert!(matches!(
             EpisodeFeatures::load(&path, "enc-v1", 16),
-            Err(TrainError::Cache { .. })
+            Err(AgentError::Cache { .. })
         ));
         assert!(matches!(
             EpisodeFeatures::load(&dir.join("none"), "enc-v1", 16),
-            Err(TrainError::Io { .. })
+            Err(AgentError::Io { .. })
         ));
         let _ = std::fs::remove_dir_all(&dir);
     }

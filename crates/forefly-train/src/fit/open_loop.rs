@@ -4,15 +4,19 @@
 //! stop is what fails.
 
 use burn::tensor::Device;
-use forefly_data::Sample;
+use forefly_agent::{BatchShape, make_batch};
+use forefly_data::{Dataset, SampleConfig};
 use forefly_losses::Objective;
-use forefly_model::ForeFly;
+use forefly_metrics::Split;
+use forefly_model::{ForeFly, InstructionTokenizer};
 use forefly_sim::UavConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::batch::{BatchShape, EpisodeView, make_batch};
-use crate::demo::Demo;
+use crate::data::demo::Demo;
+use crate::data::rare::{angle_deg, turn_states};
+use crate::data::recorded::recorded_demo;
 use crate::error::{Result, TrainError};
+use crate::observer::Observer;
 
 /// Open-loop figures over every sample of a set of demonstrations.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -47,25 +51,6 @@ pub struct OpenLoop {
     pub action_loss: f64,
 }
 
-/// A labelled direction that turns more than this from the previous
-/// state's (degrees) is a turn state of [`OpenLoop`].
-pub const TURN_DEG: f64 = 15.0;
-
-/// A label further than this from the bearing to the target (degrees,
-/// horizontal) is a detour state ([`crate::TrainSet::with_detours_repeated`]).
-pub const DETOUR_DEG: f64 = 30.0;
-
-/// Closer to the target than this (metres, horizontal), no state is a
-/// detour: the approach and the glide onto the target.
-pub const DETOUR_FROM_M: f64 = 20.0;
-
-fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
-    let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
-        * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]).sqrt();
-    (dot / n.max(1e-12)).clamp(-1.0, 1.0).acos().to_degrees()
-}
-
 fn host<const N: usize>(t: burn::tensor::Tensor<N>) -> Result<Vec<f32>> {
     t.into_data()
         .convert::<f32>()
@@ -74,50 +59,6 @@ fn host<const N: usize>(t: burn::tensor::Tensor<N>) -> Result<Vec<f32>> {
             what: "open-loop actions",
             reason: format!("{e:?}"),
         })
-}
-
-/// Whether each of an episode's samples (one per state, in order) is a turn
-/// state: its label moves and turns more than [`TURN_DEG`] from the
-/// previous state's, compared in the world frame.
-pub(crate) fn turn_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<bool> {
-    let stop_below = UavConfig::default().stop_below_m;
-    let world: Vec<[f64; 3]> = samples
-        .iter()
-        .map(|s| crate::guidance::rotate_yaw(s.action.direction, view.yaws[s.t]))
-        .collect();
-    samples
-        .iter()
-        .enumerate()
-        .map(|(k, s)| {
-            k > 0
-                && s.action.magnitude_m >= stop_below
-                && angle_deg(world[k], world[k - 1]) > TURN_DEG
-        })
-        .collect()
-}
-
-/// Whether each of an episode's samples is a detour state: its label moves
-/// horizontally (at least half of its direction) more than [`DETOUR_DEG`]
-/// away from the horizontal bearing to the target, while the target is more
-/// than [`DETOUR_FROM_M`] away (the landing approach is not a detour). The
-/// states where the expert's route leaves the start-to-target bearing (a
-/// street, a way around a building): "fly the bearing" is wrong exactly
-/// there, and in closed loop the learned policy collides mostly by cutting
-/// back to the bearing where the expert went around (docs/results.md).
-pub(crate) fn detour_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<bool> {
-    let stop_below = UavConfig::default().stop_below_m;
-    samples
-        .iter()
-        .map(|s| {
-            let d = crate::guidance::rotate_yaw(s.action.direction, view.yaws[s.t]);
-            let p = view.positions[s.t];
-            let to = [view.target[0] - p[0], view.target[1] - p[1], 0.0];
-            s.action.magnitude_m >= stop_below
-                && d[0].hypot(d[1]) >= 0.5
-                && to[0].hypot(to[1]) > DETOUR_FROM_M
-                && angle_deg([d[0], d[1], 0.0], to) > DETOUR_DEG
-        })
-        .collect()
 }
 
 /// Scores `model` (plain device) on every sample of `demos`, `chunk`
@@ -202,4 +143,44 @@ pub fn open_loop(
         world_loss: world_sum / with_targets.max(1) as f64,
         action_loss: action_sum / items.len().max(1) as f64,
     })
+}
+
+/// Open-loop figures of `model` (plain device) on the episodes `indices` of
+/// `dataset`, per split (in [`Split::ALL`] order, splits without episodes
+/// left out) and over all of them (`"all"`). Each episode is read, encoded
+/// with the model's own `ψ` and scored; its frames are dropped before the next.
+pub fn evaluate_recorded(
+    model: &ForeFly,
+    tokenizer: &InstructionTokenizer,
+    dataset: &Dataset,
+    indices: &[usize],
+    device: &Device,
+    observer: &dyn Observer,
+) -> Result<Vec<(String, OpenLoop)>> {
+    let sample = SampleConfig::default();
+    let mut by_split: Vec<(Split, Vec<Demo>)> =
+        Split::ALL.iter().map(|&s| (s, Vec::new())).collect();
+    observer.task("open loop", indices.len(), 0);
+    for &i in indices {
+        let ep = dataset.read(i)?;
+        let demo = recorded_demo(&ep, &model.visual, tokenizer, device, &sample)?;
+        let split = ep.split();
+        if let Some((_, demos)) = by_split.iter_mut().find(|(s, _)| *s == split) {
+            demos.push(demo);
+        }
+        observer.advance(None);
+    }
+    observer.task_done();
+    let mut out = Vec::new();
+    for (split, demos) in &by_split {
+        if !demos.is_empty() {
+            out.push((
+                split.as_str().to_owned(),
+                open_loop(model, demos, device, 64)?,
+            ));
+        }
+    }
+    let all: Vec<Demo> = by_split.into_iter().flat_map(|(_, d)| d).collect();
+    out.push(("all".to_owned(), open_loop(model, &all, device, 64)?));
+    Ok(out)
 }

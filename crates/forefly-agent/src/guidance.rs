@@ -53,8 +53,9 @@ pub fn start_bearing(start: [f64; 3], target: [f64; 3]) -> f64 {
     }
 }
 
-/// Rotates `v` by `angle_rad` about the vertical axis (counter-clockwise).
-pub(crate) fn rotate_yaw(v: [f64; 3], angle_rad: f64) -> [f64; 3] {
+/// Rotates `v` by `angle_rad` (radians) about the vertical axis
+/// (counter-clockwise seen from above); lengths keep their unit (metres).
+pub fn rotate_yaw(v: [f64; 3], angle_rad: f64) -> [f64; 3] {
     let (s, c) = angle_rad.sin_cos();
     [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]]
 }

@@ -18,10 +18,9 @@ use burn::optim::ModuleOptimizer;
 use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::Device;
 use forefly_model::{ForeFly, ForeFlyConfig, save_checkpoint};
-use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError};
-use crate::phase::Phase;
+use crate::phase::Progress;
 
 /// The pointer file naming the newest checkpoint folder.
 pub const LATEST_FILE: &str = "latest";
@@ -29,17 +28,6 @@ const MODEL_PACK: &str = "train.bpk";
 const OPTIM_PACK: &str = "optimizer.bpk";
 const AVERAGE_PACK: &str = "average.bpk";
 const PROGRESS_FILE: &str = "progress.json";
-
-/// Where a run stands: the phase (stage or DAgger round) and the next step.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Progress {
-    /// The phase (written `stage1`, `stage2`, `dagger1`, ...).
-    pub phase: Phase,
-    /// The next step to run within the phase.
-    pub step: usize,
-    /// Whether the phase is finished.
-    pub done: bool,
-}
 
 /// A checkpoint read back.
 pub struct Resumed {

@@ -3,35 +3,26 @@
 //! frozen, and every frame's features, cached in the run folder (Sec. 3.4:
 //! the frozen encoder's features are computed once). The demonstrations are
 //! rendered from the built-in world, or read from a dataset folder
-//! ([`crate::RunConfig::data`], [`crate::recorded`](crate::DataRecord)).
+//! ([`crate::RunConfig::data`], [`crate::data::recorded`](crate::DataRecord)).
 
 use std::path::Path;
 use std::time::Instant;
 
 use burn::module::Module;
 use forefly_data::{Dataset, EpisodeData, Frames, SampleConfig};
-use forefly_model::{
-    ForeFlyConfig, InstructionTokenizer, VisualEncoder, load_weights, save_weights,
-};
-use forefly_sim::{EpisodeSpec, PlannerConfig, Purpose, SemanticClass, WorldCache};
-use serde_json::json;
+use forefly_model::{ForeFlyConfig, InstructionTokenizer, VisualEncoder};
+use forefly_sim::{EpisodeSpec, PlannerConfig, Purpose, WorldCache};
 
-use crate::demo::Demo;
-use crate::demonstrations::{DemonstrationSet, render_demonstrations};
-use crate::error::{Result, TrainError, io};
-use crate::perturbed::{PERTURB_CORRELATION, PerturbConfig, perturbed_flight, perturbed_id};
-use crate::phase::Phase;
-use crate::pipeline::Run;
-use crate::pretrain::{PretrainConfig, pretrain_encoder};
-use crate::recorded::{
-    DataPlan, DataRecord, PRETRAIN_MAX_EPISODES, matches_world, recorded_demo, world_specs,
+use crate::data::demo::Demo;
+use crate::data::demonstrations::{DemonstrationSet, render_demonstrations};
+use crate::data::perturbed::{PERTURB_CORRELATION, PerturbConfig, perturbed_flight, perturbed_id};
+use crate::data::recorded::{
+    DataPlan, DataRecord, PRETRAIN_MAX_EPISODES, matches_world, world_specs,
 };
-use crate::run_log::RunLog;
-
-/// The encoder file in a run folder.
-pub const ENCODER_FILE: &str = "encoder.safetensors";
-/// The feature cache folder in a run folder.
-pub const FEATURES_DIR: &str = "features";
+use crate::error::{Result, TrainError};
+use crate::run::base::Run;
+use crate::run::cache::FEATURES_DIR;
+use crate::run::run_log::RunLog;
 
 /// Demonstrations with cached features and the frozen pretrained encoder.
 #[derive(Debug, Clone)]
@@ -70,28 +61,6 @@ impl Prepared {
     pub fn in_world(&self) -> bool {
         self.specs.len() == self.demos.len() && self.holdout_specs.len() == self.holdout.len()
     }
-}
-
-/// FNV-1a of `bytes`: identifies an encoder file.
-fn fnv(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
-fn encoder_id(path: &Path) -> Result<String> {
-    Ok(format!(
-        "{:016x}",
-        fnv(&forefly_metrics::read_regular_binary(path).map_err(io(path))?)
-    ))
-}
-
-/// The encoder and the demonstrations of `ids` an earlier run cached, when
-/// every file is there.
-struct Cached {
-    encoder: VisualEncoder,
-    encoder_id: String,
-    demos: Vec<Demo>,
 }
 
 impl Run<'_> {
@@ -161,7 +130,7 @@ impl Run<'_> {
         };
         let size = model.visual.image_size;
         obs.task("perturbed flights", n, 0);
-        let flights = crate::striped::striped_map(
+        let flights = crate::data::striped::striped_map(
             specs,
             config.threads,
             "perturbed flights",
@@ -188,110 +157,6 @@ impl Run<'_> {
             config.perturb_deg
         ));
         Ok(demos)
-    }
-
-    fn cached(&self, model: &ForeFlyConfig, ids: &[&str]) -> Result<Option<Cached>> {
-        let enc_path = self.out.join(ENCODER_FILE);
-        let feat_dir = self.out.join(FEATURES_DIR);
-        std::fs::create_dir_all(&feat_dir).map_err(io(&feat_dir))?;
-        let all = enc_path.is_file()
-            && ids
-                .iter()
-                .all(|id| feat_dir.join(format!("{id}.json")).is_file());
-        if !all {
-            return Ok(None);
-        }
-        let encoder = load_weights(model.visual.init(&self.devices.train)?, &enc_path)?.frozen();
-        let encoder_id = encoder_id(&enc_path)?;
-        let demos = ids
-            .iter()
-            .map(|id| {
-                Demo::load(
-                    &feat_dir.join(id),
-                    &encoder_id,
-                    model.llm.d_model,
-                    &SampleConfig::default(),
-                )
-            })
-            .collect::<Result<Vec<_>>>()?;
-        self.observer.note(&format!(
-            "reusing {} demonstrations and the encoder in {}",
-            demos.len(),
-            self.out.display()
-        ));
-        Ok(Some(Cached {
-            encoder,
-            encoder_id,
-            demos,
-        }))
-    }
-
-    /// `ψ` initialised from the run's seed, pretrained on `frames` (which
-    /// carry semantics and depth), frozen and saved; its id.
-    fn pretrain(
-        &self,
-        model: &ForeFlyConfig,
-        frames: &[&Frames],
-        log: &mut RunLog,
-    ) -> Result<(VisualEncoder, String)> {
-        let (config, dev, obs) = (self.config, self.devices, self.observer);
-        let clock = Instant::now();
-        dev.train.seed(config.seed ^ 0xe4c0);
-        let encoder = model.visual.init(&dev.train)?;
-        let cfg = PretrainConfig {
-            steps: config.pretrain_steps,
-            batch: 64,
-            lr: 1e-3,
-            classes: SemanticClass::COUNT,
-            depth_weight: 4.0,
-            seed: config.seed,
-        };
-        obs.task("pretrain ψ", cfg.steps, 0);
-        let mut log_err = None;
-        let phase = Phase::Pretrain.to_string();
-        let encoder = pretrain_encoder(encoder, frames, &cfg, &dev.train, |l| {
-            obs.advance(Some(&format!(
-                "pretrain ψ semantic {:.3} depth {:.4}",
-                l.semantic, l.depth
-            )));
-            if let Err(e) = log.write(&json!({
-                "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth
-            })) {
-                log_err.get_or_insert(e);
-            }
-        })?;
-        obs.task_done();
-        if let Some(e) = log_err {
-            return Err(e);
-        }
-        let encoder = encoder.frozen();
-        let enc_path = self.out.join(ENCODER_FILE);
-        save_weights(&encoder, &enc_path)?;
-        obs.note(&format!(
-            "ψ pretrained in {:.1} s ({} steps)",
-            clock.elapsed().as_secs_f64(),
-            cfg.steps
-        ));
-        Ok((encoder, encoder_id(&enc_path)?))
-    }
-
-    /// Encodes `ep` with `encoder` (plain device) into a demonstration,
-    /// cached on disk under the encoder's `id`.
-    fn encode_demo(
-        &self,
-        ep: &EpisodeData,
-        prep: (&VisualEncoder, &InstructionTokenizer, &str),
-    ) -> Result<Demo> {
-        let (encoder, tokenizer, id) = prep;
-        let demo = recorded_demo(
-            ep,
-            encoder,
-            tokenizer,
-            &self.devices.plain,
-            &SampleConfig::default(),
-        )?;
-        demo.save(&self.out.join(FEATURES_DIR).join(&demo.id), id)?;
-        Ok(demo)
     }
 
     fn prepare_world(&self, model: &ForeFlyConfig, log: &mut RunLog) -> Result<Prepared> {
@@ -385,7 +250,7 @@ impl Run<'_> {
         let id_list =
             |idx: &[usize]| -> Vec<String> { idx.iter().map(|&i| entries[i].id.clone()).collect() };
         // Episodes of this version of the built-in world can be flown again.
-        let mut specs = if crate::recorded::flies_in_world(dataset.layout()) {
+        let mut specs = if crate::data::recorded::flies_in_world(dataset.layout()) {
             world_specs(&ids)
         } else {
             None

@@ -9,12 +9,12 @@ use burn::nn::{Linear, LinearConfig};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor, TensorData};
+use forefly_agent::image_pixels;
 use forefly_data::{Frames, VIEWS};
 use forefly_model::VisualEncoder;
 use forefly_sim::Rng;
 
 use crate::error::{Result, TrainError};
-use crate::features::image_pixels;
 
 /// The encoder and the probes the pretraining loss reads.
 #[derive(Module, Debug)]

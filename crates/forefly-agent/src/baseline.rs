@@ -5,7 +5,7 @@ use forefly_sim::{
 };
 
 use crate::bearing::BearingPolicy;
-use crate::error::TrainError;
+use crate::error::AgentError;
 use crate::guidance::GuidanceConfig;
 
 /// The built-in reference policies: the paper's Random Action and Fixed
@@ -66,12 +66,12 @@ impl Baseline {
 }
 
 impl std::str::FromStr for Baseline {
-    type Err = TrainError;
-    fn from_str(name: &str) -> Result<Self, TrainError> {
+    type Err = AgentError;
+    fn from_str(name: &str) -> Result<Self, AgentError> {
         Baseline::ALL
             .into_iter()
             .find(|b| b.as_str() == name)
-            .ok_or_else(|| TrainError::UnknownPolicy {
+            .ok_or_else(|| AgentError::UnknownPolicy {
                 name: name.to_owned(),
             })
     }

@@ -6,16 +6,30 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
+use forefly_agent::{FlightConfig, fly};
 use forefly_data::SampleConfig;
 use forefly_metrics::{Evaluation, Group, Protocol, Subset};
 use forefly_model::ForeFly;
 use forefly_sim::{EnvConfig, EpisodeSpec, SimEnv};
 
-use crate::agent::{FlightConfig, corrected_demo, fly};
-use crate::demo::Demo;
+use crate::data::demo::Demo;
+use crate::data::relabel::corrected_demo;
 use crate::error::{Result, io};
-use crate::pipeline::Run;
-use crate::prepare::Prepared;
+use crate::run::base::Run;
+use crate::run::prepare::Prepared;
+
+impl Run<'_> {
+    /// The DAgger rounds this run flies: [`RunConfig::dagger_rounds`], or
+    /// none when the demonstrations cannot be flown in the built-in world
+    /// (recorded data that is not its own, [`Prepared::in_world`]).
+    pub fn dagger_rounds(&self, prep: &Prepared) -> usize {
+        if prep.in_world() {
+            self.config.dagger_rounds
+        } else {
+            0
+        }
+    }
+}
 
 /// The corrected demonstrations a finished round left in `dir`, in file
 /// order.

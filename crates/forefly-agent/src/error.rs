@@ -1,0 +1,128 @@
+//! The crate's one error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong encoding views, batching states, flying a
+/// policy closed loop or evaluating it.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A feature cache is malformed or does not match the encoder.
+    #[error("{path}: feature cache: {reason}")]
+    Cache {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Frames of another size than the encoder reads.
+    #[error("frames are {width}x{height} pixels, the encoder reads {expected}x{expected}")]
+    FrameSize {
+        /// Frame width, pixels.
+        width: usize,
+        /// Frame height, pixels.
+        height: usize,
+        /// The encoder's image side, pixels.
+        expected: usize,
+    },
+    /// Feature values of the wrong count for their shape.
+    #[error("{values} feature values for T = {steps}, d = {d}: expected {expected} (T, d >= 1)")]
+    FeatureShape {
+        /// Values given.
+        values: usize,
+        /// Frames `T`.
+        steps: usize,
+        /// Width `d`.
+        d: usize,
+        /// `T * 5 * 17 * d`.
+        expected: usize,
+    },
+    /// Two parts of an episode disagree in length.
+    #[error("episode {episode}: {got} {what}, expected {expected}")]
+    Mismatch {
+        /// Episode id.
+        episode: String,
+        /// What was counted.
+        what: &'static str,
+        /// Expected count.
+        expected: usize,
+        /// Found count.
+        got: usize,
+    },
+    /// A network's guidance token reads another width than this build gives.
+    #[error("the model's guidance token reads {got} values; this build gives {expected}")]
+    GuidanceDims {
+        /// The width the network reads.
+        got: usize,
+        /// [`crate::GUIDANCE_DIMS`].
+        expected: usize,
+    },
+    /// An encoder that reads depth was given frames without it.
+    #[error("the visual encoder reads {channels} channels per pixel; these frames carry no depth")]
+    MissingDepth {
+        /// The encoder's input channels.
+        channels: usize,
+    },
+    /// A tensor could not be read back to the host.
+    #[error("reading back {what}: {reason}")]
+    Readback {
+        /// Which tensor.
+        what: &'static str,
+        /// What burn said.
+        reason: String,
+    },
+    /// One episode failed in the simulator.
+    #[error("episode {episode}: {source}")]
+    Episode {
+        /// Its id.
+        episode: String,
+        /// The simulator's error.
+        source: forefly_sim::SimError,
+    },
+    /// A baseline policy name is not one of [`crate::Baseline::ALL`].
+    #[error("unknown policy {name:?}: expected random, fixed, bearing or expert")]
+    UnknownPolicy {
+        /// The name given.
+        name: String,
+    },
+    /// A worker thread panicked.
+    #[error("a {what} thread panicked")]
+    WorkerPanicked {
+        /// What the thread did.
+        what: &'static str,
+    },
+    /// forward could not be started.
+    #[error("could not start a rayon thread pool: {reason}")]
+    ThreadPool {
+        /// rayon's reason.
+        reason: String,
+    },
+    /// The metrics crate refused an episode.
+    #[error(transparent)]
+    Metrics(#[from] forefly_metrics::MetricsError),
+    /// The data crate refused something.
+    #[error(transparent)]
+    Data(#[from] forefly_data::DataError),
+    /// The simulator refused something.
+    #[error(transparent)]
+    Sim(#[from] forefly_sim::SimError),
+    /// The model crate refused something.
+    #[error(transparent)]
+    Model(#[from] forefly_model::ModelError),
+}
+
+/// Result alias of this crate.
+pub type Result<T> = std::result::Result<T, AgentError>;
+
+/// Maps an I/O error on `path` into [`AgentError::Io`].
+pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> AgentError {
+    let path = path.into();
+    move |source| AgentError::Io { path, source }
+}

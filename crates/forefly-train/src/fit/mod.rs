@@ -1,0 +1,13 @@
+//! Fitting the network: the stage loop (AdamW, warm-up + cosine, clipping,
+//! a NaN stop), the weight average, data-parallel gradients and devices,
+//! resumable checkpoints, the encoder's pretraining and the open-loop
+//! diagnostics. Imports `data/`, never `run/`.
+
+pub(crate) mod average;
+pub(crate) mod checkpoint;
+pub(crate) mod devices;
+pub(crate) mod open_loop;
+pub(crate) mod parallel;
+pub(crate) mod pretrain;
+pub(crate) mod schedule;
+pub(crate) mod stage;

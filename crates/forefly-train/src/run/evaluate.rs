@@ -1,0 +1,48 @@
+//! The closed-loop evaluation of `forefly-agent` with a run's [`Observer`]
+//! showing its progress: one task per policy, one unit per episode.
+
+use burn::tensor::Device;
+use forefly_agent::Baseline;
+use forefly_metrics::Episode;
+use forefly_model::{ForeFly, InstructionTokenizer};
+use forefly_sim::EpisodeSpec;
+
+use crate::error::Result;
+use crate::observer::Observer;
+
+/// [`forefly_agent::evaluate_model`]: flies `model` (on the plain `device`)
+/// on every episode of `specs` (an [`forefly_agent::EvalSet`]'s, or held-out
+/// training episodes to tune on); the observer's task is `task`, one unit
+/// per episode.
+pub fn evaluate_model(
+    model: &ForeFly,
+    tokenizer: &InstructionTokenizer,
+    specs: &[EpisodeSpec],
+    device: &Device,
+    observer: &dyn Observer,
+    task: &str,
+) -> Result<Vec<Episode>> {
+    observer.task(task, specs.len(), 0);
+    let episodes = forefly_agent::evaluate_model(model, tokenizer, specs, device, |_| {
+        observer.advance(None);
+    })?;
+    observer.task_done();
+    Ok(episodes)
+}
+
+/// [`forefly_agent::evaluate_baseline`]: the episodes of a baseline on
+/// `specs` (`seed` drives the random one); the observer's task is the
+/// baseline's name.
+pub fn evaluate_baseline(
+    baseline: Baseline,
+    specs: &[EpisodeSpec],
+    seed: u64,
+    observer: &dyn Observer,
+) -> Result<Vec<Episode>> {
+    observer.task(baseline.as_str(), specs.len(), 0);
+    let episodes = forefly_agent::evaluate_baseline(baseline, specs, seed, |_| {
+        observer.advance(None);
+    })?;
+    observer.task_done();
+    Ok(episodes)
+}
