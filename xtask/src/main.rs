@@ -22,6 +22,7 @@ mod llm_logits;
 mod memory_trace;
 mod plot;
 mod render;
+mod report;
 mod train;
 mod train_tokenizer;
 mod validate;
@@ -63,6 +64,8 @@ enum Command {
     /// Closed-loop evaluation of a trained ForeFly checkpoint, or of a
     /// baseline policy, in the built-in world.
     Eval(eval::Args),
+    /// Rewrites the generated tables of docs/ from the reference runs in docs/runs/.
+    Report(report::Args),
     /// Five views of one step as PNG and a bird's-eye map with the route's anchors.
     Render(render::Args),
     /// Expert demonstrations with rendered views, as a dataset folder.
@@ -91,6 +94,7 @@ fn main() -> std::process::ExitCode {
         Command::BenchStep(a) => bench_step::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Render(a) => render::run(&a),
+        Command::Report(a) => report::run(&a),
         Command::GenData(a) => gen_data::run(&a),
         Command::LlmLogits(a) => llm_logits::run(&a),
         Command::TrainTokenizer(a) => train_tokenizer::run(&a),

@@ -528,3 +528,70 @@ fn llm_logits_prints_transformers_logits() {
         &["expected flex, ndarray or wgpu"],
     );
 }
+
+#[test]
+fn report_leaves_the_committed_docs_unchanged() {
+    // The generated tables of docs/ are what docs/runs/ gives: `cargo xtask
+    // report` would rewrite nothing.
+    let out = xtask(&["report", "--check"]);
+    assert!(
+        out.status.success(),
+        "docs/ differ from `cargo xtask report` (run it and commit): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn report_rewrites_a_stale_table_and_refuses_a_bad_manifest() {
+    let dir = Scratch::dir("report");
+    let root: &std::path::Path = &dir;
+    let runs = root.join("docs/runs");
+    std::fs::create_dir_all(&runs).expect("docs/runs");
+    let results = json!({
+        "forefly": {"seen": {"full": {"n": 2, "sr": 50.0, "ne": 30.0, "spl": 40.0}}},
+        "run": {"timings_s": {"total": 480.0}}
+    });
+    std::fs::write(runs.join("s0.json"), results.to_string()).expect("results");
+    let manifest = json!({"d": {"command": "cargo xtask train", "commit": "abc1234",
+        "machine": "test host", "date": "2026-12-20", "seeds": {"0": "s0.json"}}});
+    std::fs::write(runs.join("manifest.json"), manifest.to_string()).expect("manifest");
+    let page = root.join("docs/page.md");
+    std::fs::write(
+        &page,
+        "# P\n<!-- report:d-run -->\nstale\n<!-- /report:d-run -->\nend\n",
+    )
+    .expect("page");
+    let root_arg = s(root);
+    let check = xtask(&["report", "--root", root_arg, "--check"]);
+    assert!(!check.status.success());
+    assert!(
+        String::from_utf8_lossy(&check.stderr).contains("page.md"),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let out = xtask(&["report", "--root", root_arg]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&page).expect("page");
+    assert!(text.contains("| commit | `abc1234` |"), "{text}");
+    assert!(text.contains("| seeds | 0 (end to end 480 s) |\n<!-- /report:d-run -->\nend\n"));
+    assert!(
+        xtask(&["report", "--root", root_arg, "--check"])
+            .status
+            .success()
+    );
+    // A manifest field it does not know is refused, naming it.
+    let bad = json!({"d": {"command": "c", "commit": "c", "machine": "m", "date": "d",
+        "seeds": {"0": "s0.json"}, "comit": "typo"}});
+    std::fs::write(runs.join("manifest.json"), bad.to_string()).expect("manifest");
+    let refused = xtask(&["report", "--root", root_arg]);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("unknown field `comit`"),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
+}

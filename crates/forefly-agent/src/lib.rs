@@ -64,3 +64,8 @@ pub use guidance::{
     start_bearing,
 };
 pub use pools::{scoped_parts, thread_pools};
+
+/// The example of `README.md`, compiled as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -21,9 +21,7 @@ impl Objective {
 
     /// The paper's objective, `L = L_W + L_A` (eq. `training_objective`).
     pub fn paper() -> Self {
-        Self::new()
-            .with(1.0, WorldLoss)
-            .with(1.0, ActionLoss)
+        Self::new().with(1.0, WorldLoss).with(1.0, ActionLoss)
     }
 
     /// Adds a term with a weight.

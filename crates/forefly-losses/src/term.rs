@@ -16,7 +16,7 @@ pub trait LossTerm: Send + Sync {
 
     /// How many of a batch's samples this term is a mean over, given the
     /// batch's `counts`: all of them unless the term averages over fewer
-    /// (samples with latent targets, say). [`Objective::forward_part`]
+    /// (samples with latent targets, say). [`crate::Objective::forward_part`]
     /// weights a part of a batch by it.
     fn counted(&self, counts: BatchCounts) -> usize {
         counts.samples

@@ -8,7 +8,7 @@ use forefly_data::Sample;
 use forefly_sim::UavConfig;
 
 /// A labelled direction that turns more than this from the previous
-/// state's (degrees) is a turn state of [`OpenLoop`].
+/// state's (degrees) is a turn state of [`crate::OpenLoop`].
 pub const TURN_DEG: f64 = 15.0;
 
 /// A label further than this from the bearing to the target (degrees,

@@ -27,7 +27,7 @@ pub struct OpenLoop {
     /// the samples whose label moves.
     pub direction_error_deg: f64,
     /// The same over the samples whose labelled direction turns more than
-    /// [`TURN_DEG`] from the previous state's (the first heading, corners,
+    /// [`crate::TURN_DEG`] from the previous state's (the first heading, corners,
     /// the start of the glide): the rare states a "carry on" policy misses.
     pub turn_direction_error_deg: f64,
     /// Samples of `turn_direction_error_deg`.

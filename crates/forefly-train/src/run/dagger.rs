@@ -19,7 +19,7 @@ use crate::run::base::Run;
 use crate::run::prepare::Prepared;
 
 impl Run<'_> {
-    /// The DAgger rounds this run flies: [`RunConfig::dagger_rounds`], or
+    /// The DAgger rounds this run flies: [`crate::RunConfig::dagger_rounds`], or
     /// none when the demonstrations cannot be flown in the built-in world
     /// (recorded data that is not its own, [`Prepared::in_world`]).
     pub fn dagger_rounds(&self, prep: &Prepared) -> usize {

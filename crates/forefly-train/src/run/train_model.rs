@@ -61,7 +61,7 @@ impl Run<'_> {
     /// resuming from the run's latest checkpoint when [`Run::resume`]; saves
     /// the result in `out/model` (and the model before DAgger in
     /// `out/model-no-dagger`) and returns it. With a weight average
-    /// ([`RunConfig::ema_decay`]) the result is the last phase's average
+    /// ([`crate::RunConfig::ema_decay`]) the result is the last phase's average
     /// (off the graph), the last step's weights going to `out/model-last`.
     /// Every step goes to `log`.
     pub fn train_model(
@@ -317,7 +317,7 @@ impl Run<'_> {
         }
     }
 
-    /// Whether `phase` keeps a weight average ([`RunConfig::ema_decay`]):
+    /// Whether `phase` keeps a weight average ([`crate::RunConfig::ema_decay`]):
     /// stage 2 and the DAgger rounds, when the decay is above 0.
     fn keeps_average(&self, phase: Phase) -> bool {
         phase != Phase::Stage1 && self.config.ema_decay > 0.0

@@ -1,0 +1,440 @@
+//! `cargo xtask report`: rewrites every generated table in `docs/` from the
+//! reference runs kept under `docs/runs/` (`manifest.json` names each set of
+//! runs: its command, commit, machine, date and one `results.json` per
+//! seed), so no figure of those tables is copied by hand.
+//!
+//! A generated table sits between `<!-- report:NAME -->` and
+//! `<!-- /report:NAME -->` in any Markdown file under `docs/`; `NAME` is
+//! `SET-KIND` with `SET` a key of the manifest and `KIND` one of
+//! [`KINDS`]. Everything outside the markers is left as it is.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde_json::Value;
+
+/// The tables a set of runs gives.
+const KINDS: [&str; 4] = ["run", "acceptance", "splits", "holdout"];
+const SPLITS: [&str; 3] = ["seen", "unseen_map", "unseen_object"];
+
+#[derive(clap::Args, Debug)]
+pub(crate) struct Args {
+    /// The repository root whose `docs/` is rewritten (default: this
+    /// workspace).
+    #[arg(long, hide = true)]
+    root: Option<PathBuf>,
+    /// Change nothing; exit with an error naming every file whose tables
+    /// are not what the runs give.
+    #[arg(long)]
+    check: bool,
+}
+
+pub(crate) fn run(args: &Args) -> Result<()> {
+    let root = match &args.root {
+        Some(r) => r.clone(),
+        None => Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .context("the workspace root")?
+            .to_path_buf(),
+    };
+    let docs = root.join("docs");
+    let sets = read_manifest(&docs.join("runs"))?;
+    let mut stale = Vec::new();
+    for file in markdown_files(&docs)? {
+        let text = std::fs::read_to_string(&file)
+            .with_context(|| format!("reading {}", file.display()))?;
+        let new = regenerate(&text, &sets).with_context(|| file.display().to_string())?;
+        if new != text {
+            stale.push(file.clone());
+            if !args.check {
+                std::fs::write(&file, &new)
+                    .with_context(|| format!("writing {}", file.display()))?;
+            }
+        }
+    }
+    for f in &stale {
+        eprintln!(
+            "{} {}",
+            if args.check { "stale:" } else { "rewrote" },
+            f.display()
+        );
+    }
+    if args.check && !stale.is_empty() {
+        bail!("{} file(s) differ from `cargo xtask report`", stale.len());
+    }
+    Ok(())
+}
+
+/// One set of reference runs (a manifest entry) with its seeds' results.
+struct RunSet {
+    command: String,
+    commit: String,
+    machine: String,
+    date: String,
+    /// `(seed, results.json)`, in seed order.
+    seeds: Vec<(u64, Value)>,
+}
+
+fn field<'a>(obj: &'a Value, key: &str, at: &str) -> Result<&'a str> {
+    obj.get(key)
+        .and_then(Value::as_str)
+        .with_context(|| format!("{at}: field `{key}` (a string) is missing"))
+}
+
+fn read_manifest(dir: &Path) -> Result<BTreeMap<String, RunSet>> {
+    let path = dir.join("manifest.json");
+    let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+    let manifest: Value =
+        serde_json::from_slice(&bytes).with_context(|| format!("{}: JSON", path.display()))?;
+    let Some(entries) = manifest.as_object() else {
+        bail!("{}: expected an object of run sets", path.display());
+    };
+    let mut out = BTreeMap::new();
+    for (name, entry) in entries {
+        let at = format!("{} `{name}`", path.display());
+        let known = ["command", "commit", "machine", "date", "seeds"];
+        if let Some(k) = entry
+            .as_object()
+            .and_then(|o| o.keys().find(|k| !known.contains(&k.as_str())))
+        {
+            bail!("{at}: unknown field `{k}` (expected {known:?})");
+        }
+        let Some(files) = entry.get("seeds").and_then(Value::as_object) else {
+            bail!("{at}: field `seeds` (seed -> results file) is missing");
+        };
+        let mut seeds = Vec::new();
+        for (seed, file) in files {
+            let seed: u64 = seed
+                .parse()
+                .with_context(|| format!("{at}: seed {seed:?} is not a number"))?;
+            let file = file
+                .as_str()
+                .with_context(|| format!("{at}: seed {seed}: expected a file name"))?;
+            let p = dir.join(file);
+            let text = std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
+            let results: Value =
+                serde_json::from_slice(&text).with_context(|| format!("{}: JSON", p.display()))?;
+            seeds.push((seed, results));
+        }
+        seeds.sort_by_key(|(s, _)| *s);
+        if seeds.is_empty() {
+            bail!("{at}: no seed");
+        }
+        out.insert(
+            name.clone(),
+            RunSet {
+                command: field(entry, "command", &at)?.to_owned(),
+                commit: field(entry, "commit", &at)?.to_owned(),
+                machine: field(entry, "machine", &at)?.to_owned(),
+                date: field(entry, "date", &at)?.to_owned(),
+                seeds,
+            },
+        );
+    }
+    Ok(out)
+}
+
+fn markdown_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).with_context(|| format!("reading {}", d.display()))? {
+            let p = e?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "md") {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// `text` with every generated block rewritten.
+fn regenerate(text: &str, sets: &BTreeMap<String, RunSet>) -> Result<String> {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(at) = rest.find("<!-- report:") {
+        let open_end = rest[at..]
+            .find("-->")
+            .context("an unclosed `<!-- report:` marker")?
+            + at;
+        let name = rest[at + "<!-- report:".len()..open_end].trim().to_owned();
+        let close = format!("<!-- /report:{name} -->");
+        let body_start = open_end + "-->".len();
+        let Some(close_at) = rest[body_start..].find(&close) else {
+            bail!("`<!-- report:{name} -->` has no `{close}`");
+        };
+        out.push_str(&rest[..body_start]);
+        out.push('\n');
+        out.push_str(&table(&name, sets)?);
+        rest = &rest[body_start + close_at..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
+fn table(name: &str, sets: &BTreeMap<String, RunSet>) -> Result<String> {
+    let Some((set, kind)) = KINDS
+        .iter()
+        .find_map(|k| name.strip_suffix(&format!("-{k}")).map(|s| (s, *k)))
+    else {
+        bail!("report block `{name}`: expected SET-KIND, KIND one of {KINDS:?}");
+    };
+    let Some(runs) = sets.get(set) else {
+        bail!("report block `{name}`: no run set `{set}` in docs/runs/manifest.json");
+    };
+    Ok(match kind {
+        "run" => run_table(runs),
+        "acceptance" => acceptance_table(runs)?,
+        "splits" => splits_table(runs)?,
+        _ => holdout_table(runs)?,
+    })
+}
+
+/// A number at `path` (keys) in `v`.
+fn num(v: &Value, path: &[&str]) -> Result<f64> {
+    let mut cur = v;
+    for k in path {
+        cur = cur
+            .get(*k)
+            .with_context(|| format!("results.json has no `{}`", path.join(".")))?;
+    }
+    cur.as_f64()
+        .with_context(|| format!("results.json: `{}` is not a number", path.join(".")))
+}
+
+/// Every seed's value of `path`.
+fn per_seed(runs: &RunSet, path: &[&str]) -> Result<Vec<f64>> {
+    runs.seeds.iter().map(|(_, r)| num(r, path)).collect()
+}
+
+fn mean(xs: &[f64]) -> f64 {
+    xs.iter().sum::<f64>() / xs.len().max(1) as f64
+}
+
+/// The sample standard deviation (0 for one value).
+fn std(xs: &[f64]) -> f64 {
+    if xs.len() < 2 {
+        return 0.0;
+    }
+    let m = mean(xs);
+    (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (xs.len() - 1) as f64).sqrt()
+}
+
+fn slash(xs: &[f64], digits: usize) -> String {
+    xs.iter()
+        .map(|x| format!("{x:.digits$}"))
+        .collect::<Vec<_>>()
+        .join(" / ")
+}
+
+fn seeds_label(runs: &RunSet) -> String {
+    runs.seeds
+        .iter()
+        .map(|(s, _)| s.to_string())
+        .collect::<Vec<_>>()
+        .join(" / ")
+}
+
+fn run_table(runs: &RunSet) -> String {
+    let total: Vec<f64> = runs
+        .seeds
+        .iter()
+        .filter_map(|(_, r)| num(r, &["run", "timings_s", "total"]).ok())
+        .collect();
+    let mut s = String::from("| | |\n|---|---|\n");
+    let _ = writeln!(s, "| command | `{}` |", runs.command);
+    let _ = writeln!(s, "| commit | `{}` |", runs.commit);
+    let _ = writeln!(s, "| machine | {} |", runs.machine);
+    let _ = writeln!(s, "| date | {} |", runs.date);
+    let _ = writeln!(
+        s,
+        "| seeds | {} (end to end {} s) |",
+        seeds_label(runs),
+        slash(&total, 0)
+    );
+    s
+}
+
+fn acceptance_table(runs: &RunSet) -> Result<String> {
+    let mut s = String::from("| Item | Bar | Measured |\n|---|---|---|\n");
+    let total = per_seed(runs, &["run", "timings_s", "total"])?;
+    let _ = writeln!(
+        s,
+        "| end to end, 2 cores | <= 900 s | {} s (seeds {}) |",
+        slash(&total, 0),
+        seeds_label(runs)
+    );
+    let mut sr = Vec::new();
+    let mut lowest = f64::INFINITY;
+    let mut collided = Vec::new();
+    let mut above_bearing = Vec::new();
+    let mut ne_worst: f64 = 0.0;
+    let mut random_ne = Vec::new();
+    for split in SPLITS {
+        let f = per_seed(runs, &["forefly", split, "full", "sr"])?;
+        lowest = f.iter().copied().fold(lowest, f64::min);
+        sr.push(mean(&f));
+        collided.push(mean(&per_seed(
+            runs,
+            &["outcomes", "forefly", split, "full", "collided"],
+        )?));
+        above_bearing.push(mean(&f) - mean(&per_seed(runs, &["bearing", split, "full", "sr"])?));
+        let ne = per_seed(runs, &["forefly", split, "full", "ne"])?;
+        ne_worst = ne.iter().copied().fold(ne_worst, f64::max);
+        random_ne.push(mean(&per_seed(runs, &["random", split, "full", "ne"])?));
+    }
+    let all_collided = mean(&per_seed(
+        runs,
+        &["outcomes", "forefly", "all", "full", "collided"],
+    )?);
+    let _ = writeln!(
+        s,
+        "| mean SR, seen / unseen_map / unseen_object | >= 40 / 30 / 30 % | **{} %** |",
+        slash(&sr, 1)
+    );
+    let _ = writeln!(s, "| lowest seed on any split | >= 25 % | {lowest:.0} % |");
+    let _ = writeln!(
+        s,
+        "| episodes that collide | <= 20 % | **{all_collided:.1} % of all** (by split {} %) |",
+        slash(&collided, 1)
+    );
+    let _ = writeln!(
+        s,
+        "| NE below Random's, every split | < {} m | at most {ne_worst:.1} m |",
+        slash(&random_ne, 1)
+    );
+    let _ = writeln!(
+        s,
+        "| mean SR above `bearing` (the aids alone), every split | > 0 points | by {} points |",
+        slash(&above_bearing, 1)
+    );
+    Ok(s)
+}
+
+fn splits_table(runs: &RunSet) -> Result<String> {
+    let mut s = format!(
+        "| Policy | Split | SR s{seeds} | SR mean ± std | NE mean ± std (m) | SPL mean | collided s{seeds} (%) | stopped far (%) | timed out (%) |\n|---|---|---|---:|---:|---:|---|---:|---:|\n",
+        seeds = runs
+            .seeds
+            .iter()
+            .map(|(s, _)| s.to_string())
+            .collect::<Vec<_>>()
+            .join(" / s")
+    );
+    for (policy, label) in [
+        ("forefly", "ForeFly"),
+        ("bearing", "bearing (aids alone)"),
+        ("fixed", "Fixed"),
+        ("random", "Random"),
+    ] {
+        for split in SPLITS {
+            let sr = per_seed(runs, &[policy, split, "full", "sr"])?;
+            let ne = per_seed(runs, &[policy, split, "full", "ne"])?;
+            let spl = per_seed(runs, &[policy, split, "full", "spl"])?;
+            let out = |k: &str| per_seed(runs, &["outcomes", policy, split, "full", k]);
+            let _ = writeln!(
+                s,
+                "| {label} | {split} | {} | {:.1} ± {:.1} | {:.1} ± {:.1} | {:.1} | {} | {:.1} | {:.1} |",
+                slash(&sr, 0),
+                mean(&sr),
+                std(&sr),
+                mean(&ne),
+                std(&ne),
+                mean(&spl),
+                slash(&out("collided")?, 0),
+                mean(&out("stopped_far")?),
+                mean(&out("timed_out")?),
+            );
+        }
+    }
+    Ok(s)
+}
+
+fn holdout_table(runs: &RunSet) -> Result<String> {
+    let n = per_seed(runs, &["holdout", "forefly", "seen", "full", "n"])?;
+    let mut s = format!(
+        "Held-out training-split episodes ({} per seed, never trained on: the numbers decisions use):\n\n| Policy | SR s{} | SR mean ± std | NE mean (m) | SPL mean |\n|---|---|---:|---:|---:|\n",
+        slash(&n, 0),
+        runs.seeds
+            .iter()
+            .map(|(s, _)| s.to_string())
+            .collect::<Vec<_>>()
+            .join(" / s")
+    );
+    for (policy, label) in [
+        ("forefly", "ForeFly (the run's model)"),
+        ("forefly_last", "ForeFly, last step's weights"),
+        ("bearing", "bearing (aids alone)"),
+    ] {
+        let sr = per_seed(runs, &["holdout", policy, "seen", "full", "sr"])?;
+        let ne = per_seed(runs, &["holdout", policy, "seen", "full", "ne"])?;
+        let spl = per_seed(runs, &["holdout", policy, "seen", "full", "spl"])?;
+        let _ = writeln!(
+            s,
+            "| {label} | {} | {:.1} ± {:.1} | {:.1} | {:.1} |",
+            slash(&sr, 1),
+            mean(&sr),
+            std(&sr),
+            mean(&ne),
+            mean(&spl)
+        );
+    }
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(values: &[f64]) -> RunSet {
+        let result = |v: f64| {
+            let m = serde_json::json!({"full": {"n": 2, "sr": v, "ne": 10.0, "spl": v / 2.0}});
+            serde_json::json!({"forefly": {"seen": m}, "run": {"timings_s": {"total": 400.0}}})
+        };
+        RunSet {
+            command: "cargo xtask train".into(),
+            commit: "abc1234".into(),
+            machine: "test".into(),
+            date: "2026-12-20".into(),
+            seeds: values
+                .iter()
+                .enumerate()
+                .map(|(k, &v)| (k as u64, result(v)))
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn blocks_are_rewritten_and_the_rest_kept() {
+        let sets = BTreeMap::from([("d".to_owned(), set(&[50.0, 70.0]))]);
+        let text = "intro\n<!-- report:d-run -->\nold\n<!-- /report:d-run -->\noutro\n";
+        let new = regenerate(text, &sets).expect("regenerated");
+        assert!(new.starts_with("intro\n<!-- report:d-run -->\n| | |\n"));
+        assert!(new.contains(
+            "| seeds | 0 / 1 (end to end 400 / 400 s) |\n<!-- /report:d-run -->\noutro\n"
+        ));
+        assert!(!new.contains("old"));
+        // Regenerating is a fixed point.
+        assert_eq!(regenerate(&new, &sets).expect("again"), new);
+        assert!(regenerate("<!-- report:x-run -->", &sets).is_err());
+        assert!(regenerate("<!-- report:d-nope --><!-- /report:d-nope -->", &sets).is_err());
+    }
+
+    #[test]
+    fn mean_and_sample_std() {
+        assert_eq!(mean(&[78.0, 82.0, 85.0]), 81.66666666666667);
+        assert_eq!(format!("{:.1}", std(&[78.0, 82.0, 85.0])), "3.5");
+        assert_eq!(std(&[5.0]), 0.0);
+        let s = set(&[50.0, 70.0]);
+        assert_eq!(
+            per_seed(&s, &["forefly", "seen", "full", "sr"]).expect("sr"),
+            vec![50.0, 70.0]
+        );
+        assert!(per_seed(&s, &["bearing", "seen", "full", "sr"]).is_err());
+    }
+}
