@@ -431,3 +431,15 @@ fn train_data_and_fit_never_name_run() {
     assert!(graph.contains_key(&vec!["run".to_owned(), "base".to_owned()]));
     assert_eq!(reexported["Run"], vec!["run", "base", "Run"]);
 }
+
+#[test]
+fn the_agent_crate_does_not_depend_on_training() {
+    // A user flying a checkpoint builds no optimizer, run folder or DAgger.
+    let manifest = std::fs::read_to_string(root().join("crates/forefly-agent/Cargo.toml"))
+        .expect("forefly-agent's Cargo.toml");
+    assert!(
+        !manifest.contains("forefly-train"),
+        "crates/forefly-agent/Cargo.toml names forefly-train"
+    );
+    assert!(manifest.contains("forefly-model.workspace = true"));
+}

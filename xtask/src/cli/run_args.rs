@@ -31,7 +31,7 @@ pub(crate) struct RunArgs {
     pub(crate) eval_episodes: usize,
     /// Epochs of stage 2 over the demonstrations (stage 1 runs a third of
     /// them; 3 by default: over three seeds ahead of 2.5 on held-out
-    /// training episodes, docs/results.md).
+    /// training episodes, docs/history/20-three-epochs.md).
     #[arg(long, default_value_t = 3.0)]
     pub(crate) epochs: f64,
     /// Samples per step.
@@ -52,14 +52,14 @@ pub(crate) struct RunArgs {
     /// horizontal bearing to the target, further than 20 m from it: where
     /// the expert's route leaves the bearing) is drawn per epoch (1, the
     /// default: once; over three seeds 4 scored lower on held-out training
-    /// episodes, docs/results.md).
+    /// episodes, docs/history/07-collisions-and-detour-states.md).
     #[arg(long, default_value_t = 1)]
     pub(crate) detour_repeat: usize,
     /// Weight of an extra direction term (1 - cos between the predicted and
     /// the labelled direction) added to the paper's L_W + L_A (4 by default:
     /// with the weight average, over three seeds, 68.5 % of held-out
     /// training episodes against 66.0 % without it, fewer collisions,
-    /// docs/results.md); 0: the paper's objective alone.
+    /// docs/history/10-direction-term-with-average.md); 0: the paper's objective alone.
     #[arg(long, default_value_t = 4.0)]
     pub(crate) direction_weight: f64,
     /// Training episodes the expert also flies with a slowly drifting yaw
@@ -73,11 +73,11 @@ pub(crate) struct RunArgs {
     pub(crate) perturb_deg: f64,
     /// Encoder pretraining steps (64 views each; 1,200 by default: over
     /// three seeds ahead of 300 on held-out training episodes, with fewer
-    /// collisions, docs/results.md)
+    /// collisions, docs/history/24-encoder-pretrained-1200-steps.md)
     #[arg(long, default_value_t = forefly_train::RunConfig::default().pretrain_steps)]
     pub(crate) pretrain_steps: usize,
     /// DAgger rounds after the two stages (0 by default: on the held-out
-    /// training episodes they lowered SR, docs/results.md).
+    /// training episodes they lowered SR, docs/history/08-dagger-again.md).
     #[arg(long, default_value_t = 0)]
     pub(crate) dagger_rounds: usize,
     /// Training episodes flown per DAgger round.
@@ -97,7 +97,7 @@ pub(crate) struct RunArgs {
     /// the average, the last step's weights going to `model-last/` (flown on
     /// the held-out episodes as `forefly-last`). 0.999 by default (over three
     /// seeds it scored higher on held-out training episodes than the last
-    /// step's weights, docs/results.md); 0: none.
+    /// step's weights, docs/history/09-weight-average.md); 0: none.
     #[arg(long, default_value_t = 0.999)]
     pub(crate) ema_decay: f64,
     /// Start stage 2's head (FGAR) on the stage-1 head's decoder, its

@@ -53,7 +53,7 @@ pub(crate) fn turn_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<boo
 /// states where the expert's route leaves the start-to-target bearing (a
 /// street, a way around a building): "fly the bearing" is wrong exactly
 /// there, and in closed loop the learned policy collides mostly by cutting
-/// back to the bearing where the expert went around (docs/results.md).
+/// back to the bearing where the expert went around (docs/history/07-collisions-and-detour-states.md).
 pub(crate) fn detour_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<bool> {
     let stop_below = UavConfig::default().stop_below_m;
     samples

@@ -4,7 +4,7 @@
 //! weights, which a batch of 16 has pushed in its own direction.
 //!
 //! Not in the paper: a training-side choice ([`crate::RunConfig::ema_decay`]),
-//! measured in docs/results.md.
+//! measured in docs/history/09-weight-average.md.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::tensor::Tensor;

@@ -10,8 +10,8 @@ use crate::error::{Result, TrainError};
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
 /// the tiny preset on 200 demonstrations and their 200 perturbed flights,
-/// three epochs, about 12 minutes on 2 CPU cores (712 s measured,
-/// docs/results.md).
+/// three epochs, about 8-12 minutes on 2 CPU cores (docs/results.md
+/// gives today's measured time).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
@@ -27,7 +27,7 @@ pub struct RunConfig {
     pub eval_episodes: usize,
     /// Epochs of stage 2 over the demonstrations (stage 1 runs a third). 3
     /// by default: over three seeds it flew 80.1 % of 250 held-out training
-    /// episodes per seed against 78.4 % with 2.5 (docs/results.md).
+    /// episodes per seed against 78.4 % with 2.5 (docs/history/20-three-epochs.md).
     pub epochs: f64,
     /// Samples per step.
     pub batch: usize,
@@ -42,7 +42,7 @@ pub struct RunConfig {
     /// Times each detour state is drawn per epoch
     /// ([`crate::TrainSet::with_detours_repeated`]; 1, the default: once;
     /// over three seeds 4 halved one seed's collisions and lowered the
-    /// held-out SR on average, docs/results.md).
+    /// held-out SR on average, docs/history/07-collisions-and-detour-states.md).
     pub detour_repeat: usize,
     /// Weight of an extra direction term `1 − d̂ᵀd`
     /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`
@@ -51,7 +51,8 @@ pub struct RunConfig {
     /// error). 4 by default: with the weight average, over three seeds, it
     /// flew 68.5 % of 250 held-out training episodes per seed against 66.0 %
     /// without it, colliding in 25.7 % of 200 against 29.0 %
-    /// (docs/results.md); 0: the paper's objective alone.
+    /// (docs/history/10-direction-term-with-average.md); 0: the paper's
+    /// objective alone.
     pub direction_weight: f64,
     /// Training episodes the expert also flies with noise injected
     /// ([`crate::Prepared::perturbed`], DART): their states, off the route,
@@ -61,7 +62,7 @@ pub struct RunConfig {
     pub perturb_deg: f64,
     /// Encoder pretraining steps (64 views each). 1,200 by default: over
     /// three seeds ahead of 300 on held-out training episodes, with fewer
-    /// collisions (docs/results.md, sixteenth pass).
+    /// collisions (docs/history/24-encoder-pretrained-1200-steps.md).
     pub pretrain_steps: usize,
     /// DAgger rounds after the two stages.
     pub dagger_rounds: usize,
@@ -82,7 +83,7 @@ pub struct RunConfig {
     /// the held-out training episodes as `forefly-last`. 0.999 by default
     /// (an average over about the last thousand steps: over three seeds it
     /// flew 66.0 % of 250 held-out training episodes against 61.5 % for the
-    /// last step's weights, docs/results.md); 0: none, the last step's
+    /// last step's weights, docs/history/09-weight-average.md); 0: none, the last step's
     /// weights.
     pub ema_decay: f64,
     /// Start stage 2's head (FGAR, or an ablation's) on the stage-1 head's
@@ -94,8 +95,9 @@ pub struct RunConfig {
     /// Start the query priming closed (the priming attentions' output
     /// projections at zero, [`forefly_model::ForeFly::with_priming_closed`]):
     /// the foresight queries enter the LLM unprimed at stage 1's first step
-    /// and the priming grows from there (default; docs/results.md measures
-    /// both). `false`: the attentions drawn like every other layer.
+    /// and the priming grows from there (default;
+    /// docs/history/17-priming-starts-closed.md measures both). `false`: the
+    /// attentions drawn like every other layer.
     pub priming_starts_closed: bool,
     /// Seed of everything (data stream, initialisation, batch order).
     pub seed: u64,
