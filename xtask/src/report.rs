@@ -1,9 +1,10 @@
-//! `cargo xtask report`: rewrites every generated table in `docs/` from the
+//! `cargo xtask report`: rewrites every generated table in `docs/` (and the
+//! headline sentence of `README.md`) from the
 //! reference runs kept under `docs/runs/` (`manifest.json` names each set of
 //! runs: its command, commit, machine, date and one `results.json` per
 //! seed), so no figure of those tables is copied by hand.
 //!
-//! A generated table sits between `<!-- report:NAME -->` and
+//! A generated table sits between the lines `<!-- report:NAME -->` and
 //! `<!-- /report:NAME -->` in any Markdown file under `docs/`; `NAME` is
 //! `SET-KIND` with `SET` a key of the manifest and `KIND` one of
 //! [`KINDS`]. Everything outside the markers is left as it is.
@@ -15,11 +16,11 @@ use anyhow::{Context, Result, bail};
 use serde_json::Value;
 
 /// The tables a set of runs gives.
-const KINDS: [&str; 4] = ["run", "acceptance", "splits", "holdout"];
+const KINDS: [&str; 5] = ["run", "acceptance", "splits", "holdout", "headline"];
 
 mod tables;
 
-use tables::{acceptance_table, holdout_table, run_table, splits_table};
+use tables::{acceptance_table, headline, holdout_table, run_table, splits_table};
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -44,7 +45,9 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     let docs = root.join("docs");
     let sets = read_manifest(&docs.join("runs"))?;
     let mut stale = Vec::new();
-    for file in markdown_files(&docs)? {
+    let mut files = markdown_files(&docs)?;
+    files.push(root.join("README.md"));
+    for file in files {
         let text = std::fs::read_to_string(&file)
             .with_context(|| format!("reading {}", file.display()))?;
         let new = regenerate(&text, &sets).with_context(|| file.display().to_string())?;
@@ -158,24 +161,34 @@ fn markdown_files(dir: &Path) -> Result<Vec<PathBuf>> {
 /// `text` with every generated block rewritten.
 fn regenerate(text: &str, sets: &BTreeMap<String, RunSet>) -> Result<String> {
     let mut out = String::with_capacity(text.len());
-    let mut rest = text;
-    while let Some(at) = rest.find("<!-- report:") {
-        let open_end = rest[at..]
-            .find("-->")
-            .context("an unclosed `<!-- report:` marker")?
-            + at;
-        let name = rest[at + "<!-- report:".len()..open_end].trim().to_owned();
-        let close = format!("<!-- /report:{name} -->");
-        let body_start = open_end + "-->".len();
-        let Some(close_at) = rest[body_start..].find(&close) else {
-            bail!("`<!-- report:{name} -->` has no `{close}`");
-        };
-        out.push_str(&rest[..body_start]);
-        out.push('\n');
-        out.push_str(&table(&name, sets)?);
-        rest = &rest[body_start + close_at..];
+    let mut open: Option<(String, usize)> = None;
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        let marker = line.trim_end();
+        match &open {
+            None => {
+                out.push_str(line);
+                if let Some(name) = marker
+                    .strip_prefix("<!-- report:")
+                    .and_then(|m| m.strip_suffix("-->"))
+                {
+                    open = Some((name.trim().to_owned(), i + 1));
+                    if !line.ends_with('\n') {
+                        out.push('\n');
+                    }
+                    out.push_str(&table(name.trim(), sets)?);
+                }
+            }
+            Some((name, _)) => {
+                if marker == format!("<!-- /report:{name} -->") {
+                    out.push_str(line);
+                    open = None;
+                }
+            }
+        }
     }
-    out.push_str(rest);
+    if let Some((name, line)) = open {
+        bail!("line {line}: `<!-- report:{name} -->` has no `<!-- /report:{name} -->`");
+    }
     Ok(out)
 }
 
@@ -193,6 +206,7 @@ fn table(name: &str, sets: &BTreeMap<String, RunSet>) -> Result<String> {
         "run" => run_table(runs),
         "acceptance" => acceptance_table(runs)?,
         "splits" => splits_table(runs)?,
+        "headline" => headline(runs)?,
         _ => holdout_table(runs)?,
     })
 }
@@ -233,7 +247,11 @@ mod tests {
         assert!(!new.contains("old"));
         // Regenerating is a fixed point.
         assert_eq!(regenerate(&new, &sets).expect("again"), new);
-        assert!(regenerate("<!-- report:x-run -->", &sets).is_err());
-        assert!(regenerate("<!-- report:d-nope --><!-- /report:d-nope -->", &sets).is_err());
+        assert!(regenerate("<!-- report:x-run -->\n<!-- /report:x-run -->\n", &sets).is_err());
+        assert!(regenerate("<!-- report:d-nope -->\n<!-- /report:d-nope -->\n", &sets).is_err());
+        assert!(regenerate("<!-- report:d-run -->\nno end\n", &sets).is_err());
+        // A marker inside a line of prose is prose.
+        let prose = "between `<!-- report:... -->` markers\n";
+        assert_eq!(regenerate(prose, &sets).expect("prose"), prose);
     }
 }

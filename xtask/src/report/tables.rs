@@ -1,6 +1,7 @@
 //! The Markdown tables of a set of reference runs, from their
 //! `results.json` files: the run itself, the navigation issue's acceptance
-//! list, per split and seed beside the baselines, and the held-out episodes.
+//! list, per split and seed beside the baselines, the held-out episodes,
+//! and the README's one-sentence headline.
 
 use std::fmt::Write as _;
 
@@ -201,6 +202,33 @@ pub(super) fn holdout_table(runs: &RunSet) -> Result<String> {
         );
     }
     Ok(s)
+}
+
+pub(super) fn headline(runs: &RunSet) -> Result<String> {
+    let mut sr = Vec::new();
+    let mut bearing = Vec::new();
+    for split in SPLITS {
+        sr.push(mean(&per_seed(runs, &["forefly", split, "full", "sr"])?));
+        bearing.push(mean(&per_seed(runs, &["bearing", split, "full", "sr"])?));
+    }
+    let collided = mean(&per_seed(
+        runs,
+        &["outcomes", "forefly", "all", "full", "collided"],
+    )?);
+    Ok(format!(
+        "At today's default the tiny agent reaches a mean SR of {} % (seen / unseen_map / \
+         unseen_object, seeds {}, `{}`), {collided:.1} % of its episodes colliding, against {} % \
+         for the navigation aids alone; but it lands on TravelUAV's ideal landing notice and does \
+         not yet use its instruction's words ([docs/results.md](docs/results.md)).\n",
+        slash(&sr, 1),
+        runs.seeds
+            .iter()
+            .map(|(s, _)| s.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+        runs.commit,
+        slash(&bearing, 0),
+    ))
 }
 
 #[cfg(test)]
