@@ -46,7 +46,10 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     let sets = read_manifest(&docs.join("runs"))?;
     let mut stale = Vec::new();
     let mut files = markdown_files(&docs)?;
-    files.push(root.join("README.md"));
+    let readme = root.join("README.md");
+    if readme.is_file() {
+        files.push(readme);
+    }
     for file in files {
         let text = std::fs::read_to_string(&file)
             .with_context(|| format!("reading {}", file.display()))?;
