@@ -20,7 +20,7 @@ const KINDS: [&str; 5] = ["run", "acceptance", "splits", "holdout", "headline"];
 
 mod tables;
 
-use tables::{acceptance_table, headline, holdout_table, run_table, splits_table};
+use tables::{RunSet, acceptance_table, headline, holdout_table, run_table, splits_table};
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {
@@ -73,16 +73,6 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         bail!("{} file(s) differ from `cargo xtask report`", stale.len());
     }
     Ok(())
-}
-
-/// One set of reference runs (a manifest entry) with its seeds' results.
-struct RunSet {
-    command: String,
-    commit: String,
-    machine: String,
-    date: String,
-    /// `(seed, results.json)`, in seed order.
-    seeds: Vec<(u64, Value)>,
 }
 
 fn field<'a>(obj: &'a Value, key: &str, at: &str) -> Result<&'a str> {

@@ -8,7 +8,15 @@ use std::fmt::Write as _;
 use anyhow::{Context, Result};
 use serde_json::Value;
 
-use super::RunSet;
+/// One set of reference runs (a manifest entry) with its seeds' results.
+pub(super) struct RunSet {
+    pub(super) command: String,
+    pub(super) commit: String,
+    pub(super) machine: String,
+    pub(super) date: String,
+    /// `(seed, results.json)`, in seed order.
+    pub(super) seeds: Vec<(u64, Value)>,
+}
 
 const SPLITS: [&str; 3] = ["seen", "unseen_map", "unseen_object"];
 
