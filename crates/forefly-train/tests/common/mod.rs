@@ -4,22 +4,12 @@
 
 use std::path::Path;
 
-use burn::tensor::{Bool, Tensor};
 use forefly_data::PoseRecord;
 use forefly_data::{Sample, SampleConfig, build_samples};
 use forefly_train::{BatchShape, EpisodeFeatures, EpisodeView};
 
-/// Token width of [`features`].
+/// Token width of the tests' features.
 pub const D: usize = 4;
-
-/// Every feature value encodes its frame: `1000 * (t + 1) + position`.
-pub fn features(steps: usize) -> EpisodeFeatures {
-    let per = 5 * 17 * D;
-    let values = (0..steps * per)
-        .map(|i| (1000 * (i / per + 1) + i % per) as f32)
-        .collect();
-    EpisodeFeatures::from_values(steps, D, values).expect("valid")
-}
 
 /// 40 m east in 3 m steps, then north: a turn, coverage anchors, a stop.
 pub fn flight() -> Vec<PoseRecord> {
@@ -37,18 +27,6 @@ pub fn flight() -> Vec<PoseRecord> {
         });
     }
     out
-}
-
-pub fn frame_of(v: f32) -> usize {
-    (v as usize) / 1000 - 1
-}
-
-pub fn host<const N: usize>(t: Tensor<N>) -> Vec<f32> {
-    t.into_data().convert::<f32>().try_to_vec().expect("f32")
-}
-
-pub fn mask(t: Tensor<2, Bool>) -> Vec<bool> {
-    t.into_data().try_to_vec().expect("bool")
 }
 
 /// Smooth, unit-scale features of width `d` (frame `t` differs from `t+1`).

@@ -1,12 +1,51 @@
 //! Batches from a demonstration: shapes, padding, exact targets and labels,
 //! and no input reading a frame after `t`.
 
-mod common;
-
-use common::{D, features, flight, frame_of, host, mask};
+use burn::tensor::{Bool, Tensor};
+use forefly_agent::{
+    BatchShape, EpisodeFeatures, EpisodeView, GUIDANCE_DIMS, GuidanceConfig, guidance, make_batch,
+};
+use forefly_data::PoseRecord;
 use forefly_data::{SampleConfig, build_samples};
 use forefly_model::{DeviceChoice, TrajectoryEncoderConfig};
-use forefly_train::{BatchShape, EpisodeView, GUIDANCE_DIMS, GuidanceConfig, guidance, make_batch};
+
+/// Token width of [`features`].
+const D: usize = 4;
+
+/// Every feature value encodes its frame: `1000 * (t + 1) + position`.
+fn features(steps: usize) -> EpisodeFeatures {
+    let per = 5 * 17 * D;
+    let values = (0..steps * per)
+        .map(|i| (1000 * (i / per + 1) + i % per) as f32)
+        .collect();
+    EpisodeFeatures::from_values(steps, D, values).expect("valid")
+}
+
+/// 40 m east in 3 m steps, then north: a turn, coverage anchors, a stop.
+fn flight() -> Vec<PoseRecord> {
+    let east = (0..14).map(|k| PoseRecord {
+        position: [3.0 * k as f64, 0.0, 30.0],
+        yaw_rad: 0.0,
+    });
+    let north = (1..12).map(|k| PoseRecord {
+        position: [39.0, 3.0 * k as f64, 30.0],
+        yaw_rad: std::f64::consts::FRAC_PI_2,
+    });
+    east.chain(north).collect()
+}
+
+/// The frame a value of [`features`] came from.
+fn frame_of(v: f32) -> usize {
+    (v as usize) / 1000 - 1
+}
+
+fn host<const N: usize>(t: Tensor<N>) -> Vec<f32> {
+    t.into_data().convert::<f32>().try_to_vec().expect("f32")
+}
+
+fn mask(t: Tensor<2, Bool>) -> Vec<bool> {
+    t.into_data().try_to_vec().expect("bool")
+}
 
 const TARGET: [f64; 3] = [40.0, 90.0, 1.0];
 
