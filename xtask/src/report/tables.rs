@@ -21,7 +21,7 @@ pub(super) struct RunSet {
 const SPLITS: [&str; 3] = ["seen", "unseen_map", "unseen_object"];
 
 /// A number at `path` (keys) in `v`.
-pub(super) fn num(v: &Value, path: &[&str]) -> Result<f64> {
+fn num(v: &Value, path: &[&str]) -> Result<f64> {
     let mut cur = v;
     for k in path {
         cur = cur
@@ -33,16 +33,16 @@ pub(super) fn num(v: &Value, path: &[&str]) -> Result<f64> {
 }
 
 /// Every seed's value of `path`.
-pub(super) fn per_seed(runs: &RunSet, path: &[&str]) -> Result<Vec<f64>> {
+fn per_seed(runs: &RunSet, path: &[&str]) -> Result<Vec<f64>> {
     runs.seeds.iter().map(|(_, r)| num(r, path)).collect()
 }
 
-pub(super) fn mean(xs: &[f64]) -> f64 {
+fn mean(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len().max(1) as f64
 }
 
 /// The sample standard deviation (0 for one value).
-pub(super) fn std(xs: &[f64]) -> f64 {
+fn std(xs: &[f64]) -> f64 {
     if xs.len() < 2 {
         return 0.0;
     }
@@ -57,12 +57,13 @@ fn slash(xs: &[f64], digits: usize) -> String {
         .join(" / ")
 }
 
-fn seeds_label(runs: &RunSet) -> String {
+/// The seeds of `runs`, joined by `sep`.
+fn seed_list(runs: &RunSet, sep: &str) -> String {
     runs.seeds
         .iter()
         .map(|(s, _)| s.to_string())
         .collect::<Vec<_>>()
-        .join(" / ")
+        .join(sep)
 }
 
 pub(super) fn run_table(runs: &RunSet) -> String {
@@ -79,7 +80,7 @@ pub(super) fn run_table(runs: &RunSet) -> String {
     let _ = writeln!(
         s,
         "| seeds | {} (end to end {} s) |",
-        seeds_label(runs),
+        seed_list(runs, " / "),
         slash(&total, 0)
     );
     s
@@ -92,7 +93,7 @@ pub(super) fn acceptance_table(runs: &RunSet) -> Result<String> {
         s,
         "| end to end, 2 cores | <= 900 s | {} s (seeds {}) |",
         slash(&total, 0),
-        seeds_label(runs)
+        seed_list(runs, " / ")
     );
     let mut sr = Vec::new();
     let mut lowest = f64::INFINITY;
@@ -144,12 +145,7 @@ pub(super) fn acceptance_table(runs: &RunSet) -> Result<String> {
 pub(super) fn splits_table(runs: &RunSet) -> Result<String> {
     let mut s = format!(
         "| Policy | Split | SR s{seeds} | SR mean ± std | NE mean ± std (m) | SPL mean | collided s{seeds} (%) | stopped far (%) | timed out (%) |\n|---|---|---|---:|---:|---:|---|---:|---:|\n",
-        seeds = runs
-            .seeds
-            .iter()
-            .map(|(s, _)| s.to_string())
-            .collect::<Vec<_>>()
-            .join(" / s")
+        seeds = seed_list(runs, " / s")
     );
     for (policy, label) in [
         ("forefly", "ForeFly"),
@@ -185,11 +181,7 @@ pub(super) fn holdout_table(runs: &RunSet) -> Result<String> {
     let mut s = format!(
         "Held-out training-split episodes ({} per seed, never trained on: the numbers decisions use):\n\n| Policy | SR s{} | SR mean ± std | NE mean (m) | SPL mean |\n|---|---|---:|---:|---:|\n",
         slash(&n, 0),
-        runs.seeds
-            .iter()
-            .map(|(s, _)| s.to_string())
-            .collect::<Vec<_>>()
-            .join(" / s")
+        seed_list(runs, " / s")
     );
     for (policy, label) in [
         ("forefly", "ForeFly (the run's model)"),
@@ -229,11 +221,7 @@ pub(super) fn headline(runs: &RunSet) -> Result<String> {
          for the navigation aids alone; but it lands on TravelUAV's ideal landing notice and does \
          not yet use its instruction's words ([docs/results.md](docs/results.md)).\n",
         slash(&sr, 1),
-        runs.seeds
-            .iter()
-            .map(|(s, _)| s.to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
+        seed_list(runs, ", "),
         runs.commit,
         slash(&bearing, 0),
     ))
