@@ -201,8 +201,6 @@ impl EpisodeFeatures {
     }
 }
 
-/// `ψ` of `n` frames of five RGB views (`[n, 5, h, w, 3]` bytes), as
-/// `[n, 5, 17, d]` values.
 /// The encoder's input of `count` images: RGB (`[count, H, W, 3]` bytes)
 /// and, for an encoder of 4 channels, depth (`[count, H, W]` bytes,
 /// [`forefly_data::depth_byte`]) as the fourth; values in `[0, 1]`, laid
