@@ -14,7 +14,8 @@ use forefly_metrics::{Evaluation, Protocol, Split, outcome_metrics, write_episod
 use forefly_model::InstructionTokenizer;
 use forefly_sim::{PlannerConfig, Purpose, WorldCache};
 use forefly_train::{
-    Baseline, DataRecord, EvalSet, OpenLoop, evaluate_baseline, evaluate_model, evaluate_recorded,
+    Baseline, DataRecord, EvalSet, Inputs, Instructions, OpenLoop, Views, evaluate_baseline,
+    evaluate_model_with, evaluate_recorded,
     report,
 };
 
@@ -28,9 +29,20 @@ pub(crate) struct Args {
     #[arg(long)]
     checkpoint: Option<PathBuf>,
     /// Baseline policy when no --checkpoint is given: random, fixed,
-    /// bearing (the guidance token's navigation aids alone) or expert.
+    /// bearing (the guidance token's navigation aids alone), bearing-avoid
+    /// (the aids and TravelUAV's depth rule; both stop on the ideal landing
+    /// notice) or expert.
     #[arg(long, default_value = "expert")]
     policy: Baseline,
+    /// With --checkpoint: the instruction each episode is flown with:
+    /// `true`, or `shuffled` (another episode's of the same split whose
+    /// target differs, the same pairing every run): does the model read?
+    #[arg(long, default_value = "true")]
+    instructions: Instructions,
+    /// With --checkpoint: `rendered` views, or `blank` frames in their
+    /// place (and in the memories built from them): does the model see?
+    #[arg(long, default_value = "rendered")]
+    views: Views,
     /// Device for --checkpoint: flex, ndarray or wgpu.
     #[arg(long, default_value = "flex")]
     device: String,
@@ -111,7 +123,15 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             let (_, model) = forefly_model::load_checkpoint(dir, &device)
                 .with_context(|| format!("loading {}", dir.display()))?;
             let tokenizer = InstructionTokenizer::builtin()?;
-            evaluate_model(&model, &tokenizer, &specs, &device, &bars, "forefly")?
+            let inputs = Inputs {
+                instructions: args.instructions,
+                views: args.views,
+            };
+            let name = format!("forefly{}", inputs.suffix());
+            evaluate_model_with(&model, &tokenizer, &specs, inputs, &device, &bars, &name)?
+        }
+        None if args.instructions != Instructions::True || args.views != Views::Rendered => {
+            bail!("--instructions and --views are inputs of a trained model: give it with --checkpoint")
         }
         None => evaluate_baseline(args.policy, &specs, args.seed, &bars)?,
     };

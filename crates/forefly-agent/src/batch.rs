@@ -23,7 +23,9 @@ use forefly_model::{
 
 use crate::error::{AgentError, Result};
 use crate::features::EpisodeFeatures;
-use crate::guidance::{GUIDANCE_DIMS, GuidanceConfig, guidance, rotate_yaw, start_bearing};
+use crate::guidance::{
+    GUIDANCE_DIMS, GuidanceConfig, LandingNotice, guidance, rotate_yaw, start_bearing,
+};
 
 /// What a batch needs of one demonstration.
 #[derive(Debug, Clone, Copy)]
@@ -84,8 +86,8 @@ pub struct BatchShape {
     pub max_instruction: usize,
     /// The padding token id.
     pub pad_id: u32,
-    /// Build the guidance vectors (for a network with
-    /// `guidance_dims = GUIDANCE_DIMS`); `None`: no guidance.
+    /// Build the guidance vectors (for a network with `guidance_dims` of
+    /// [`LandingNotice::dims`]); `None`: no guidance.
     pub guidance: Option<GuidanceConfig>,
 }
 
@@ -97,12 +99,13 @@ impl BatchShape {
     /// and closed-loop flights both take their shape from here, so they
     /// cannot drift apart.
     pub fn for_guidance_dims(guidance_dims: usize) -> Result<Self> {
-        let guidance = match guidance_dims {
-            0 => None,
-            GUIDANCE_DIMS => Some(GuidanceConfig {
+        let guidance = match (guidance_dims, LandingNotice::for_dims(guidance_dims)) {
+            (0, _) => None,
+            (_, Some(landing)) => Some(GuidanceConfig {
                 down_fov_deg: forefly_sim::EnvConfig::default().camera.fov_deg,
+                landing,
             }),
-            got => {
+            (got, None) => {
                 return Err(AgentError::GuidanceDims {
                     got,
                     expected: GUIDANCE_DIMS,
@@ -224,13 +227,14 @@ pub fn make_batch(
         );
         mag.push(s.action.magnitude_m as f32);
         if let Some(cfg) = &shape.guidance {
-            guide.extend(guidance(
+            let g = guidance(
                 e.positions[0],
                 e.target,
                 e.positions[s.t],
                 e.yaws[s.t],
                 cfg,
-            ));
+            );
+            guide.extend_from_slice(&g[..cfg.dims()]);
         }
         histories.push(body_frame_history(
             &e.positions[..s.t],
@@ -254,8 +258,8 @@ pub fn make_batch(
             recent_pad: m2(recent_pad, [b, r_len]),
             route: f3(route, [b, a_max, d]),
             route_pad: m2(route_pad, [b, a_max]),
-            guidance: shape.guidance.map(|_| {
-                Tensor::<2>::from_data(TensorData::new(guide, [b, GUIDANCE_DIMS]), device)
+            guidance: shape.guidance.map(|cfg| {
+                Tensor::<2>::from_data(TensorData::new(guide, [b, cfg.dims()]), device)
             }),
         },
         target_proximal: f3(tp, [b, tok, d]),

@@ -8,6 +8,14 @@
 //! the down camera), glide down at 45 degrees along the bearing and stop at
 //! the altitude the expert's routes end at (given as metres above the
 //! start, as the cruise altitude is).
+//!
+//! `bearing-avoid` ([`BearingPolicy::with_avoidance`]) adds TravelUAV's rule
+//! assistant on top: from the depth of the views (the nearest surface in the
+//! middle third of the rows, about the horizon), it climbs when the front is
+//! nearer than [`BearingPolicy::FRONT_CLIMB_M`] and turns away from the
+//! nearer side when a side view is nearer than [`BearingPolicy::SIDE_TURN_M`].
+//! Both stop on the ideal landing notice: they are baselines at TravelUAV's
+//! ground-truth assistant level, never part of the model's policy.
 
 use forefly_sim::{Action, EpisodeSpec, Observation, Policy, World};
 use nalgebra::Vector3;
@@ -24,6 +32,7 @@ pub struct BearingPolicy {
     start: [f64; 3],
     target: [f64; 3],
     landing: bool,
+    avoid: bool,
 }
 
 impl BearingPolicy {
@@ -47,16 +56,41 @@ impl BearingPolicy {
             start: [0.0; 3],
             target: [0.0; 3],
             landing: false,
+            avoid: false,
+        }
+    }
+
+    /// Front depth under which `bearing-avoid` climbs, metres.
+    pub const FRONT_CLIMB_M: f64 = 10.0;
+    /// Side depth under which `bearing-avoid` turns away, metres.
+    pub const SIDE_TURN_M: f64 = 7.0;
+    /// How far `bearing-avoid` turns away from a near side, radians.
+    pub const TURN_AWAY_RAD: f64 = std::f64::consts::FRAC_PI_4;
+
+    /// The same policy with the depth rule of `bearing-avoid` (module docs).
+    pub fn with_avoidance(self) -> Self {
+        Self {
+            avoid: true,
+            ..self
         }
     }
 }
 
+/// The nearest surface in the middle third of a view's rows, metres.
+fn near_depth_m(v: &forefly_sim::ViewImage) -> f64 {
+    let (w, h) = (v.width, v.height);
+    let rows = h / 3..(2 * h).div_ceil(3);
+    v.depth_m[rows.start * w..rows.end * w]
+        .iter()
+        .fold(f64::INFINITY, |m, &d| m.min(f64::from(d)))
+}
+
 impl Policy for BearingPolicy {
     fn name(&self) -> &str {
-        "bearing"
+        if self.avoid { "bearing-avoid" } else { "bearing" }
     }
     fn needs_views(&self) -> bool {
-        false
+        self.avoid
     }
     fn reset(&mut self, episode: &EpisodeSpec, _world: &World) -> forefly_sim::Result<()> {
         let (s, t) = (episode.start.position, episode.target.position);
@@ -78,6 +112,32 @@ impl Policy for BearingPolicy {
         let left_m = f64::from(g[3]) * GUIDANCE_SCALE_M;
         let up_m = f64::from(g[4]) * GUIDANCE_Z_SCALE_M;
         self.landing |= g[5] > 0.5;
+        // The rule assistant's depth readings: front, left, right.
+        let near = match (&obs.views, self.avoid) {
+            (Some(v), true) => Some([0, 2, 3].map(|k| near_depth_m(&v[k]))),
+            _ => None,
+        };
+        let stopping = self.landing && up_m <= self.stop_above_start_m;
+        if let Some([front, ..]) = near
+            && front < Self::FRONT_CLIMB_M
+            && !stopping
+        {
+            return Ok(Action {
+                direction: Vector3::z(),
+                magnitude_m: self.step_m,
+            });
+        }
+        let away = match near {
+            Some([_, left, right]) if left.min(right) < Self::SIDE_TURN_M => {
+                if left < right {
+                    -Self::TURN_AWAY_RAD
+                } else {
+                    Self::TURN_AWAY_RAD
+                }
+            }
+            _ => 0.0,
+        };
+        let bearing = bearing + away;
         let (direction, magnitude_m) = if self.landing {
             if up_m <= self.stop_above_start_m {
                 return Ok(Action::STOP);

@@ -57,12 +57,30 @@ pub enum AgentError {
         got: usize,
     },
     /// A network's guidance token reads another width than this build gives.
-    #[error("the model's guidance token reads {got} values; this build gives {expected}")]
+    #[error(
+        "the model's guidance token reads {got} values; this build gives {expected} (landing notice `ideal`) or one fewer (`none`)"
+    )]
     GuidanceDims {
         /// The width the network reads.
         got: usize,
         /// [`crate::GUIDANCE_DIMS`].
         expected: usize,
+    },
+    /// A landing-notice level that does not exist.
+    #[error("unknown landing notice `{name}` (expected none or ideal)")]
+    UnknownLandingNotice {
+        /// The name given.
+        name: String,
+    },
+    /// An input ablation that does not exist.
+    #[error("unknown {what} `{name}` (expected {expected})")]
+    UnknownInput {
+        /// Which input (`instructions`, `views`).
+        what: &'static str,
+        /// The name given.
+        name: String,
+        /// The names there are.
+        expected: &'static str,
     },
     /// An encoder that reads depth was given frames without it.
     #[error("the visual encoder reads {channels} channels per pixel; these frames carry no depth")]
@@ -87,7 +105,7 @@ pub enum AgentError {
         source: forefly_sim::SimError,
     },
     /// A baseline policy name is not one of [`crate::Baseline::ALL`].
-    #[error("unknown policy {name:?}: expected random, fixed, bearing or expert")]
+    #[error("unknown policy {name:?}: expected random, fixed, bearing, bearing-avoid or expert")]
     UnknownPolicy {
         /// The name given.
         name: String,

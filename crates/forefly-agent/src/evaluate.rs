@@ -14,6 +14,7 @@ use forefly_sim::{EnvConfig, EpisodeSpec, PlannerConfig, Purpose, SimEnv, WorldC
 use crate::baseline::Baseline;
 use crate::error::{AgentError, Result, io};
 use crate::flight::{FlightConfig, fly};
+use crate::inputs::Inputs;
 
 /// The evaluation episodes: the first `per_split` of each split's held-out
 /// stream (never a training demonstration: see `forefly_sim::episode_slot`).
@@ -64,16 +65,30 @@ pub fn evaluate_model(
     tokenizer: &InstructionTokenizer,
     specs: &[EpisodeSpec],
     device: &Device,
+    on_done: impl FnMut(&Episode),
+) -> Result<Vec<Episode>> {
+    evaluate_model_with(model, tokenizer, specs, Inputs::TRUE, device, on_done)
+}
+
+/// [`evaluate_model`] with `inputs` in place of the true instruction and
+/// views (an input ablation, [`Inputs`]); the records keep each episode's
+/// target and route, and the instruction it was flown with.
+pub fn evaluate_model_with(
+    model: &ForeFly,
+    tokenizer: &InstructionTokenizer,
+    specs: &[EpisodeSpec],
+    inputs: Inputs,
+    device: &Device,
     mut on_done: impl FnMut(&Episode),
 ) -> Result<Vec<Episode>> {
-    let rollouts = fly(
-        model,
-        tokenizer,
-        specs,
-        &FlightConfig::for_model(model)?,
-        device,
-        |r| on_done(&r.episode),
-    )?;
+    let flown = inputs.specs(specs);
+    let config = FlightConfig {
+        views: inputs.views,
+        ..FlightConfig::for_model(model)?
+    };
+    let rollouts = fly(model, tokenizer, &flown, &config, device, |r| {
+        on_done(&r.episode)
+    })?;
     Ok(rollouts.into_iter().map(|r| r.episode).collect())
 }
 

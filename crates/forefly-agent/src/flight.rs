@@ -18,6 +18,7 @@ use nalgebra::Vector3;
 use crate::batch::{BatchShape, EpisodeView, make_batch};
 use crate::error::{AgentError, Result};
 use crate::features::{EpisodeFeatures, encode_views};
+use crate::inputs::Views;
 use crate::pools::{scoped_parts, thread_pools};
 
 /// One closed-loop episode of the model.
@@ -86,6 +87,8 @@ pub struct FlightConfig {
     /// longest instruction, masked either way), which a closed loop can
     /// carry on.
     pub threads: usize,
+    /// The views the model is given ([`Views::Blank`]: an input ablation).
+    pub views: Views,
 }
 
 impl FlightConfig {
@@ -99,6 +102,7 @@ impl FlightConfig {
             sample: SampleConfig::default(),
             lockstep: 32,
             threads: 2,
+            views: Views::Rendered,
         })
     }
 }
@@ -157,6 +161,7 @@ pub fn fly_timed(
         sample,
         lockstep,
         threads,
+        views: seen,
     } = *config;
     let env = EnvConfig {
         render: true,
@@ -195,7 +200,7 @@ pub fn fly_timed(
                 views: Vec::new(),
                 depth: Vec::new(),
             };
-            r.observe(&obs)?;
+            r.observe(&obs, seen)?;
             times.world_s += clock.elapsed().as_secs_f64();
             running.push(r);
         }
@@ -249,7 +254,7 @@ pub fn fly_timed(
                 magnitude_m: f64::from(m),
             })
             .collect();
-        let ended = step_worlds(&mut running, &actions, threads)?;
+        let ended = step_worlds(&mut running, &actions, threads, seen)?;
         for (mut r, done) in running.drain(..).zip(ended) {
             if !done {
                 still.push(r);
@@ -331,14 +336,19 @@ fn act(
 /// Steps each running episode's world with its action (observing the new
 /// state unless the episode ended), `running` split into contiguous parts
 /// over `threads` scoped threads; whether each episode ended, in order.
-fn step_worlds(running: &mut [Running], actions: &[Action], threads: usize) -> Result<Vec<bool>> {
+fn step_worlds(
+    running: &mut [Running],
+    actions: &[Action],
+    threads: usize,
+    seen: Views,
+) -> Result<Vec<bool>> {
     let step = |part: &mut [Running], acts: &[Action]| -> Result<Vec<bool>> {
         part.iter_mut()
             .zip(acts)
             .map(|(r, a)| {
                 let t = r.env.step(a)?;
                 if !t.done {
-                    r.observe(&t.observation)?;
+                    r.observe(&t.observation, seen)?;
                 }
                 Ok(t.done)
             })
@@ -361,7 +371,7 @@ fn step_worlds(running: &mut [Running], actions: &[Action], threads: usize) -> R
 }
 
 impl Running {
-    fn observe(&mut self, obs: &forefly_sim::Observation) -> Result<()> {
+    fn observe(&mut self, obs: &forefly_sim::Observation, seen: Views) -> Result<()> {
         let views = obs.views.as_ref().ok_or_else(|| AgentError::Mismatch {
             episode: self.spec.id.clone(),
             what: "rendered views",
@@ -371,9 +381,17 @@ impl Running {
         self.views.clear();
         self.depth.clear();
         for v in views {
-            self.views.extend_from_slice(&v.rgb);
-            self.depth
-                .extend(v.depth_m.iter().map(|&d| forefly_data::depth_byte(d)));
+            match seen {
+                Views::Rendered => {
+                    self.views.extend_from_slice(&v.rgb);
+                    self.depth
+                        .extend(v.depth_m.iter().map(|&d| forefly_data::depth_byte(d)));
+                }
+                Views::Blank => {
+                    self.views.resize(self.views.len() + v.rgb.len(), 0);
+                    self.depth.resize(self.depth.len() + v.depth_m.len(), 0);
+                }
+            }
         }
         let p = obs.pose.position;
         self.positions.push(point(p));

@@ -13,15 +13,75 @@
 //! | 0, 1 | `cos δ`, `sin δ`: the start-to-target bearing in the current body frame (radians, counter-clockwise) |
 //! | 2, 3 | the position relative to the start in the target frame (`x` towards the target, `y` left), metres / [`GUIDANCE_SCALE_M`] |
 //! | 4 | the height above the start, metres / [`GUIDANCE_Z_SCALE_M`] (finer: climb, cruise and landing differ by metres) |
-//! | 5 | 1 when the target is inside the down camera's field of view (an ideal detector: the world has no occluder above a target), else 0 |
+//! | 5 | at [`LandingNotice::Ideal`] only: 1 when the target is inside the down camera's field of view (an ideal detector: the world has no occluder above a target), else 0 |
 //!
-//! The distance to the target is not given (TravelUAV gives none).
+//! The distance to the target is not given (TravelUAV gives none). At
+//! [`LandingNotice::None`], the default of a run, the vector stops at index
+//! 4: where to descend and stop is then the model's to find, from its views,
+//! its memories and the instruction's words.
 
 /// Metres per unit of the height entry.
 pub const GUIDANCE_Z_SCALE_M: f64 = 10.0;
 
-/// Width of the guidance vector.
+/// Width of the guidance vector with the ideal landing notice (the widest).
 pub const GUIDANCE_DIMS: usize = 6;
+
+/// Whether the guidance token carries a landing notice: TravelUAV's two
+/// assistant levels, without its detector (issue 17).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LandingNotice {
+    /// No notice: the vector's first five entries only (the default).
+    #[default]
+    None,
+    /// TravelUAV's ground-truth assistant level: index 5 is 1 exactly when
+    /// the target's true centre is inside the down camera's footprint.
+    Ideal,
+}
+
+impl LandingNotice {
+    /// Both levels.
+    pub const ALL: [LandingNotice; 2] = [LandingNotice::None, LandingNotice::Ideal];
+
+    /// The width of the guidance vector at this level.
+    pub fn dims(self) -> usize {
+        match self {
+            LandingNotice::None => GUIDANCE_DIMS - 1,
+            LandingNotice::Ideal => GUIDANCE_DIMS,
+        }
+    }
+
+    /// The level of a network whose guidance token reads `dims` values.
+    pub fn for_dims(dims: usize) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.dims() == dims)
+    }
+
+    /// `none` or `ideal`, as on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LandingNotice::None => "none",
+            LandingNotice::Ideal => "ideal",
+        }
+    }
+}
+
+impl std::fmt::Display for LandingNotice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for LandingNotice {
+    type Err = crate::AgentError;
+    fn from_str(name: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|l| l.as_str() == name)
+            .ok_or_else(|| crate::AgentError::UnknownLandingNotice {
+                name: name.to_owned(),
+            })
+    }
+}
 
 /// Metres per unit of the position entries.
 pub const GUIDANCE_SCALE_M: f64 = 100.0;
@@ -31,12 +91,25 @@ pub const GUIDANCE_SCALE_M: f64 = 100.0;
 pub struct GuidanceConfig {
     /// Full field of view of the down camera, degrees.
     pub down_fov_deg: f64,
+    /// Whether the vector ends with the landing notice.
+    pub landing: LandingNotice,
 }
 
 impl Default for GuidanceConfig {
-    /// The built-in cameras (90 degrees).
+    /// The built-in cameras (90 degrees), with the ideal notice (what the
+    /// `bearing` baselines stop on).
     fn default() -> Self {
-        Self { down_fov_deg: 90.0 }
+        Self {
+            down_fov_deg: 90.0,
+            landing: LandingNotice::Ideal,
+        }
+    }
+}
+
+impl GuidanceConfig {
+    /// The width of its vectors ([`LandingNotice::dims`]).
+    pub fn dims(&self) -> usize {
+        self.landing.dims()
     }
 }
 
@@ -62,7 +135,10 @@ pub fn rotate_yaw(v: [f64; 3], angle_rad: f64) -> [f64; 3] {
 
 /// The guidance vector of the state at `position` with `yaw_rad` (metres,
 /// radians), for an episode that started at `start` towards `target`
-/// (the target object's centre), [`start_bearing`] giving the frame.
+/// (the target object's centre), [`start_bearing`] giving the frame; all
+/// six entries, of which a network reads the first [`GuidanceConfig::dims`]
+/// (index 5, the notice, is computed whatever the level, for the baselines
+/// that stop on it).
 pub fn guidance(
     start: [f64; 3],
     target: [f64; 3],

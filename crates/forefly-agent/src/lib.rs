@@ -48,6 +48,7 @@ mod evaluate;
 mod features;
 mod flight;
 mod guidance;
+mod inputs;
 mod pools;
 
 pub use baseline::Baseline;
@@ -55,14 +56,17 @@ pub use batch::{BatchShape, EpisodeView, TrainBatch, make_batch};
 pub use bearing::BearingPolicy;
 pub use error::{AgentError, Result};
 pub use evaluate::{
-    EvalSet, PolicyReport, evaluate_baseline, evaluate_model, report, write_policy_episodes,
+    EvalSet, PolicyReport, evaluate_baseline, evaluate_model, evaluate_model_with, report,
+    write_policy_episodes,
 };
 pub use features::{EpisodeFeatures, FEATURES_KEY, image_pixels};
 pub use flight::{FlightConfig, FlightTimes, Rollout, fly, fly_timed, pose_records};
 pub use guidance::{
-    GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, guidance, rotate_yaw,
+    GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, LandingNotice, guidance,
+    rotate_yaw,
     start_bearing,
 };
+pub use inputs::{Inputs, Instructions, SHUFFLE_SEED, Views, shuffle_instructions};
 pub use pools::{scoped_parts, thread_pools};
 
 /// The example of `README.md`, compiled as a doctest.

@@ -155,6 +155,9 @@ pub struct Landmark {
     pub region: SemanticClass,
     /// Whether it lies within 25 m of the river.
     pub near_river: bool,
+    /// The landmark it was placed around as a distractor (never a target
+    /// itself: [`crate::distractors`]), `None` for the city's own landmarks.
+    pub distractor_of: Option<usize>,
 }
 
 impl Landmark {
@@ -285,10 +288,12 @@ impl City {
             }
         }
         city.place_vehicles(&mut rng);
+        // Their own stream: the city without them is the city of before.
+        city.place_distractors(&mut Rng::derive(seed, 2));
         Ok(city)
     }
 
-    fn add(
+    pub(crate) fn add(
         &mut self,
         solid: Solid,
         centre: Point3<f64>,
@@ -305,7 +310,7 @@ impl City {
         });
     }
 
-    fn add_landmark(
+    pub(crate) fn add_landmark(
         &mut self,
         class: SemanticClass,
         colour: NamedColour,
@@ -325,6 +330,7 @@ impl City {
             height_m,
             region,
             near_river,
+            distractor_of: None,
         });
         id
     }
@@ -404,54 +410,7 @@ impl City {
         ];
         let class = kinds[(self.parks.len() + (self.seed % 3) as usize) % 3];
         let colour = *rng.pick(&PALETTE);
-        match class {
-            SemanticClass::Statue => {
-                let h = rng.range(5.0, 8.0);
-                let id = self.add_landmark(class, colour, centre, 3.0, h + 1.6);
-                self.add(
-                    Solid::Cylinder {
-                        radius: 1.4,
-                        half_height: h / 2.0,
-                    },
-                    centre + Vector3::new(0.0, 0.0, h / 2.0),
-                    class,
-                    colour.rgb,
-                    Some(id),
-                );
-                self.add(
-                    Solid::Ball { radius: 1.6 },
-                    centre + Vector3::new(0.0, 0.0, h + 0.8),
-                    class,
-                    colour.rgb,
-                    Some(id),
-                );
-            }
-            SemanticClass::Tent => {
-                let s = rng.range(4.0, 6.5);
-                let id = self.add_landmark(class, colour, centre, s, 3.0);
-                self.add(
-                    Solid::Box {
-                        half: Vector3::new(s / 2.0, s / 2.0, 1.5),
-                    },
-                    centre + Vector3::new(0.0, 0.0, 1.5),
-                    class,
-                    colour.rgb,
-                    Some(id),
-                );
-            }
-            _ => {
-                let id = self.add_landmark(class, colour, centre, 3.5, 3.5);
-                self.add(
-                    Solid::Box {
-                        half: Vector3::new(1.75, 1.75, 1.75),
-                    },
-                    centre + Vector3::new(0.0, 0.0, 1.75),
-                    class,
-                    colour.rgb,
-                    Some(id),
-                );
-            }
-        }
+        self.landmark_object(class, colour, centre, true, rng);
         for _ in 0..trees {
             let x = rng.range(b[0] + 3.0, b[2] - 3.0);
             let y = rng.range(b[1] + 3.0, b[3] - 3.0);
@@ -505,26 +464,72 @@ impl City {
                 if self.near_intersection(x, y) || self.ground_class(x, y) == SemanticClass::Water {
                     continue;
                 }
-                let (class, len, wid, hgt) = if rng.chance(0.25) {
-                    (SemanticClass::Bus, 11.0, 2.6, 3.2)
+                let class = if rng.chance(0.25) {
+                    SemanticClass::Bus
                 } else {
-                    (SemanticClass::Car, 5.2, 2.4, 2.0)
+                    SemanticClass::Car
                 };
                 let colour = *rng.pick(&PALETTE);
+                self.landmark_object(class, colour, Point3::new(x, y, 0.0), north_south, rng);
+            }
+        }
+    }
+
+    /// Adds a landmark of `class` and `colour` standing on the ground at
+    /// `at` (metres), with its geometry: a car (5.2 x 2.4 x 2 m) or a bus
+    /// (11 x 2.6 x 3.2 m) along `y` when `north_south`, else along `x`; a
+    /// statue (a 5-8 m column under a 1.6 m ball), a tent (4-6.5 m square,
+    /// 3 m high) or, for any other class, a kiosk (3.5 m cube); the sizes
+    /// drawn from `rng`. Returns the landmark's id.
+    pub(crate) fn landmark_object(
+        &mut self,
+        class: SemanticClass,
+        colour: NamedColour,
+        at: Point3<f64>,
+        north_south: bool,
+        rng: &mut Rng,
+    ) -> usize {
+        let up = |h: f64| at + Vector3::new(0.0, 0.0, h);
+        match class {
+            SemanticClass::Car | SemanticClass::Bus => {
+                let (len, wid, hgt) = if class == SemanticClass::Bus {
+                    (11.0, 2.6, 3.2)
+                } else {
+                    (5.2, 2.4, 2.0)
+                };
                 let half = if north_south {
                     Vector3::new(wid / 2.0, len / 2.0, hgt / 2.0)
                 } else {
                     Vector3::new(len / 2.0, wid / 2.0, hgt / 2.0)
                 };
-                let p = Point3::new(x, y, 0.0);
-                let id = self.add_landmark(class, colour, p, len, hgt);
-                self.add(
-                    Solid::Box { half },
-                    Point3::new(x, y, hgt / 2.0),
-                    class,
-                    colour.rgb,
-                    Some(id),
-                );
+                let id = self.add_landmark(class, colour, at, len, hgt);
+                self.add(Solid::Box { half }, up(hgt / 2.0), class, colour.rgb, Some(id));
+                id
+            }
+            SemanticClass::Statue => {
+                let h = rng.range(5.0, 8.0);
+                let id = self.add_landmark(class, colour, at, 3.0, h + 1.6);
+                let column = Solid::Cylinder {
+                    radius: 1.4,
+                    half_height: h / 2.0,
+                };
+                self.add(column, up(h / 2.0), class, colour.rgb, Some(id));
+                let ball = Solid::Ball { radius: 1.6 };
+                self.add(ball, up(h + 0.8), class, colour.rgb, Some(id));
+                id
+            }
+            SemanticClass::Tent => {
+                let s = rng.range(4.0, 6.5);
+                let id = self.add_landmark(class, colour, at, s, 3.0);
+                let half = Vector3::new(s / 2.0, s / 2.0, 1.5);
+                self.add(Solid::Box { half }, up(1.5), class, colour.rgb, Some(id));
+                id
+            }
+            _ => {
+                let id = self.add_landmark(class, colour, at, 3.5, 3.5);
+                let half = Vector3::new(1.75, 1.75, 1.75);
+                self.add(Solid::Box { half }, up(1.75), class, colour.rgb, Some(id));
+                id
             }
         }
     }

@@ -12,14 +12,18 @@
 //!   which appear in training worlds as landmarks and are never targets there.
 //!
 //! An episode starts on a street at 5 m altitude, 80 to 320 m (horizontally)
-//! from its target; its ground truth is the expert's route, checked
-//! collision-free, ending within 15 m of the target.
+//! from its target, with a distractor of the target (same class or same
+//! colour, [`crate::distractors`]) within 10 m of the line between them; its
+//! target is named uniquely by its description within 150 m; its ground
+//! truth is the expert's route, checked collision-free, ending within 15 m
+//! of the target.
 
 use nalgebra::{Point3, Vector3};
 
 use forefly_metrics::Split;
 
 use crate::city::{City, CityConfig};
+use crate::distractors::{on_the_way, targetable};
 use crate::error::{Result, SimError};
 use crate::instruction::instruction;
 use crate::kinematics::{Pose, heading_after};
@@ -109,7 +113,9 @@ pub const EPISODES_PER_STREAM: usize = SEEN_EVAL_OFFSET;
 
 /// `(map seed, episode index)` of the `k`-th episode of a split; a `k` past
 /// [`EPISODES_PER_STREAM`] is refused (it would reach another stream's
-/// episodes: a training demonstration that is an evaluation episode).
+/// episodes: a training demonstration that is an evaluation episode), and
+/// so is a training episode of `unseen_map` or `unseen_object` (their
+/// episodes are evaluation episodes whatever the purpose asked).
 pub fn episode_slot(split: Split, purpose: Purpose, k: usize) -> Result<(u64, usize)> {
     if k >= EPISODES_PER_STREAM {
         return Err(SimError::EpisodeOutOfRange {
@@ -131,8 +137,13 @@ pub fn episode_slot(split: Split, purpose: Purpose, k: usize) -> Result<(u64, us
     let index = match (split, purpose) {
         (Split::Seen, Purpose::Train) => k,
         (Split::Seen, Purpose::Eval) => SEEN_EVAL_OFFSET + k,
-        (Split::UnseenMap, _) => 2 * EPISODES_PER_STREAM + k,
-        (Split::UnseenObject, _) => 3 * EPISODES_PER_STREAM + k,
+        (Split::UnseenMap, Purpose::Eval) => 2 * EPISODES_PER_STREAM + k,
+        (Split::UnseenObject, Purpose::Eval) => 3 * EPISODES_PER_STREAM + k,
+        (Split::UnseenMap | Split::UnseenObject, Purpose::Train) => {
+            return Err(SimError::NoTrainingStream {
+                split: split.to_string(),
+            });
+        }
     };
     Ok((map, index))
 }
@@ -246,7 +257,7 @@ pub fn sample_episode(world: &World, split: Split, index: usize) -> Result<Episo
     let targets: Vec<usize> = city
         .landmarks
         .iter()
-        .filter(|l| classes.contains(&l.class))
+        .filter(|l| classes.contains(&l.class) && targetable(city, l))
         .map(|l| l.id)
         .collect();
     let tries = 60;
@@ -276,7 +287,10 @@ pub fn sample_episode(world: &World, split: Split, index: usize) -> Result<Episo
         };
         let start = Point3::new(x, y, START_ALTITUDE_M);
         let d = (start.xy() - lm.position.xy()).norm();
-        if !(80.0..=320.0).contains(&d) || world.scene.point_hits(&start, 1.5) {
+        if !(80.0..=320.0).contains(&d)
+            || on_the_way(city, lm, start.xy()).is_none()
+            || world.scene.point_hits(&start, 1.5)
+        {
             continue;
         }
         let hover = lm.position + Vector3::new(0.0, 0.0, cfg.final_altitude_m);
@@ -342,6 +356,27 @@ mod tests {
         (Split::UnseenObject, Purpose::Eval),
     ];
 
+    /// Every (split, purpose) pair, those without a stream included.
+    const PAIRS: [(Split, Purpose); 6] = [
+        (Split::Seen, Purpose::Train),
+        (Split::Seen, Purpose::Eval),
+        (Split::UnseenMap, Purpose::Train),
+        (Split::UnseenMap, Purpose::Eval),
+        (Split::UnseenObject, Purpose::Train),
+        (Split::UnseenObject, Purpose::Eval),
+    ];
+
+    #[test]
+    fn held_out_splits_have_no_training_episodes() {
+        for split in [Split::UnseenMap, Split::UnseenObject] {
+            for k in [0, 7, 999_999] {
+                let e = episode_slot(split, Purpose::Train, k).expect_err("no training stream");
+                assert!(matches!(&e, SimError::NoTrainingStream { split: s } if *s == split.to_string()));
+                assert!(e.to_string().contains(split.as_str()), "{e}");
+            }
+        }
+    }
+
     #[test]
     fn streams_end_where_the_next_begins() {
         assert_eq!(
@@ -380,23 +415,25 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(2000))]
 
-        /// Over the whole `usize` range: two streams that share maps never
-        /// give the same (map, index), so no training demonstration is an
-        /// evaluation episode whatever the seed or position.
+        /// Over the whole `usize` range and every (split, purpose) pair: two
+        /// different pairs never give the same episode index, so no training
+        /// demonstration is an evaluation episode whatever the seed, split
+        /// or position; a pair without a stream gives none at all.
         #[test]
         fn streams_never_share_an_episode(a in any::<usize>(), b in any::<usize>(),
                                           small_a in 0usize..2_000_000, small_b in 0usize..2_000_000,
-                                          i in 0usize..4, j in 0usize..4) {
+                                          i in 0usize..6, j in 0usize..6) {
             for (ka, kb) in [(a, b), (small_a, small_b), (a, small_b)] {
-                let (sa, pa) = STREAMS[i];
-                let (sb, pb) = STREAMS[j];
+                let (sa, pa) = PAIRS[i];
+                let (sb, pb) = PAIRS[j];
                 if let (Ok(x), Ok(y)) = (episode_slot(sa, pa, ka), episode_slot(sb, pb, kb)) {
                     if i != j {
                         prop_assert_ne!(x.1, y.1);
                     }
                     prop_assert!(x.1 < 4 * EPISODES_PER_STREAM);
                 }
-                prop_assert_eq!(episode_slot(sa, pa, ka).is_ok(), ka < EPISODES_PER_STREAM);
+                let has_stream = STREAMS.contains(&(sa, pa));
+                prop_assert_eq!(episode_slot(sa, pa, ka).is_ok(), has_stream && ka < EPISODES_PER_STREAM);
             }
         }
     }

@@ -61,6 +61,15 @@ pub enum SimError {
         /// The positions a stream holds.
         limit: usize,
     },
+    /// Training episodes of a split that has none: `unseen_map` and
+    /// `unseen_object` are evaluation splits only.
+    #[error(
+        "the {split} split has no training episodes: it is held out for evaluation (training demonstrations come from the seen split)"
+    )]
+    NoTrainingStream {
+        /// Split name.
+        split: String,
+    },
     /// No episode with the requested properties could be sampled.
     #[error("map {map_seed}: could not sample an episode for split {split} after {tries} tries")]
     NoEpisode {

@@ -40,17 +40,18 @@ fn dist_to_segment(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
     (p - (a + ab * t)).norm()
 }
 
-/// The most salient landmark (not the target) within `radius_m` of `at`,
-/// nearest first among equals.
+/// The most salient landmark (not the target, nor one of its description)
+/// within `radius_m` of `at`, nearest first among equals.
 fn landmark_near(
     city: &City,
     target: usize,
     radius_m: f64,
     dist: impl Fn(Point2<f64>) -> f64,
 ) -> Option<&Landmark> {
+    let name = city.landmarks[target].description();
     city.landmarks
         .iter()
-        .filter(|l| l.id != target)
+        .filter(|l| l.id != target && l.description() != name)
         .map(|l| (l, dist(l.position.xy())))
         .filter(|(_, d)| *d < radius_m)
         .max_by(|(a, da), (b, db)| {

@@ -10,6 +10,7 @@
 
 mod camera;
 mod city;
+mod distractors;
 mod env;
 mod episode;
 mod error;
@@ -25,6 +26,10 @@ mod world_cache;
 
 pub use camera::{CameraConfig, Renderer, View};
 pub use city::{City, CityConfig, Landmark, Layout, Object, Solid};
+pub use distractors::{
+    DISTRACTOR_MAX_M, DISTRACTOR_MIN_M, ON_THE_WAY_M, PER_LANDMARK, UNIQUE_WITHIN_M, confusable,
+    in_distractor_ring, on_the_way, targetable,
+};
 pub use env::{Env, EnvConfig, Observation, SimEnv, StepInfo, Transition};
 pub use episode::{
     EPISODES_PER_STREAM, EpisodeSpec, HELD_OUT_TARGETS, Purpose, SEEN_EVAL_OFFSET, SEEN_MAP_SEEDS,

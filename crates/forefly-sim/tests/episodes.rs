@@ -299,3 +299,44 @@ fn the_stop_learned_over_training_targets_clears_unseen_targets() {
         );
     }
 }
+
+/// The distractor world (issue 17): every episode's target is named
+/// uniquely around it, has confusable distractors of both kinds in its
+/// ring and one on the way from the start, the distractors are seen in the
+/// semantic labels of the views along the route, and the expert still
+/// succeeds on every episode.
+#[test]
+fn every_episode_has_distractors_and_the_expert_still_succeeds() {
+    use forefly_sim::{confusable, in_distractor_ring, on_the_way, rollout, targetable};
+    let mut env = SimEnv::new(EnvConfig {
+        render: false,
+        ..EnvConfig::default()
+    })
+    .expect("env");
+    let renderer = Renderer::new(CameraConfig::default()).expect("valid");
+    for split in Split::ALL {
+        let mut seen_distractor = 0;
+        for k in 0..12 {
+            let (world, spec) =
+                find_episode(split, Purpose::Eval, k, |s, m| env.world_for(s, m)).expect("episode");
+            let city = &world.city;
+            let target = &city.landmarks[spec.target.landmark];
+            assert!(targetable(city, target), "{}", spec.id);
+            assert!(spec.instruction.contains(&target.description()), "{}", spec.instruction);
+            let way = on_the_way(city, target, spec.start.position.xy()).expect("on the way");
+            assert!(confusable(target, way) && in_distractor_ring(target, way));
+            // Over the distractor on the way, looking down, its class is in view.
+            let above = forefly_sim::Pose {
+                position: way.position + Vector3::new(0.0, 0.0, 30.0),
+                yaw_rad: 0.0,
+            };
+            let down = renderer.render(&city, &world.scene, &above, View::Down);
+            let class = way.class as u8;
+            seen_distractor += usize::from(down.semantic.contains(&class));
+            let episode = rollout(&mut env, &mut ExpertPolicy::new(), &spec).expect("flies");
+            let outcome = Protocol::default().evaluate(&episode).expect("valid");
+            assert!(outcome.success, "{}: the expert failed", spec.id);
+        }
+        assert_eq!(seen_distractor, 12, "{split}");
+    }
+}

@@ -175,10 +175,26 @@ pub enum TrainError {
         reason: String,
     },
     /// A baseline policy name is not one of [`forefly_agent::Baseline::ALL`].
-    #[error("unknown policy {name:?}: expected random, fixed, bearing or expert")]
+    #[error("unknown policy {name:?}: expected random, fixed, bearing, bearing-avoid or expert")]
     UnknownPolicy {
         /// The name given.
         name: String,
+    },
+    /// A landing-notice level that does not exist.
+    #[error("unknown landing notice `{name}` (expected none or ideal)")]
+    UnknownLandingNotice {
+        /// The name given.
+        name: String,
+    },
+    /// An input ablation that does not exist.
+    #[error("unknown {what} `{name}` (expected {expected})")]
+    UnknownInput {
+        /// Which input (`instructions`, `views`).
+        what: &'static str,
+        /// The name given.
+        name: String,
+        /// The names there are.
+        expected: &'static str,
     },
     /// A worker thread panicked.
     #[error("a {what} thread panicked")]
@@ -251,6 +267,16 @@ impl From<AgentError> for TrainError {
             AgentError::Readback { what, reason } => Self::Readback { what, reason },
             AgentError::Episode { episode, source } => Self::Episode { episode, source },
             AgentError::UnknownPolicy { name } => Self::UnknownPolicy { name },
+            AgentError::UnknownLandingNotice { name } => Self::UnknownLandingNotice { name },
+            AgentError::UnknownInput {
+                what,
+                name,
+                expected,
+            } => Self::UnknownInput {
+                what,
+                name,
+                expected,
+            },
             AgentError::WorkerPanicked { what } => Self::WorkerPanicked { what },
             AgentError::ThreadPool { reason } => Self::ThreadPool { reason },
             AgentError::Metrics(e) => Self::Metrics(e),

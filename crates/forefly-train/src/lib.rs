@@ -63,6 +63,7 @@ pub use fit::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
 pub use forefly_agent::{
     Baseline, BatchShape, BearingPolicy, EpisodeFeatures, EpisodeView, EvalSet, FEATURES_KEY,
     FlightConfig, FlightTimes, GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig,
+    Inputs, Instructions, LandingNotice, Views,
     PolicyReport, Rollout, TrainBatch, fly, fly_timed, guidance, make_batch, report, start_bearing,
     thread_pools, write_policy_episodes,
 };
@@ -70,7 +71,7 @@ pub use observer::{Flow, Observer, Silent};
 pub use phase::{Phase, Progress, UnknownPhase};
 pub use run::base::{CHECKPOINTS_DIR, LAST_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
 pub use run::cache::{ENCODER_FILE, FEATURES_DIR};
-pub use run::evaluate::{evaluate_baseline, evaluate_model};
+pub use run::evaluate::{evaluate_baseline, evaluate_model, evaluate_model_with};
 pub use run::prepare::Prepared;
 pub use run::run_config::RunConfig;
 pub use run::run_log::RunLog;

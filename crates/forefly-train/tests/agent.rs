@@ -17,7 +17,10 @@ const SHAPE: BatchShape = BatchShape {
     recent: 5,
     max_instruction: 64,
     pad_id: 0,
-    guidance: Some(GuidanceConfig { down_fov_deg: 90.0 }),
+    guidance: Some(GuidanceConfig {
+        down_fov_deg: 90.0,
+        landing: forefly_train::LandingNotice::Ideal,
+    }),
 };
 
 fn spec(split: Split, k: usize) -> forefly_sim::EpisodeSpec {
@@ -49,6 +52,7 @@ fn a_tiny_model_flies_episodes_in_lockstep() {
         sample: SampleConfig::default(),
         lockstep: 2,
         threads,
+        views: forefly_agent::Views::Rendered,
     };
     let mut seen = 0;
     let (out, times) = fly_timed(&model, &tokenizer, &specs, &flights(2), &device, |_| {

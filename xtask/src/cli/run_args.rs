@@ -76,6 +76,11 @@ pub(crate) struct RunArgs {
     /// collisions, docs/history/24-encoder-pretrained-1200-steps.md)
     #[arg(long, default_value_t = forefly_train::RunConfig::default().pretrain_steps)]
     pub(crate) pretrain_steps: usize,
+    /// Weight of the landmark-colour labels in the encoder's pretraining (1
+    /// by default: the instruction's colours can then be found in the
+    /// features; 0: classes and depth alone).
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().colour_weight)]
+    pub(crate) colour_weight: f64,
     /// DAgger rounds after the two stages (0 by default: on the held-out
     /// training episodes they lowered SR, docs/history/08-dagger-again.md).
     #[arg(long, default_value_t = 0)]
@@ -146,11 +151,18 @@ pub(crate) struct RunArgs {
     #[arg(long)]
     pub(crate) no_eval: bool,
     /// Give the model TravelUAV's navigation aids (start-to-target bearing,
-    /// position in the target frame, the assistant's landing notice) as a
+    /// position in the target frame, height; the landing notice at
+    /// --landing-notice ideal) as a
     /// guidance token; `--guidance false` trains the instruction-and-views
     /// model alone.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub(crate) guidance: bool,
+    /// Whether the guidance token ends with a landing notice: `none` (the
+    /// default: the model finds where to land from its views and the
+    /// instruction) or `ideal` (TravelUAV's ground-truth assistant level: 1
+    /// exactly when the target's true centre is in the down camera's view).
+    #[arg(long, default_value = "none")]
+    pub(crate) landing_notice: forefly_train::LandingNotice,
     /// Give the visual encoder each camera's depth as a fourth channel
     /// (TravelUAV's cameras record it); `--depth false`: RGB alone. Default:
     /// true, or with --data whether the dataset records depth.
@@ -215,6 +227,7 @@ impl RunArgs {
             perturbed_episodes: self.perturbed_episodes,
             perturb_deg: self.perturb_deg,
             pretrain_steps: self.pretrain_steps,
+            colour_weight: self.colour_weight,
             dagger_rounds: self.dagger_rounds,
             dagger_episodes: self.dagger_episodes,
             dagger_max_deviation_m: self.dagger_max_deviation,
@@ -232,6 +245,7 @@ impl RunArgs {
             }),
             evaluate: !self.no_eval,
             guidance: self.guidance,
+            landing_notice: self.landing_notice,
             depth,
             data: self.data.clone(),
         })

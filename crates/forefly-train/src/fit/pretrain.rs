@@ -1,8 +1,12 @@
 //! Pretraining `ψ` on what the built-in world labels for free, so that the
 //! latent targets of `L_W` mean something: every local token (a cell of the
 //! 4x4 grid, appendix A.2) predicts the class histogram and the mean depth
-//! of its cell, the global token the histogram of the whole view. The
-//! encoder is then frozen for ForeFly training, as EVA-ViT-G is in the paper.
+//! of its cell, the global token the histogram of the whole view; with
+//! [`PretrainConfig::colour_weight`] above 0 each token also predicts the
+//! histogram of the landmark colours it covers (the palette's named colours
+//! and "no landmark"), so that the colours an instruction names ("the red
+//! car") are in the features it is grounded in (issue 17). The encoder is
+//! then frozen for ForeFly training, as EVA-ViT-G is in the paper.
 
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
@@ -12,7 +16,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use forefly_agent::image_pixels;
 use forefly_data::{Frames, VIEWS};
 use forefly_model::VisualEncoder;
-use forefly_sim::Rng;
+use forefly_sim::{PALETTE, Rng, SemanticClass};
 
 use crate::error::{Result, TrainError};
 
@@ -22,6 +26,30 @@ struct Pretrainer {
     encoder: VisualEncoder,
     semantic: Linear,
     depth: Linear,
+    colour: Linear,
+}
+
+/// Colour bins of the colour labels: the palette's named colours, then
+/// "no landmark".
+pub(crate) const COLOUR_BINS: usize = PALETTE.len() + 1;
+
+/// The palette colour a landmark pixel of `rgb` was shaded from: the named
+/// colour `c` nearest to `rgb` once scaled by the brightness in the
+/// renderer's shading range (0.45 to 1.05 of it) that fits `rgb` best.
+pub(crate) fn palette_bin(rgb: [u8; 3]) -> usize {
+    let p = rgb.map(f32::from);
+    let mut best = (f32::INFINITY, 0);
+    for (k, named) in PALETTE.iter().enumerate() {
+        let c = named.rgb.map(f32::from);
+        let cc: f32 = c.iter().map(|v| v * v).sum();
+        let pc: f32 = p.iter().zip(&c).map(|(a, b)| a * b).sum();
+        let l = (pc / cc.max(1.0)).clamp(0.45, 1.05);
+        let err: f32 = p.iter().zip(&c).map(|(a, b)| (a - l * b).powi(2)).sum();
+        if err < best.0 {
+            best = (err, k);
+        }
+    }
+    best.1
 }
 
 /// Pretraining parameters.
@@ -37,6 +65,9 @@ pub struct PretrainConfig {
     pub classes: usize,
     /// Weight of the depth term.
     pub depth_weight: f64,
+    /// Weight of the landmark-colour term (0: classes and depth alone, as
+    /// before issue 17).
+    pub colour_weight: f64,
     /// Seed of the image draws.
     pub seed: u64,
 }
@@ -50,9 +81,15 @@ pub struct PretrainLog {
     pub semantic: f64,
     /// Mean squared error of the cell depths (depth / max depth).
     pub depth: f64,
+    /// Soft cross-entropy of the landmark-colour histograms (nats).
+    pub colour: f64,
 }
 
 const GRID: usize = 4;
+
+/// Semantic ids from here on are landmarks ([`SemanticClass::Car`] and after),
+/// whose surfaces carry a palette colour.
+const LANDMARK_CLASSES_FROM: usize = SemanticClass::Car as usize;
 
 /// Trains `encoder` (trainable, on the autodiff `device`) on random views of `frames`,
 /// which must carry semantics and depth; calls `log` after every step and
@@ -93,6 +130,7 @@ pub fn pretrain_encoder(
         encoder,
         semantic: LinearConfig::new(width, cfg.classes).init(device),
         depth: LinearConfig::new(width, 1).init(device),
+        colour: LinearConfig::new(width, COLOUR_BINS).init(device),
     };
     let mut optim: ModuleOptimizer = AdamWConfig::new().with_weight_decay(0.0).init();
     let b = cfg.batch.max(1);
@@ -103,6 +141,7 @@ pub fn pretrain_encoder(
         let mut pixels = Vec::with_capacity(b * channels * size * size);
         let mut hist = vec![0f32; b * (1 + GRID * GRID) * cfg.classes];
         let mut depth = vec![0f32; b * GRID * GRID];
+        let mut colours = vec![0f32; b * (1 + GRID * GRID) * COLOUR_BINS];
         for j in 0..b {
             let (i, k) = pool[rng.below(pool.len())];
             let f = frames[i];
@@ -119,12 +158,27 @@ pub fn pretrain_encoder(
                 hist[(j * (1 + GRID * GRID)) * cfg.classes + class] += 1.0 / n as f32;
                 hist[(j * (1 + GRID * GRID) + 1 + c) * cfg.classes + class] += norm;
                 depth[j * GRID * GRID + c] += f32::from(dep[p]) / 255.0 * norm;
+                let bin = if class >= LANDMARK_CLASSES_FROM {
+                    palette_bin([rgb[3 * p], rgb[3 * p + 1], rgb[3 * p + 2]])
+                } else {
+                    PALETTE.len()
+                };
+                colours[(j * (1 + GRID * GRID)) * COLOUR_BINS + bin] += 1.0 / n as f32;
+                colours[(j * (1 + GRID * GRID) + 1 + c) * COLOUR_BINS + bin] += norm;
             }
         }
         let images =
             Tensor::<4>::from_data(TensorData::new(pixels, [b, channels, size, size]), device);
         let tokens = net.encoder.encode(images);
         let logits = net.semantic.forward(tokens.clone());
+        let colour_target = Tensor::<3>::from_data(
+            TensorData::new(colours, [b, 1 + GRID * GRID, COLOUR_BINS]),
+            device,
+        );
+        let colour = (log_softmax(net.colour.forward(tokens.clone()), 2) * colour_target)
+            .sum_dim(2)
+            .mean()
+            .neg();
         let target = Tensor::<3>::from_data(
             TensorData::new(hist, [b, 1 + GRID * GRID, cfg.classes]),
             device,
@@ -136,15 +190,22 @@ pub fn pretrain_encoder(
             .reshape([b, GRID * GRID]);
         let target_depth = Tensor::<2>::from_data(TensorData::new(depth, [b, GRID * GRID]), device);
         let depth_loss = (pred_depth - target_depth).square().mean();
-        let loss = semantic.clone() + depth_loss.clone() * cfg.depth_weight;
+        let loss = semantic.clone()
+            + depth_loss.clone() * cfg.depth_weight
+            + colour.clone() * cfg.colour_weight;
         let values = (
             f64::from(semantic.into_scalar::<f32>()),
             f64::from(depth_loss.into_scalar::<f32>()),
+            f64::from(colour.into_scalar::<f32>()),
         );
-        if !values.0.is_finite() || !values.1.is_finite() {
+        if !(values.0.is_finite() && values.1.is_finite() && values.2.is_finite()) {
             return Err(TrainError::NonFiniteLoss {
                 step,
-                terms: vec![("semantic".into(), values.0), ("depth".into(), values.1)],
+                terms: vec![
+                    ("semantic".into(), values.0),
+                    ("depth".into(), values.1),
+                    ("colour".into(), values.2),
+                ],
             });
         }
         let grads = GradientsParams::from_grads(loss.backward(), &net);
@@ -153,7 +214,33 @@ pub fn pretrain_encoder(
             step,
             semantic: values.0,
             depth: values.1,
+            colour: values.2,
         });
     }
     Ok(net.encoder)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every named colour is read back from its pixels at the renderer's
+    /// darkest and brightest shading (lambert 0.55 and 1), white and grey
+    /// and black included, with a little haze.
+    #[test]
+    fn palette_colours_are_recovered_under_shading() {
+        let sky = SemanticClass::Sky.base_colour().map(f64::from);
+        for (k, named) in PALETTE.iter().enumerate() {
+            for lambert in [0.55, 0.7, 1.0] {
+                for haze in [0.0, 0.03] {
+                    let rgb = [0, 1, 2].map(|c| {
+                        let lit = f64::from(named.rgb[c]) * lambert;
+                        (lit * (1.0 - haze) + sky[c] * haze).clamp(0.0, 255.0) as u8
+                    });
+                    assert_eq!(palette_bin(rgb), k, "{} at {lambert}, haze {haze}", named.name);
+                }
+            }
+        }
+        assert_eq!(COLOUR_BINS, 9);
+    }
 }

@@ -103,6 +103,7 @@ impl Run<'_> {
             lr: 1e-3,
             classes: SemanticClass::COUNT,
             depth_weight: 4.0,
+            colour_weight: config.colour_weight,
             seed: config.seed,
         };
         obs.task("pretrain ψ", cfg.steps, 0);
@@ -110,11 +111,12 @@ impl Run<'_> {
         let phase = Phase::Pretrain.to_string();
         let encoder = pretrain_encoder(encoder, frames, &cfg, &dev.train, |l| {
             obs.advance(Some(&format!(
-                "pretrain ψ semantic {:.3} depth {:.4}",
-                l.semantic, l.depth
+                "pretrain ψ semantic {:.3} depth {:.4} colour {:.3}",
+                l.semantic, l.depth, l.colour
             )));
             if let Err(e) = log.write(&json!({
-                "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth
+                "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth,
+                "colour": l.colour
             })) {
                 log_err.get_or_insert(e);
             }

@@ -2,7 +2,7 @@
 //! showing its progress: one task per policy, one unit per episode.
 
 use burn::tensor::Device;
-use forefly_agent::Baseline;
+use forefly_agent::{Baseline, Inputs};
 use forefly_metrics::Episode;
 use forefly_model::{ForeFly, InstructionTokenizer};
 use forefly_sim::EpisodeSpec;
@@ -22,10 +22,25 @@ pub fn evaluate_model(
     observer: &dyn Observer,
     task: &str,
 ) -> Result<Vec<Episode>> {
+    evaluate_model_with(model, tokenizer, specs, Inputs::TRUE, device, observer, task)
+}
+
+/// [`evaluate_model`] with `inputs` in place of the true instruction and
+/// views ([`forefly_agent::evaluate_model_with`], an input ablation).
+pub fn evaluate_model_with(
+    model: &ForeFly,
+    tokenizer: &InstructionTokenizer,
+    specs: &[EpisodeSpec],
+    inputs: Inputs,
+    device: &Device,
+    observer: &dyn Observer,
+    task: &str,
+) -> Result<Vec<Episode>> {
     observer.task(task, specs.len(), 0);
-    let episodes = forefly_agent::evaluate_model(model, tokenizer, specs, device, |_| {
-        observer.advance(None);
-    })?;
+    let episodes =
+        forefly_agent::evaluate_model_with(model, tokenizer, specs, inputs, device, |_| {
+            observer.advance(None);
+        })?;
     observer.task_done();
     Ok(episodes)
 }

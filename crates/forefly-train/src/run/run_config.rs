@@ -1,7 +1,7 @@
 //! The configuration of a whole run: what `cargo xtask train` takes as
 //! flags, as a plain serde value a library user fills in.
 
-use forefly_agent::GUIDANCE_DIMS;
+use forefly_agent::LandingNotice;
 use forefly_model::{ForeFlyConfig, Preset};
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +64,11 @@ pub struct RunConfig {
     /// three seeds ahead of 300 on held-out training episodes, with fewer
     /// collisions (docs/history/24-encoder-pretrained-1200-steps.md).
     pub pretrain_steps: usize,
+    /// Weight of the landmark-colour labels in the encoder's pretraining
+    /// ([`crate::PretrainConfig::colour_weight`]): 1 by default, so that the
+    /// instruction's colours can be found in the features (issue 17); 0:
+    /// classes and depth alone.
+    pub colour_weight: f64,
     /// DAgger rounds after the two stages.
     pub dagger_rounds: usize,
     /// Training episodes flown per DAgger round.
@@ -119,6 +124,13 @@ pub struct RunConfig {
     /// target-aligned start frame; `false`: instruction and views alone, in
     /// the body frame.
     pub guidance: bool,
+    /// Whether the guidance token ends with a landing notice
+    /// ([`LandingNotice`]): `none` (the default) leaves where to descend and
+    /// stop to the model's views, memories and instruction; `ideal` is
+    /// TravelUAV's ground-truth assistant level, 1 exactly when the target's
+    /// true centre is in the down camera's footprint. Recorded in the
+    /// network's configuration as its guidance width (5 or 6).
+    pub landing_notice: LandingNotice,
     /// Give the visual encoder each camera's depth as a fourth channel
     /// (TravelUAV's cameras record depth; [`forefly_data::depth_byte`]);
     /// `false`: RGB alone.
@@ -150,6 +162,7 @@ impl Default for RunConfig {
             perturbed_episodes: 200,
             perturb_deg: 20.0,
             pretrain_steps: 1200,
+            colour_weight: 1.0,
             dagger_rounds: 0,
             dagger_episodes: 60,
             dagger_max_deviation_m: 25.0,
@@ -164,6 +177,7 @@ impl Default for RunConfig {
             replicas: 2,
             evaluate: true,
             guidance: true,
+            landing_notice: LandingNotice::None,
             depth: true,
             data: None,
         }
@@ -177,7 +191,11 @@ impl RunConfig {
         let mut config =
             self.preset
                 .config()
-                .with_guidance_dims(if self.guidance { GUIDANCE_DIMS } else { 0 });
+                .with_guidance_dims(if self.guidance {
+                    self.landing_notice.dims()
+                } else {
+                    0
+                });
         config.visual.channels = if self.depth { 4 } else { 3 };
         config
     }
@@ -243,6 +261,13 @@ impl RunConfig {
                 "a finite weight >= 0",
             );
         }
+        if !(self.colour_weight.is_finite() && self.colour_weight >= 0.0) {
+            return bad(
+                "colour_weight",
+                self.colour_weight.to_string(),
+                "a finite weight >= 0",
+            );
+        }
         if !(self.perturb_deg.is_finite() && self.perturb_deg >= 0.0) {
             return bad(
                 "perturb_deg",
@@ -273,7 +298,7 @@ mod tests {
         let c = RunConfig::default();
         assert!(c.validate().is_ok());
         assert_eq!(c.default_out(), std::path::Path::new("runs/train-tiny-s0"));
-        assert_eq!(c.model_config().guidance_dims, GUIDANCE_DIMS);
+        assert_eq!(c.model_config().guidance_dims, LandingNotice::None.dims());
         let json = serde_json::to_string(&c).expect("json");
         assert_eq!(serde_json::from_str::<RunConfig>(&json).expect("back"), c);
         // Fields left out take their defaults; misspelt ones are refused.

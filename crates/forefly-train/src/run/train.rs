@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module;
-use forefly_agent::Baseline;
+use forefly_agent::{Baseline, Inputs};
 use forefly_agent::{EvalSet, PolicyReport, write_policy_episodes};
 use forefly_model::{DeviceChoice, ForeFly, Preset};
 use serde_json::{Value, json};
@@ -30,7 +30,7 @@ use crate::observer::Observer;
 use crate::phase::Phase;
 use crate::run::base::{CHECKPOINTS_DIR, LAST_DIR, NO_DAGGER_DIR, Run};
 use crate::run::cache::ENCODER_FILE;
-use crate::run::evaluate::{evaluate_baseline, evaluate_model};
+use crate::run::evaluate::{evaluate_baseline, evaluate_model, evaluate_model_with};
 use crate::run::run_config::RunConfig;
 use crate::run::run_log::RunLog;
 
@@ -143,6 +143,20 @@ pub fn train_and_evaluate(
         "forefly".into(),
         write_policy_episodes(out, "forefly", &episodes)?,
     ));
+    // The input ablations: another episode's instruction, blank views.
+    for inputs in [Inputs::SHUFFLED, Inputs::BLANK] {
+        let name = format!("forefly{}", inputs.suffix());
+        let episodes = evaluate_model_with(
+            &model.valid(),
+            &prep.tokenizer,
+            &specs,
+            inputs,
+            &devices.plain,
+            observer,
+            &format!("eval {name}"),
+        )?;
+        reports.push((name.clone(), write_policy_episodes(out, &name, &episodes)?));
+    }
     // The other networks the run saved: before DAgger (flown on the
     // evaluation episodes too), and the last step's weights beside a weight
     // average (on the held-out training episodes alone: what the average
@@ -174,7 +188,12 @@ pub fn train_and_evaluate(
         )?;
         reports.push(((*name).into(), write_policy_episodes(out, name, &episodes)?));
     }
-    for baseline in [Baseline::Random, Baseline::Fixed, Baseline::Bearing] {
+    for baseline in [
+        Baseline::Random,
+        Baseline::Fixed,
+        Baseline::Bearing,
+        Baseline::BearingAvoid,
+    ] {
         let episodes = evaluate_baseline(baseline, &specs, config.seed, observer)?;
         reports.push((
             baseline.to_string(),
@@ -299,7 +318,8 @@ fn results_json(
             "holdout_episodes": config.holdout_episodes,
             "eval_episodes": config.eval_episodes,
             "epochs": config.epochs, "batch": config.batch, "lr": config.lr,
-            "pretrain_steps": config.pretrain_steps, "stop_repeat": config.stop_repeat,
+            "pretrain_steps": config.pretrain_steps, "colour_weight": config.colour_weight,
+            "stop_repeat": config.stop_repeat,
             "turn_repeat": config.turn_repeat, "detour_repeat": config.detour_repeat, "direction_weight": config.direction_weight,
             "perturbed_episodes": config.perturbed_episodes, "perturb_deg": config.perturb_deg,
             "dagger_rounds": config.dagger_rounds,
@@ -309,6 +329,7 @@ fn results_json(
             "keep_stage1_decoder": config.keep_stage1_decoder,
             "priming_starts_closed": config.priming_starts_closed,
             "device": devices.describe(), "seed": config.seed, "guidance": config.guidance,
+            "landing_notice": config.landing_notice.as_str(),
             "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         }),
     );
