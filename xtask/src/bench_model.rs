@@ -167,6 +167,8 @@ impl Chunk {
             target_direction: self.target_dir.clone(),
             magnitude: out.action.magnitude,
             target_magnitude: self.target_mag.clone(),
+            target_logit: None,
+            target_below: None,
         };
         let (loss, _) = Objective::paper().forward(&batch);
         GradientsParams::from_grads((loss * weight).backward(), model)

@@ -56,6 +56,11 @@ pub(crate) struct Args {
     /// actions and, now and then, how a closed-loop flight ends.
     #[arg(long, default_value_t = 20)]
     episodes: usize,
+    /// Leave out the first N evaluation episodes of each split (those a
+    /// training run flew: `--skip 100 --episodes 200` flies the 200 of
+    /// `--episodes 300` that a default run did not).
+    #[arg(long, default_value_t = 0)]
+    skip: usize,
     /// Fly training-split episodes instead of evaluation ones: the
     /// `--episodes` that follow the first N of the training stream (a run
     /// trains on its first `--episodes` and holds out the next
@@ -79,7 +84,10 @@ pub(crate) struct Args {
     /// checkpoint's run trained on (its data.json) are left out.
     #[arg(long)]
     data: Option<PathBuf>,
-    /// With --data: also write the figures as JSON here.
+    /// Also write the figures as JSON here: with --data the open-loop
+    /// figures; else `{"<policy>": metrics, "outcomes": {"<policy>": how
+    /// the episodes ended}, "eval": the options}`, the layout of a training
+    /// run's results.json (what `cargo xtask report` reads).
     #[arg(long)]
     json: Option<PathBuf>,
 }
@@ -94,14 +102,25 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     };
     protocol.validate()?;
     let specs = match args.training_after {
-        None => EvalSet {
-            splits: parse_splits(&args.split)?,
-            per_split: args.episodes,
+        None => {
+            let per_split = args.skip.checked_add(args.episodes).with_context(|| {
+                format!("--skip {} + --episodes {} overflows", args.skip, args.episodes)
+            })?;
+            let all = EvalSet {
+                splits: parse_splits(&args.split)?,
+                per_split,
+            }
+            .specs()?;
+            all.chunks(per_split.max(1))
+                .flat_map(|split| split.iter().skip(args.skip).cloned())
+                .collect()
         }
-        .specs()?,
         Some(after) => {
             if args.split != "all" && args.split != "seen" {
                 bail!("--training-after flies the training split (seen); leave --split out");
+            }
+            if args.skip > 0 {
+                bail!("--skip leaves out evaluation episodes; with --training-after, move N instead");
             }
             let mut worlds = WorldCache::new(PlannerConfig::default());
             let end = after.checked_add(args.episodes).with_context(|| {
@@ -127,8 +146,7 @@ pub(crate) fn run(args: &Args) -> Result<()> {
                 instructions: args.instructions,
                 views: args.views,
             };
-            let name = format!("forefly{}", inputs.suffix());
-            evaluate_model_with(&model, &tokenizer, &specs, inputs, &device, &bars, &name)?
+            evaluate_model_with(&model, &tokenizer, &specs, inputs, &device, &bars, "forefly")?
         }
         None if args.instructions != Instructions::True || args.views != Views::Rendered => {
             bail!("--instructions and --views are inputs of a trained model: give it with --checkpoint")
@@ -136,6 +154,17 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         None => evaluate_baseline(args.policy, &specs, args.seed, &bars)?,
     };
     let report = report(&episodes, protocol)?;
+    let policy = match &args.checkpoint {
+        Some(_) => format!(
+            "forefly{}",
+            Inputs {
+                instructions: args.instructions,
+                views: args.views,
+            }
+            .suffix()
+        ),
+        None => args.policy.to_string(),
+    };
     if let Some(p) = &args.out {
         let file = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
         write_episodes(std::io::BufWriter::new(file), &episodes)
@@ -153,10 +182,25 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         ends.add(e)?;
     }
     // As bench-metrics prints it, so the two tables of an episodes file agree.
-    print!(
-        "\nHow the episodes ended (%)\n\n{}",
-        ends.report().to_markdown()
-    );
+    let ends = ends.report();
+    print!("\nHow the episodes ended (%)\n\n{}", ends.to_markdown());
+    if let Some(p) = &args.json {
+        let key = policy.replace('-', "_");
+        let mut json = serde_json::Map::new();
+        json.insert(key.clone(), report.to_json());
+        json.insert(
+            "outcomes".into(),
+            serde_json::Value::Object([(key, ends.to_json())].into_iter().collect()),
+        );
+        json.insert("eval".into(), serde_json::json!({
+                "checkpoint": args.checkpoint, "policy": policy, "split": args.split,
+                "skip": args.skip, "episodes": args.episodes,
+                "training_after": args.training_after, "radius_m": args.radius,
+        }));
+        let text = serde_json::to_string_pretty(&json)?;
+        std::fs::write(p, text + "\n").with_context(|| format!("writing {}", p.display()))?;
+        eprintln!("wrote {}", p.display());
+    }
     Ok(())
 }
 

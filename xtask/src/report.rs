@@ -92,7 +92,9 @@ fn read_manifest(dir: &Path) -> Result<BTreeMap<String, RunSet>> {
     let mut out = BTreeMap::new();
     for (name, entry) in entries {
         let at = format!("{} `{name}`", path.display());
-        let known = ["command", "commit", "machine", "date", "seeds"];
+        let known = [
+            "command", "commit", "machine", "date", "seeds", "ideal", "further",
+        ];
         if let Some(k) = entry
             .as_object()
             .and_then(|o| o.keys().find(|k| !known.contains(&k.as_str())))
@@ -120,6 +122,33 @@ fn read_manifest(dir: &Path) -> Result<BTreeMap<String, RunSet>> {
         if seeds.is_empty() {
             bail!("{at}: no seed");
         }
+        let mut further = Vec::new();
+        if let Some(files) = entry.get("further") {
+            let Some(files) = files.as_object() else {
+                bail!("{at}: field `further` must map seeds to `eval --json` files");
+            };
+            for (seed, file) in files {
+                let seed: u64 = seed
+                    .parse()
+                    .with_context(|| format!("{at}: further: seed {seed:?} is not a number"))?;
+                let file = file
+                    .as_str()
+                    .with_context(|| format!("{at}: further: seed {seed}: expected a file name"))?;
+                let p = dir.join(file);
+                let text = std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
+                let v: Value = serde_json::from_slice(&text)
+                    .with_context(|| format!("{}: JSON", p.display()))?;
+                further.push((seed, v));
+            }
+        }
+        let ideal = match entry.get("ideal") {
+            None => None,
+            Some(v) => Some(
+                v.as_str()
+                    .with_context(|| format!("{at}: field `ideal` must name a run set"))?
+                    .to_owned(),
+            ),
+        };
         out.insert(
             name.clone(),
             RunSet {
@@ -128,8 +157,20 @@ fn read_manifest(dir: &Path) -> Result<BTreeMap<String, RunSet>> {
                 machine: field(entry, "machine", &at)?.to_owned(),
                 date: field(entry, "date", &at)?.to_owned(),
                 seeds,
+                ideal,
+                further,
             },
         );
+    }
+    for (name, set) in &out {
+        if let Some(ideal) = &set.ideal
+            && !out.contains_key(ideal)
+        {
+            bail!(
+                "{} `{name}`: field `ideal` names `{ideal}`, which is not a run set here",
+                path.display()
+            );
+        }
     }
     Ok(out)
 }
@@ -197,7 +238,7 @@ fn table(name: &str, sets: &BTreeMap<String, RunSet>) -> Result<String> {
     };
     Ok(match kind {
         "run" => run_table(runs),
-        "acceptance" => acceptance_table(runs)?,
+        "acceptance" => acceptance_table(runs, sets)?,
         "splits" => splits_table(runs)?,
         "headline" => headline(runs)?,
         _ => holdout_table(runs)?,
@@ -216,6 +257,8 @@ fn test_set(values: &[f64]) -> RunSet {
         commit: "abc1234".into(),
         machine: "test".into(),
         date: "2026-12-20".into(),
+        ideal: None,
+        further: Vec::new(),
         seeds: values
             .iter()
             .enumerate()

@@ -595,3 +595,31 @@ fn report_rewrites_a_stale_table_and_refuses_a_bad_manifest() {
         String::from_utf8_lossy(&refused.stderr)
     );
 }
+
+/// `train --data` on a folder of evaluation episodes is refused before
+/// anything is trained, naming the folder's first evaluation episode.
+#[test]
+fn training_on_evaluation_episodes_is_refused() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let data = tmp.path().join("eval-data");
+    let made = xtask(&[
+        "gen-data",
+        "--out",
+        s(&data),
+        "--episodes",
+        "1",
+        "--size",
+        "16",
+        "--split",
+        "unseen_object",
+        "--purpose",
+        "eval",
+    ]);
+    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    let run = tmp.path().join("run");
+    refused(
+        &["train", "--data", s(&data), "--out", s(&run), "--episodes", "1"],
+        &["unseen_object-", "evaluation episode", "eval-data"],
+    );
+    assert!(!run.join("model").exists(), "nothing trained");
+}

@@ -57,6 +57,10 @@ pub struct TrainBatch {
     pub direction: Tensor<2>,
     /// Label magnitude, metres, `[B]`.
     pub magnitude: Tensor<1>,
+    /// 1 where the target is inside the down camera's view (the ideal
+    /// detector, [`crate::LandingNotice::Ideal`]'s entry), else 0, `[B]`: the
+    /// target probe's label, whatever the network's landing-notice level.
+    pub target_below: Tensor<1>,
 }
 
 impl TrainBatch {
@@ -73,6 +77,8 @@ impl TrainBatch {
             target_direction: self.direction,
             magnitude: out.action.magnitude,
             target_magnitude: self.magnitude,
+            target_logit: out.target_logit,
+            target_below: Some(self.target_below),
         }
     }
 }
@@ -193,6 +199,8 @@ pub fn make_batch(
     let (mut has, mut dir, mut mag) = (Vec::new(), Vec::new(), Vec::new());
     let mut histories = Vec::with_capacity(b);
     let mut guide = Vec::with_capacity(b * GUIDANCE_DIMS);
+    let mut below = Vec::with_capacity(b);
+    let detector = GuidanceConfig::default();
 
     for ((e, s), text) in items.iter().zip(&instr) {
         for j in 0..l_i {
@@ -226,16 +234,17 @@ pub fn make_batch(
                 .map(|&v| v as f32),
         );
         mag.push(s.action.magnitude_m as f32);
+        let g = guidance(
+            e.positions[0],
+            e.target,
+            e.positions[s.t],
+            e.yaws[s.t],
+            shape.guidance.as_ref().unwrap_or(&detector),
+        );
         if let Some(cfg) = &shape.guidance {
-            let g = guidance(
-                e.positions[0],
-                e.target,
-                e.positions[s.t],
-                e.yaws[s.t],
-                cfg,
-            );
             guide.extend_from_slice(&g[..cfg.dims()]);
         }
+        below.push(g[GUIDANCE_DIMS - 1]);
         histories.push(body_frame_history(
             &e.positions[..s.t],
             e.positions[s.t],
@@ -267,5 +276,6 @@ pub fn make_batch(
         has_targets: Tensor::from_data(TensorData::new(has, [b]), device),
         direction: Tensor::from_data(TensorData::new(dir, [b, 3]), device),
         magnitude: Tensor::from_data(TensorData::new(mag, [b]), device),
+        target_below: Tensor::from_data(TensorData::new(below, [b]), device),
     }
 }

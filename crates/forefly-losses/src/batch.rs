@@ -23,4 +23,9 @@ pub struct LossBatch {
     pub magnitude: Tensor<1>,
     /// Label magnitude `Δρ`, `[B]`.
     pub target_magnitude: Tensor<1>,
+    /// The target probe's logits, `[B]` (`None`: a network without one).
+    pub target_logit: Option<Tensor<1>>,
+    /// 1 where the target is below the UAV (in the down camera's view),
+    /// else 0, `[B]` (`None`: not labelled).
+    pub target_below: Option<Tensor<1>>,
 }

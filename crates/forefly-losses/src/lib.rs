@@ -11,11 +11,13 @@
 mod action;
 mod batch;
 mod objective;
+mod target;
 mod term;
 mod world;
 
 pub use action::{ActionLoss, DirectionLoss};
 pub use batch::LossBatch;
 pub use objective::Objective;
+pub use target::TargetBelowLoss;
 pub use term::{BatchCounts, LossTerm, TermValue};
 pub use world::{WorldLoss, horizon_loss};

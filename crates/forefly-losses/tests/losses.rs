@@ -32,6 +32,8 @@ fn batch(d: &Device) -> LossBatch {
         target_direction: t2(vec![0.0, 1.0, 0.0, 0.0, 1.0, 0.0], [2, 3], d),
         magnitude: t1(vec![5.0, 0.5], d),
         target_magnitude: t1(vec![3.0, 0.0], d),
+        target_logit: Some(t1(vec![0.0, 2.0], d)),
+        target_below: Some(t1(vec![1.0, 0.0], d)),
     }
 }
 
@@ -43,6 +45,15 @@ fn exact_values() {
     assert_eq!(scalar(WorldLoss.forward(&b)), 1.25 + 4.0);
     // Action: sample 0: 1 - 0 + 2 = 3; sample 1: 1 - 1 + 0.5 = 0.5; mean 1.75.
     assert_eq!(scalar(ActionLoss.forward(&b)), 1.75);
+    // Target probe: sample 0: softplus(0) - 0 = ln 2; sample 1:
+    // softplus(2) - 0 = ln(1 + e^2); mean of the two.
+    let want = (2f32.ln() + (1.0 + 2f32.exp()).ln()) / 2.0;
+    assert!((scalar(forefly_losses::TargetBelowLoss.forward(&b)) - want).abs() < 1e-6);
+    let none = LossBatch {
+        target_logit: None,
+        ..b.clone()
+    };
+    assert_eq!(scalar(forefly_losses::TargetBelowLoss.forward(&none)), 0.0);
     let (total, terms) = Objective::paper().forward(&b);
     assert_eq!(scalar(total), 5.25 + 1.75);
     assert_eq!(
@@ -102,7 +113,9 @@ fn sample(b: &LossBatch, i: usize) -> LossBatch {
         direction: b.direction.clone().slice([r.clone()]),
         target_direction: b.target_direction.clone().slice([r.clone()]),
         magnitude: b.magnitude.clone().slice([r.clone()]),
-        target_magnitude: b.target_magnitude.clone().slice([r]),
+        target_magnitude: b.target_magnitude.clone().slice([r.clone()]),
+        target_logit: b.target_logit.clone().map(|t| t.slice([r.clone()])),
+        target_below: b.target_below.clone().map(|t| t.slice([r])),
     }
 }
 

@@ -62,6 +62,12 @@ pub struct ForeFlyConfig {
     /// that vector.
     #[config(default = 0)]
     pub guidance_dims: usize,
+    /// A probe on the action queries' states that predicts whether the
+    /// target is below the UAV (a training-only auxiliary output: the
+    /// policy's inputs stay the instruction, views, memories and aids; see
+    /// [`ForeFlyOutput::target_logit`]). `false`: no probe, as before issue 17.
+    #[config(default = false)]
+    pub target_probe: bool,
 }
 
 impl ForeFlyConfig {
@@ -198,6 +204,7 @@ impl ForeFlyConfig {
             action_queries: init.init([self.n_action_queries, d], device),
             g: LinearConfig::new(d, d).init(device),
             head: ActionHeadConfig::new(d, head).init(device),
+            target_probe: self.target_probe.then(|| LinearConfig::new(d, 1).init(device)),
             proximal: self.proximal,
             route_critical: self.route_critical,
         })
@@ -240,6 +247,10 @@ pub struct ForeFlyOutput {
     pub z_route: Tensor<3>,
     /// The action.
     pub action: ActionOutput,
+    /// The target probe's logit that the target is below the UAV (inside
+    /// the down camera's view), `[B]`; `None` without a probe. Read only by
+    /// the training loss: the action does not depend on it.
+    pub target_logit: Option<Tensor<1>>,
 }
 
 /// The ForeFly network.
@@ -261,6 +272,9 @@ pub struct ForeFly {
     pub g: Linear,
     /// The action head.
     pub head: ActionHead,
+    /// The target probe (`None`: none), reading the mean of the action
+    /// queries' states.
+    pub target_probe: Option<Linear>,
     proximal: bool,
     route_critical: bool,
 }
@@ -353,11 +367,16 @@ impl ForeFly {
         } else {
             Tensor::zeros([b, np, d], &device)
         };
+        let target_logit = self
+            .target_probe
+            .as_ref()
+            .map(|p| p.forward(h_a.clone().mean_dim(1)).reshape([b]));
         let action = self.head.forward(h_a, z_proximal.clone(), z_route.clone());
         ForeFlyOutput {
             z_proximal,
             z_route,
             action,
+            target_logit,
         }
     }
 }

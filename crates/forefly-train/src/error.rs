@@ -108,6 +108,19 @@ pub enum TrainError {
         /// The encoder's input channels.
         channels: usize,
     },
+    /// A training dataset folder holds an episode of the built-in world's
+    /// evaluation streams (a `gen-data --purpose eval` folder, say).
+    #[error(
+        "{dir}: episode {episode} is a {split} evaluation episode; train on training demonstrations only (cargo xtask gen-data --purpose train)"
+    )]
+    EvaluationEpisode {
+        /// The dataset folder.
+        dir: PathBuf,
+        /// The first evaluation episode's id.
+        episode: String,
+        /// Its split.
+        split: String,
+    },
     /// A tensor could not be read back to the host.
     #[error("reading back {what}: {reason}")]
     Readback {

@@ -81,6 +81,11 @@ pub(crate) struct RunArgs {
     /// features; 0: classes and depth alone).
     #[arg(long, default_value_t = forefly_train::RunConfig::default().colour_weight)]
     pub(crate) colour_weight: f64,
+    /// Weight of the target probe's term: the network also predicts from its
+    /// action queries whether the target is below it (a training signal
+    /// only; 1 by default; 0: no probe).
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().target_probe_weight)]
+    pub(crate) target_probe_weight: f64,
     /// DAgger rounds after the two stages (0 by default: on the held-out
     /// training episodes they lowered SR, docs/history/08-dagger-again.md).
     #[arg(long, default_value_t = 0)]
@@ -228,6 +233,7 @@ impl RunArgs {
             perturb_deg: self.perturb_deg,
             pretrain_steps: self.pretrain_steps,
             colour_weight: self.colour_weight,
+            target_probe_weight: self.target_probe_weight,
             dagger_rounds: self.dagger_rounds,
             dagger_episodes: self.dagger_episodes,
             dagger_max_deviation_m: self.dagger_max_deviation,

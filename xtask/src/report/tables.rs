@@ -16,6 +16,18 @@ pub(super) struct RunSet {
     pub(super) date: String,
     /// `(seed, results.json)`, in seed order.
     pub(super) seeds: Vec<(u64, Value)>,
+    /// The set of the same pipeline at `--landing-notice ideal`, if kept.
+    pub(super) ideal: Option<String>,
+    /// `(seed, eval --json)` of further evaluation episodes, if kept.
+    pub(super) further: Vec<(u64, Value)>,
+}
+
+/// The issue-17 bars: mean SR per split, lowest seed per split (percent).
+const MEAN_SR_BAR: [f64; 3] = [60.0, 50.0, 30.0];
+const LOWEST_SR_BAR: [f64; 3] = [45.0, 35.0, 20.0];
+
+fn holds(ok: bool) -> &'static str {
+    if ok { "yes" } else { "**no**" }
 }
 
 const SPLITS: [&str; 3] = ["seen", "unseen_map", "unseen_object"];
@@ -86,33 +98,35 @@ pub(super) fn run_table(runs: &RunSet) -> String {
     s
 }
 
-pub(super) fn acceptance_table(runs: &RunSet) -> Result<String> {
-    let mut s = String::from("| Item | Bar | Measured |\n|---|---|---|\n");
+/// Issue 17's acceptance list for a set at `--landing-notice none`, with
+/// its `ideal` companion set and further episodes where the manifest keeps
+/// them (rows without them say so).
+pub(super) fn acceptance_table(
+    runs: &RunSet,
+    sets: &std::collections::BTreeMap<String, RunSet>,
+) -> Result<String> {
+    let mut s = String::from("| Item | Bar | Measured | Holds |\n|---|---|---|---|\n");
     let total = per_seed(runs, &["run", "timings_s", "total"])?;
     let _ = writeln!(
         s,
-        "| end to end, 2 cores | <= 900 s | {} s (seeds {}) |",
+        "| end to end, 2 cores | <= 900 s per seed | {} s (seeds {}) | {} |",
         slash(&total, 0),
-        seed_list(runs, " / ")
+        seed_list(runs, " / "),
+        holds(total.iter().all(|&t| t <= 900.0))
     );
-    let mut sr = Vec::new();
-    let mut lowest = f64::INFINITY;
-    let mut collided = Vec::new();
-    let mut above_bearing = Vec::new();
-    let mut ne_worst: f64 = 0.0;
-    let mut random_ne = Vec::new();
+    let (mut sr, mut lowest, mut collided) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut shuffled, mut blank, mut avoid) = (Vec::new(), Vec::new(), Vec::new());
     for split in SPLITS {
         let f = per_seed(runs, &["forefly", split, "full", "sr"])?;
-        lowest = f.iter().copied().fold(lowest, f64::min);
+        lowest.push(f.iter().copied().fold(f64::INFINITY, f64::min));
         sr.push(mean(&f));
         collided.push(mean(&per_seed(
             runs,
             &["outcomes", "forefly", split, "full", "collided"],
         )?));
-        above_bearing.push(mean(&f) - mean(&per_seed(runs, &["bearing", split, "full", "sr"])?));
-        let ne = per_seed(runs, &["forefly", split, "full", "ne"])?;
-        ne_worst = ne.iter().copied().fold(ne_worst, f64::max);
-        random_ne.push(mean(&per_seed(runs, &["random", split, "full", "ne"])?));
+        shuffled.push(mean(&per_seed(runs, &["forefly_shuffled", split, "full", "sr"])?));
+        blank.push(mean(&per_seed(runs, &["forefly_blank", split, "full", "sr"])?));
+        avoid.push(mean(&per_seed(runs, &["bearing_avoid", split, "full", "sr"])?));
     }
     let all_collided = mean(&per_seed(
         runs,
@@ -120,25 +134,86 @@ pub(super) fn acceptance_table(runs: &RunSet) -> Result<String> {
     )?);
     let _ = writeln!(
         s,
-        "| mean SR, seen / unseen_map / unseen_object | >= 40 / 30 / 30 % | **{} %** |",
-        slash(&sr, 1)
-    );
-    let _ = writeln!(s, "| lowest seed on any split | >= 25 % | {lowest:.0} % |");
-    let _ = writeln!(
-        s,
-        "| episodes that collide | <= 20 % | **{all_collided:.1} % of all** (by split {} %) |",
-        slash(&collided, 1)
+        "| mean SR, seen / unseen_map / unseen_object | >= {} % | **{} %** | {} |",
+        slash(&MEAN_SR_BAR, 0),
+        slash(&sr, 1),
+        holds(sr.iter().zip(MEAN_SR_BAR).all(|(v, b)| *v >= b))
     );
     let _ = writeln!(
         s,
-        "| NE below Random's, every split | < {} m | at most {ne_worst:.1} m |",
-        slash(&random_ne, 1)
+        "| lowest seed, per split | >= {} % | {} % | {} |",
+        slash(&LOWEST_SR_BAR, 0),
+        slash(&lowest, 0),
+        holds(lowest.iter().zip(LOWEST_SR_BAR).all(|(v, b)| *v >= b))
     );
     let _ = writeln!(
         s,
-        "| mean SR above `bearing` (the aids alone), every split | > 0 points | by {} points |",
-        slash(&above_bearing, 1)
+        "| episodes that collide | <= 10 % of all, no split above 15 % | {all_collided:.1} % of all (by split {} %) | {} |",
+        slash(&collided, 1),
+        holds(all_collided <= 10.0 && collided.iter().all(|&c| c <= 15.0))
     );
+    let half: Vec<f64> = sr.iter().map(|v| v / 2.0).collect();
+    let _ = writeln!(
+        s,
+        "| reading: SR with shuffled instructions | <= half the true SR ({} %) | {} % | {} |",
+        slash(&half, 1),
+        slash(&shuffled, 1),
+        holds(shuffled.iter().zip(&half).all(|(v, b)| v <= b))
+    );
+    let third: Vec<f64> = sr.iter().map(|v| v / 3.0).collect();
+    let _ = writeln!(
+        s,
+        "| seeing: SR with blank views | <= a third of the true SR ({} %) | {} % | {} |",
+        slash(&third, 1),
+        slash(&blank, 1),
+        holds(blank.iter().zip(&third).all(|(v, b)| v <= b))
+    );
+    match runs.ideal.as_ref().and_then(|n| sets.get(n)) {
+        Some(ideal) => {
+            let mut isr = Vec::new();
+            for split in SPLITS {
+                isr.push(mean(&per_seed(ideal, &["forefly", split, "full", "sr"])?));
+            }
+            let _ = writeln!(
+                s,
+                "| `--landing-notice ideal`: mean SR (seeds {}) | >= 80 % every split | {} % | {} |",
+                seed_list(ideal, ", "),
+                slash(&isr, 1),
+                holds(isr.iter().all(|&v| v >= 80.0))
+            );
+            let _ = writeln!(
+                s,
+                "| `--landing-notice ideal` above `bearing-avoid` | every split | {} % against {} % | {} |",
+                slash(&isr, 1),
+                slash(&avoid, 1),
+                holds(isr.iter().zip(&avoid).all(|(a, b)| a > b))
+            );
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "| `--landing-notice ideal`: mean SR, and above `bearing-avoid` | >= 80 %, every split | not kept in docs/runs | **no** |"
+            );
+        }
+    }
+    for (seed, further) in &runs.further {
+        let Some((_, own)) = runs.seeds.iter().find(|(k, _)| k == seed) else {
+            continue;
+        };
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for split in SPLITS {
+            a.push(num(own, &["forefly", split, "full", "sr"])?);
+            b.push(num(further, &["forefly", split, "full", "sr"])?);
+        }
+        let n = num(further, &["forefly", "seen", "full", "n"])?;
+        let _ = writeln!(
+            s,
+            "| seed {seed} on {n:.0} further evaluation episodes per split | within 5 points of its run's SR ({} %) | {} % | {} |",
+            slash(&a, 0),
+            slash(&b, 1),
+            holds(a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 5.0))
+        );
+    }
     Ok(s)
 }
 
@@ -149,10 +224,16 @@ pub(super) fn splits_table(runs: &RunSet) -> Result<String> {
     );
     for (policy, label) in [
         ("forefly", "ForeFly"),
-        ("bearing", "bearing (aids alone)"),
+        ("forefly_shuffled", "ForeFly, shuffled instructions"),
+        ("forefly_blank", "ForeFly, blank views"),
+        ("bearing_avoid", "bearing-avoid (ideal notice)"),
+        ("bearing", "bearing (aids alone, ideal notice)"),
         ("fixed", "Fixed"),
         ("random", "Random"),
     ] {
+        if runs.seeds.iter().all(|(_, r)| r.get(policy).is_none()) {
+            continue;
+        }
         for split in SPLITS {
             let sr = per_seed(runs, &[policy, split, "full", "sr"])?;
             let ne = per_seed(runs, &[policy, split, "full", "ne"])?;
@@ -205,25 +286,26 @@ pub(super) fn holdout_table(runs: &RunSet) -> Result<String> {
 }
 
 pub(super) fn headline(runs: &RunSet) -> Result<String> {
-    let mut sr = Vec::new();
-    let mut bearing = Vec::new();
+    let (mut sr, mut shuffled, mut blank) = (Vec::new(), Vec::new(), Vec::new());
     for split in SPLITS {
         sr.push(mean(&per_seed(runs, &["forefly", split, "full", "sr"])?));
-        bearing.push(mean(&per_seed(runs, &["bearing", split, "full", "sr"])?));
+        shuffled.push(mean(&per_seed(runs, &["forefly_shuffled", split, "full", "sr"])?));
+        blank.push(mean(&per_seed(runs, &["forefly_blank", split, "full", "sr"])?));
     }
     let collided = mean(&per_seed(
         runs,
         &["outcomes", "forefly", "all", "full", "collided"],
     )?);
     Ok(format!(
-        "At today's default the tiny agent reaches a mean SR of {} % (seen / unseen_map / \
-         unseen_object, seeds {}, `{}`), {collided:.1} % of its episodes colliding, against {} % \
-         for the navigation aids alone; but it lands on TravelUAV's ideal landing notice and does \
-         not yet use its instruction's words ([docs/results.md](docs/results.md)).\n",
+        "At today's default, with no landing notice in a world of distractors, the tiny agent \
+         reaches a mean SR of {} % (seen / unseen_map / unseen_object, seeds {}, `{}`), {collided:.1} % \
+         of its episodes colliding; with another episode's instruction {} %, with blank views {} % \
+         ([docs/results.md](docs/results.md)).\n",
         slash(&sr, 1),
         seed_list(runs, ", "),
         runs.commit,
-        slash(&bearing, 0),
+        slash(&shuffled, 1),
+        slash(&blank, 1),
     ))
 }
 

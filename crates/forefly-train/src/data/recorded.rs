@@ -14,6 +14,7 @@ use burn::tensor::Device;
 use forefly_agent::{AgentError, EpisodeFeatures};
 use forefly_data::{DatasetLayout, EpisodeData, SampleConfig};
 use forefly_model::{InstructionTokenizer, VisualEncoder};
+use forefly_metrics::Split;
 use forefly_sim::{EpisodeSpec, PlannerConfig, WorldCache, parse_episode_id, sample_episode};
 use serde::{Deserialize, Serialize};
 
@@ -118,6 +119,16 @@ pub(crate) fn world_specs(ids: &[&str]) -> Option<Vec<EpisodeSpec>> {
         .collect()
 }
 
+/// The first id of `ids` that names an episode of the built-in world's
+/// evaluation streams (any `unseen_map` or `unseen_object` episode, a
+/// `seen` one at or past [`forefly_sim::SEEN_EVAL_OFFSET`]), with its split.
+pub(crate) fn first_evaluation_episode<'a>(ids: impl IntoIterator<Item = &'a str>) -> Option<(&'a str, Split)> {
+    ids.into_iter().find_map(|id| {
+        let (split, _, index) = parse_episode_id(id)?;
+        (split != Split::Seen || index >= forefly_sim::SEEN_EVAL_OFFSET).then_some((id, split))
+    })
+}
+
 /// Whether a recorded episode follows `spec`'s expert route (a gen-data
 /// folder written by another version of the world does not).
 pub(crate) fn matches_world(ep: &EpisodeData, spec: &EpisodeSpec) -> bool {
@@ -218,5 +229,24 @@ mod tests {
         assert_eq!(specs[0].route_poses().len(), spec.route_poses().len());
         assert!(world_specs(&["ModularPark-traj_0001"]).is_none());
         assert!(world_specs(&[spec.id.as_str(), "seen-0003-x"]).is_none());
+    }
+
+    #[test]
+    fn evaluation_episodes_are_named_first_first() {
+        let train = ["seen-0003-7", "seen-0004-999999", "ModularPark-traj_0001"];
+        assert_eq!(first_evaluation_episode(train), None);
+        let mixed = [
+            "seen-0003-7",
+            "unseen_object-0012-3000045",
+            "seen-0001-1000002",
+        ];
+        assert_eq!(
+            first_evaluation_episode(mixed),
+            Some(("unseen_object-0012-3000045", Split::UnseenObject))
+        );
+        assert_eq!(
+            first_evaluation_episode(["seen-0001-1000002"]),
+            Some(("seen-0001-1000002", Split::Seen))
+        );
     }
 }

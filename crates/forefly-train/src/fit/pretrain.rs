@@ -35,7 +35,8 @@ pub(crate) const COLOUR_BINS: usize = PALETTE.len() + 1;
 
 /// The palette colour a landmark pixel of `rgb` was shaded from: the named
 /// colour `c` nearest to `rgb` once scaled by the brightness in the
-/// renderer's shading range (0.45 to 1.05 of it) that fits `rgb` best.
+/// renderer's shading range (0.55 to 1 of it, its Lambert factors) that fits
+/// `rgb` best.
 pub(crate) fn palette_bin(rgb: [u8; 3]) -> usize {
     let p = rgb.map(f32::from);
     let mut best = (f32::INFINITY, 0);
@@ -43,7 +44,7 @@ pub(crate) fn palette_bin(rgb: [u8; 3]) -> usize {
         let c = named.rgb.map(f32::from);
         let cc: f32 = c.iter().map(|v| v * v).sum();
         let pc: f32 = p.iter().zip(&c).map(|(a, b)| a * b).sum();
-        let l = (pc / cc.max(1.0)).clamp(0.45, 1.05);
+        let l = (pc / cc.max(1.0)).clamp(0.55, 1.0);
         let err: f32 = p.iter().zip(&c).map(|(a, b)| (a - l * b).powi(2)).sum();
         if err < best.0 {
             best = (err, k);

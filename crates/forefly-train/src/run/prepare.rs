@@ -243,6 +243,17 @@ impl Run<'_> {
         let tokenizer = InstructionTokenizer::builtin()?;
         let clock = Instant::now();
         let dataset = Dataset::open(dir)?;
+        if dataset.layout() == forefly_data::DatasetLayout::Episodes
+            && let Some((id, split)) = crate::data::recorded::first_evaluation_episode(
+                dataset.entries().iter().map(|e| e.id.as_str()),
+            )
+        {
+            return Err(TrainError::EvaluationEpisode {
+                dir: dir.to_path_buf(),
+                episode: id.to_owned(),
+                split: split.to_string(),
+            });
+        }
         let plan = DataPlan::new(dataset.len(), config.episodes, config.holdout_episodes);
         let order: Vec<usize> = plan.train.iter().chain(&plan.holdout).copied().collect();
         let entries = dataset.entries();

@@ -54,6 +54,14 @@ pub struct RunConfig {
     /// (docs/history/10-direction-term-with-average.md); 0: the paper's
     /// objective alone.
     pub direction_weight: f64,
+    /// Weight of the target probe's term ([`forefly_losses::TargetBelowLoss`]):
+    /// the network also predicts, from the action queries' states, whether
+    /// the target is below it (the ideal detector's label, a training
+    /// signal only; [`forefly_model::ForeFlyConfig::target_probe`]), so that
+    /// it learns to find the instruction's target in its views. 1 by
+    /// default (issue 17, docs/history/26-distractor-world-no-notice.md);
+    /// 0: no probe.
+    pub target_probe_weight: f64,
     /// Training episodes the expert also flies with noise injected
     /// ([`crate::Prepared::perturbed`], DART): their states, off the route,
     /// are labelled with the expert's way back. 0: none.
@@ -159,6 +167,7 @@ impl Default for RunConfig {
             turn_repeat: 4,
             detour_repeat: 1,
             direction_weight: 4.0,
+            target_probe_weight: 1.0,
             perturbed_episodes: 200,
             perturb_deg: 20.0,
             pretrain_steps: 1200,
@@ -197,6 +206,7 @@ impl RunConfig {
                     0
                 });
         config.visual.channels = if self.depth { 4 } else { 3 };
+        config.target_probe = self.target_probe_weight > 0.0;
         config
     }
 
@@ -258,6 +268,13 @@ impl RunConfig {
             return bad(
                 "direction_weight",
                 self.direction_weight.to_string(),
+                "a finite weight >= 0",
+            );
+        }
+        if !(self.target_probe_weight.is_finite() && self.target_probe_weight >= 0.0) {
+            return bad(
+                "target_probe_weight",
+                self.target_probe_weight.to_string(),
                 "a finite weight >= 0",
             );
         }

@@ -10,7 +10,7 @@ use std::time::Instant;
 use burn::module::Module;
 use forefly_agent::BatchShape;
 use forefly_data::SampleConfig;
-use forefly_losses::{DirectionLoss, Objective};
+use forefly_losses::{DirectionLoss, Objective, TargetBelowLoss};
 use forefly_model::{ForeFly, ForeFlyConfig, HeadStart, HeadVariant, save_checkpoint};
 use serde_json::json;
 
@@ -82,11 +82,13 @@ impl Run<'_> {
                 p.step
             ));
         }
-        let objective = if config.direction_weight > 0.0 {
-            Objective::paper().with(config.direction_weight, DirectionLoss)
-        } else {
-            Objective::paper()
-        };
+        let mut objective = Objective::paper();
+        if config.direction_weight > 0.0 {
+            objective = objective.with(config.direction_weight, DirectionLoss);
+        }
+        if config.target_probe_weight > 0.0 {
+            objective = objective.with(config.target_probe_weight, TargetBelowLoss);
+        }
         let sample_cfg = SampleConfig::default();
         let d = model.llm.d_model;
         let mut extra: Vec<Demo> = Vec::new();
