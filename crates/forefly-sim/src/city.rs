@@ -163,13 +163,25 @@ pub struct Landmark {
 impl Landmark {
     /// `"red car"`, `"tall grey tower"`.
     pub fn description(&self) -> String {
-        let size = match self.class {
+        format!("{}{} {}", self.size_word(), self.colour.name, self.class.noun())
+    }
+
+    /// Whether `other` has the same [`Landmark::description`] (without
+    /// building the strings).
+    pub fn same_description(&self, other: &Landmark) -> bool {
+        self.class == other.class
+            && self.colour == other.colour
+            && self.size_word() == other.size_word()
+    }
+
+    /// The size word of the description (`"tall "`, `"large "` or none).
+    fn size_word(&self) -> &'static str {
+        match self.class {
             SemanticClass::Tower if self.height_m > 70.0 => "tall ",
             SemanticClass::Statue if self.height_m > 6.5 => "large ",
             SemanticClass::Tent if self.size_m > 5.0 => "large ",
             _ => "",
-        };
-        format!("{size}{} {}", self.colour.name, self.class.noun())
+        }
     }
 }
 

@@ -72,14 +72,13 @@ pub fn targetable(city: &City, target: &Landmark) -> bool {
     if target.distractor_of.is_some() {
         return false;
     }
-    let name = target.description();
     let near = |d: &&Landmark| {
         d.id != target.id && (d.position.xy() - target.position.xy()).norm() < UNIQUE_WITHIN_M
     };
     let mut nearby = city.landmarks.iter().filter(near);
     let (mut class, mut colour) = (false, false);
     for d in nearby.by_ref() {
-        if d.description() == name {
+        if d.same_description(target) {
             return false;
         }
         if confusable(target, d) && in_distractor_ring(target, d) {

@@ -48,10 +48,10 @@ fn landmark_near(
     radius_m: f64,
     dist: impl Fn(Point2<f64>) -> f64,
 ) -> Option<&Landmark> {
-    let name = city.landmarks[target].description();
+    let named = &city.landmarks[target];
     city.landmarks
         .iter()
-        .filter(|l| l.id != target && l.description() != name)
+        .filter(|l| l.id != target && !l.same_description(named))
         .map(|l| (l, dist(l.position.xy())))
         .filter(|(_, d)| *d < radius_m)
         .max_by(|(a, da), (b, db)| {

@@ -296,16 +296,26 @@ pub(super) fn headline(runs: &RunSet) -> Result<String> {
         runs,
         &["outcomes", "forefly", "all", "full", "collided"],
     )?);
+    let sees = blank.iter().zip(&sr).all(|(b, t)| *b <= t / 3.0);
+    let reads = shuffled.iter().zip(&sr).all(|(x, t)| *x <= t / 2.0);
+    let uses = match (sees, reads) {
+        (true, true) => "it uses both its views and its instruction's words",
+        (true, false) => "it uses its views, but not yet its instruction's words",
+        (false, true) => "it uses its instruction's words, but not its views",
+        (false, false) => "it uses neither its views nor its instruction's words",
+    };
     Ok(format!(
         "At today's default, with no landing notice in a world of distractors, the tiny agent \
          reaches a mean SR of {} % (seen / unseen_map / unseen_object, seeds {}, `{}`), {collided:.1} % \
-         of its episodes colliding; with another episode's instruction {} %, with blank views {} % \
-         ([docs/results.md](docs/results.md)).\n",
+         of its episodes colliding; with another episode's instruction {} %, with blank views {} %: \
+         {uses} (issue 17 asks for {} % and at most half with another's words; \
+         [docs/results.md](docs/results.md)).\n",
         slash(&sr, 1),
         seed_list(runs, ", "),
         runs.commit,
         slash(&shuffled, 1),
         slash(&blank, 1),
+        slash(&MEAN_SR_BAR, 0),
     ))
 }
 
