@@ -15,8 +15,7 @@ use forefly_model::InstructionTokenizer;
 use forefly_sim::{PlannerConfig, Purpose, WorldCache};
 use forefly_train::{
     Baseline, DataRecord, EvalSet, Inputs, Instructions, OpenLoop, Views, evaluate_baseline,
-    evaluate_model_with, evaluate_recorded,
-    report,
+    evaluate_model_with, evaluate_recorded, report,
 };
 
 use crate::cli::{Bars, devices, parse_splits};
@@ -104,7 +103,10 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     let specs = match args.training_after {
         None => {
             let per_split = args.skip.checked_add(args.episodes).with_context(|| {
-                format!("--skip {} + --episodes {} overflows", args.skip, args.episodes)
+                format!(
+                    "--skip {} + --episodes {} overflows",
+                    args.skip, args.episodes
+                )
             })?;
             let all = EvalSet {
                 splits: parse_splits(&args.split)?,
@@ -120,7 +122,9 @@ pub(crate) fn run(args: &Args) -> Result<()> {
                 bail!("--training-after flies the training split (seen); leave --split out");
             }
             if args.skip > 0 {
-                bail!("--skip leaves out evaluation episodes; with --training-after, move N instead");
+                bail!(
+                    "--skip leaves out evaluation episodes; with --training-after, move N instead"
+                );
             }
             let mut worlds = WorldCache::new(PlannerConfig::default());
             let end = after.checked_add(args.episodes).with_context(|| {
@@ -146,10 +150,14 @@ pub(crate) fn run(args: &Args) -> Result<()> {
                 instructions: args.instructions,
                 views: args.views,
             };
-            evaluate_model_with(&model, &tokenizer, &specs, inputs, &device, &bars, "forefly")?
+            evaluate_model_with(
+                &model, &tokenizer, &specs, inputs, &device, &bars, "forefly",
+            )?
         }
         None if args.instructions != Instructions::True || args.views != Views::Rendered => {
-            bail!("--instructions and --views are inputs of a trained model: give it with --checkpoint")
+            bail!(
+                "--instructions and --views are inputs of a trained model: give it with --checkpoint"
+            )
         }
         None => evaluate_baseline(args.policy, &specs, args.seed, &bars)?,
     };
@@ -192,11 +200,14 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             "outcomes".into(),
             serde_json::Value::Object([(key, ends.to_json())].into_iter().collect()),
         );
-        json.insert("eval".into(), serde_json::json!({
-                "checkpoint": args.checkpoint, "policy": policy, "split": args.split,
-                "skip": args.skip, "episodes": args.episodes,
-                "training_after": args.training_after, "radius_m": args.radius,
-        }));
+        json.insert(
+            "eval".into(),
+            serde_json::json!({
+                    "checkpoint": args.checkpoint, "policy": policy, "split": args.split,
+                    "skip": args.skip, "episodes": args.episodes,
+                    "training_after": args.training_after, "radius_m": args.radius,
+            }),
+        );
         let text = serde_json::to_string_pretty(&json)?;
         std::fs::write(p, text + "\n").with_context(|| format!("writing {}", p.display()))?;
         eprintln!("wrote {}", p.display());

@@ -615,10 +615,22 @@ fn training_on_evaluation_episodes_is_refused() {
         "--purpose",
         "eval",
     ]);
-    assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
     let run = tmp.path().join("run");
     refused(
-        &["train", "--data", s(&data), "--out", s(&run), "--episodes", "1"],
+        &[
+            "train",
+            "--data",
+            s(&data),
+            "--out",
+            s(&run),
+            "--episodes",
+            "1",
+        ],
         &["unseen_object-", "evaluation episode", "eval-data"],
     );
     assert!(!run.join("model").exists(), "nothing trained");

@@ -267,9 +267,9 @@ pub fn make_batch(
             recent_pad: m2(recent_pad, [b, r_len]),
             route: f3(route, [b, a_max, d]),
             route_pad: m2(route_pad, [b, a_max]),
-            guidance: shape.guidance.map(|cfg| {
-                Tensor::<2>::from_data(TensorData::new(guide, [b, cfg.dims()]), device)
-            }),
+            guidance: shape
+                .guidance
+                .map(|cfg| Tensor::<2>::from_data(TensorData::new(guide, [b, cfg.dims()]), device)),
         },
         target_proximal: f3(tp, [b, tok, d]),
         target_route: f3(tc, [b, tok, d]),

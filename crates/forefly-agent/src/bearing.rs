@@ -87,7 +87,11 @@ fn near_depth_m(v: &forefly_sim::ViewImage) -> f64 {
 
 impl Policy for BearingPolicy {
     fn name(&self) -> &str {
-        if self.avoid { "bearing-avoid" } else { "bearing" }
+        if self.avoid {
+            "bearing-avoid"
+        } else {
+            "bearing"
+        }
     }
     fn needs_views(&self) -> bool {
         self.avoid

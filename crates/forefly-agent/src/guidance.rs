@@ -28,7 +28,9 @@ pub const GUIDANCE_DIMS: usize = 6;
 
 /// Whether the guidance token carries a landing notice: TravelUAV's two
 /// assistant levels, without its detector (issue 17).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum LandingNotice {
     /// No notice: the vector's first five entries only (the default).

@@ -160,7 +160,11 @@ mod tests {
                 .expect("episodes"),
         );
         let a = shuffle_instructions(&specs, SHUFFLE_SEED);
-        assert_eq!(a, shuffle_instructions(&specs, SHUFFLE_SEED), "the same pairing every run");
+        assert_eq!(
+            a,
+            shuffle_instructions(&specs, SHUFFLE_SEED),
+            "the same pairing every run"
+        );
         for (old, new) in specs.iter().zip(&a) {
             assert_ne!(old.instruction, new.instruction, "{}", old.id);
             let donor = specs
@@ -178,6 +182,9 @@ mod tests {
         assert_eq!(Inputs::SHUFFLED.suffix(), "-shuffled");
         assert_eq!(Inputs::BLANK.suffix(), "-blank");
         assert!("sideways".parse::<Views>().is_err());
-        assert_eq!("shuffled".parse::<Instructions>().ok(), Some(Instructions::Shuffled));
+        assert_eq!(
+            "shuffled".parse::<Instructions>().ok(),
+            Some(Instructions::Shuffled)
+        );
     }
 }

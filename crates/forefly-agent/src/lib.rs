@@ -63,8 +63,7 @@ pub use features::{EpisodeFeatures, FEATURES_KEY, image_pixels};
 pub use flight::{FlightConfig, FlightTimes, Rollout, fly, fly_timed, pose_records};
 pub use guidance::{
     GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, LandingNotice, guidance,
-    rotate_yaw,
-    start_bearing,
+    rotate_yaw, start_bearing,
 };
 pub use inputs::{Inputs, Instructions, SHUFFLE_SEED, Views, shuffle_instructions};
 pub use pools::{scoped_parts, thread_pools};

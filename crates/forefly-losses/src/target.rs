@@ -24,9 +24,7 @@ impl LossTerm for TargetBelowLoss {
 
     fn forward(&self, b: &LossBatch) -> Tensor<1> {
         match (&b.target_logit, &b.target_below) {
-            (Some(s), Some(y)) => {
-                (softplus(s.clone(), 1.0) - y.clone() * s.clone()).mean()
-            }
+            (Some(s), Some(y)) => (softplus(s.clone(), 1.0) - y.clone() * s.clone()).mean(),
             _ => Tensor::zeros([1], &b.magnitude.device()),
         }
     }

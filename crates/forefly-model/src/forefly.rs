@@ -204,7 +204,9 @@ impl ForeFlyConfig {
             action_queries: init.init([self.n_action_queries, d], device),
             g: LinearConfig::new(d, d).init(device),
             head: ActionHeadConfig::new(d, head).init(device),
-            target_probe: self.target_probe.then(|| LinearConfig::new(d, 1).init(device)),
+            target_probe: self
+                .target_probe
+                .then(|| LinearConfig::new(d, 1).init(device)),
             proximal: self.proximal,
             route_critical: self.route_critical,
         })

@@ -163,7 +163,12 @@ pub struct Landmark {
 impl Landmark {
     /// `"red car"`, `"tall grey tower"`.
     pub fn description(&self) -> String {
-        format!("{}{} {}", self.size_word(), self.colour.name, self.class.noun())
+        format!(
+            "{}{} {}",
+            self.size_word(),
+            self.colour.name,
+            self.class.noun()
+        )
     }
 
     /// Whether `other` has the same [`Landmark::description`] (without
@@ -515,7 +520,13 @@ impl City {
                     Vector3::new(len / 2.0, wid / 2.0, hgt / 2.0)
                 };
                 let id = self.add_landmark(class, colour, at, len, hgt);
-                self.add(Solid::Box { half }, up(hgt / 2.0), class, colour.rgb, Some(id));
+                self.add(
+                    Solid::Box { half },
+                    up(hgt / 2.0),
+                    class,
+                    colour.rgb,
+                    Some(id),
+                );
                 id
             }
             SemanticClass::Statue => {

@@ -92,7 +92,11 @@ pub fn targetable(city: &City, target: &Landmark) -> bool {
 /// The confusable landmark of `target`'s ring nearest the start-to-target
 /// line from `start` (metres), if one lies within [`ON_THE_WAY_M`] of it
 /// and between the two.
-pub fn on_the_way<'a>(city: &'a City, target: &Landmark, start: Point2<f64>) -> Option<&'a Landmark> {
+pub fn on_the_way<'a>(
+    city: &'a City,
+    target: &Landmark,
+    start: Point2<f64>,
+) -> Option<&'a Landmark> {
     let t = target.position.xy();
     let line = t - start;
     let len2 = line.norm_squared().max(1e-9);
@@ -115,7 +119,12 @@ fn footprint(o: &Object) -> [f64; 4] {
         Solid::Box { half } => (half.x, half.y),
         Solid::Cylinder { radius, .. } | Solid::Ball { radius } => (radius, radius),
     };
-    [o.centre.x - hx, o.centre.y - hy, o.centre.x + hx, o.centre.y + hy]
+    [
+        o.centre.x - hx,
+        o.centre.y - hy,
+        o.centre.x + hx,
+        o.centre.y + hy,
+    ]
 }
 
 impl City {
@@ -172,8 +181,13 @@ impl City {
                     let p = Point2::new(at.x + r * a.cos(), at.y + r * a.sin());
                     if self.free_for(p, radius) {
                         let north_south = rng.chance(0.5);
-                        let id =
-                            self.landmark_object(c, rgb, Point3::new(p.x, p.y, 0.0), north_south, rng);
+                        let id = self.landmark_object(
+                            c,
+                            rgb,
+                            Point3::new(p.x, p.y, 0.0),
+                            north_south,
+                            rng,
+                        );
                         self.landmarks[id].distractor_of = Some(host);
                         break;
                     }
@@ -204,9 +218,19 @@ mod tests {
                     .iter()
                     .filter(|d| d.distractor_of == Some(host.id))
                     .collect();
-                assert!(mine.len() >= 2, "landmark {}: {} distractors", host.id, mine.len());
+                assert!(
+                    mine.len() >= 2,
+                    "landmark {}: {} distractors",
+                    host.id,
+                    mine.len()
+                );
                 for d in &mine {
-                    assert!(confusable(host, d), "{} beside {}", d.description(), host.description());
+                    assert!(
+                        confusable(host, d),
+                        "{} beside {}",
+                        d.description(),
+                        host.description()
+                    );
                     assert!(in_distractor_ring(host, d));
                     assert!(
                         !crate::TRAIN_TARGETS.contains(&host.class)
@@ -236,7 +260,15 @@ mod tests {
             .iter()
             .position(|l| l.distractor_of.is_some())
             .expect("distractors");
-        assert!(city.landmarks[first..].iter().all(|l| l.distractor_of.is_some()));
-        assert!(city.landmarks[..first].iter().all(|l| l.distractor_of.is_none()));
+        assert!(
+            city.landmarks[first..]
+                .iter()
+                .all(|l| l.distractor_of.is_some())
+        );
+        assert!(
+            city.landmarks[..first]
+                .iter()
+                .all(|l| l.distractor_of.is_none())
+        );
     }
 }

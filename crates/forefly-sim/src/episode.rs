@@ -371,7 +371,9 @@ mod tests {
         for split in [Split::UnseenMap, Split::UnseenObject] {
             for k in [0, 7, 999_999] {
                 let e = episode_slot(split, Purpose::Train, k).expect_err("no training stream");
-                assert!(matches!(&e, SimError::NoTrainingStream { split: s } if *s == split.to_string()));
+                assert!(
+                    matches!(&e, SimError::NoTrainingStream { split: s } if *s == split.to_string())
+                );
                 assert!(e.to_string().contains(split.as_str()), "{e}");
             }
         }

@@ -322,7 +322,11 @@ fn every_episode_has_distractors_and_the_expert_still_succeeds() {
             let city = &world.city;
             let target = &city.landmarks[spec.target.landmark];
             assert!(targetable(city, target), "{}", spec.id);
-            assert!(spec.instruction.contains(&target.description()), "{}", spec.instruction);
+            assert!(
+                spec.instruction.contains(&target.description()),
+                "{}",
+                spec.instruction
+            );
             let way = on_the_way(city, target, spec.start.position.xy()).expect("on the way");
             assert!(confusable(target, way) && in_distractor_ring(target, way));
             // Over the distractor on the way, looking down, its class is in view.

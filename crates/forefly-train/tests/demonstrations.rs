@@ -37,10 +37,13 @@ fn replaying_the_labels_in_the_simulator_reproduces_the_route() {
             "step {}: {got:?} vs {want:?}",
             s.t
         );
-        // The simulator turns the UAV exactly as the demonstration's poses do.
+        // The simulator turns the UAV as the demonstration's poses do, up to
+        // the last bit (the heading of the step taken from its direction and
+        // length against the heading of the positions' difference).
         let yaw = demo.meta.poses[(s.t + 1).min(samples.len() - 1)].yaw_rad;
         if !t.done {
-            assert_eq!(t.observation.pose.yaw_rad, yaw, "step {}", s.t);
+            let err = (t.observation.pose.yaw_rad - yaw).abs();
+            assert!(err < 1e-12, "step {}: yaw off by {err}", s.t);
         }
         assert_eq!(t.done, s.is_terminal(), "step {}", s.t);
     }

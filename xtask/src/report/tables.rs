@@ -124,9 +124,18 @@ pub(super) fn acceptance_table(
             runs,
             &["outcomes", "forefly", split, "full", "collided"],
         )?));
-        shuffled.push(mean(&per_seed(runs, &["forefly_shuffled", split, "full", "sr"])?));
-        blank.push(mean(&per_seed(runs, &["forefly_blank", split, "full", "sr"])?));
-        avoid.push(mean(&per_seed(runs, &["bearing_avoid", split, "full", "sr"])?));
+        shuffled.push(mean(&per_seed(
+            runs,
+            &["forefly_shuffled", split, "full", "sr"],
+        )?));
+        blank.push(mean(&per_seed(
+            runs,
+            &["forefly_blank", split, "full", "sr"],
+        )?));
+        avoid.push(mean(&per_seed(
+            runs,
+            &["bearing_avoid", split, "full", "sr"],
+        )?));
     }
     let all_collided = mean(&per_seed(
         runs,
@@ -289,8 +298,14 @@ pub(super) fn headline(runs: &RunSet) -> Result<String> {
     let (mut sr, mut shuffled, mut blank) = (Vec::new(), Vec::new(), Vec::new());
     for split in SPLITS {
         sr.push(mean(&per_seed(runs, &["forefly", split, "full", "sr"])?));
-        shuffled.push(mean(&per_seed(runs, &["forefly_shuffled", split, "full", "sr"])?));
-        blank.push(mean(&per_seed(runs, &["forefly_blank", split, "full", "sr"])?));
+        shuffled.push(mean(&per_seed(
+            runs,
+            &["forefly_shuffled", split, "full", "sr"],
+        )?));
+        blank.push(mean(&per_seed(
+            runs,
+            &["forefly_blank", split, "full", "sr"],
+        )?));
     }
     let collided = mean(&per_seed(
         runs,

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use burn::tensor::Device;
 use forefly_agent::{AgentError, EpisodeFeatures};
 use forefly_data::{DatasetLayout, EpisodeData, SampleConfig};
-use forefly_model::{InstructionTokenizer, VisualEncoder};
 use forefly_metrics::Split;
+use forefly_model::{InstructionTokenizer, VisualEncoder};
 use forefly_sim::{EpisodeSpec, PlannerConfig, WorldCache, parse_episode_id, sample_episode};
 use serde::{Deserialize, Serialize};
 
@@ -122,7 +122,9 @@ pub(crate) fn world_specs(ids: &[&str]) -> Option<Vec<EpisodeSpec>> {
 /// The first id of `ids` that names an episode of the built-in world's
 /// evaluation streams (any `unseen_map` or `unseen_object` episode, a
 /// `seen` one at or past [`forefly_sim::SEEN_EVAL_OFFSET`]), with its split.
-pub(crate) fn first_evaluation_episode<'a>(ids: impl IntoIterator<Item = &'a str>) -> Option<(&'a str, Split)> {
+pub(crate) fn first_evaluation_episode<'a>(
+    ids: impl IntoIterator<Item = &'a str>,
+) -> Option<(&'a str, Split)> {
     ids.into_iter().find_map(|id| {
         let (split, _, index) = parse_episode_id(id)?;
         (split != Split::Seen || index >= forefly_sim::SEEN_EVAL_OFFSET).then_some((id, split))

@@ -238,7 +238,12 @@ mod tests {
                         let lit = f64::from(named.rgb[c]) * lambert;
                         (lit * (1.0 - haze) + sky[c] * haze).clamp(0.0, 255.0) as u8
                     });
-                    assert_eq!(palette_bin(rgb), k, "{} at {lambert}, haze {haze}", named.name);
+                    assert_eq!(
+                        palette_bin(rgb),
+                        k,
+                        "{} at {lambert}, haze {haze}",
+                        named.name
+                    );
                 }
             }
         }

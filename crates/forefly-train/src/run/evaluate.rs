@@ -22,7 +22,15 @@ pub fn evaluate_model(
     observer: &dyn Observer,
     task: &str,
 ) -> Result<Vec<Episode>> {
-    evaluate_model_with(model, tokenizer, specs, Inputs::TRUE, device, observer, task)
+    evaluate_model_with(
+        model,
+        tokenizer,
+        specs,
+        Inputs::TRUE,
+        device,
+        observer,
+        task,
+    )
 }
 
 /// [`evaluate_model`] with `inputs` in place of the true instruction and

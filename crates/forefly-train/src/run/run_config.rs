@@ -197,14 +197,11 @@ impl RunConfig {
     /// The network this run trains: the preset, with the guidance token
     /// when [`RunConfig::guidance`] is on.
     pub fn model_config(&self) -> ForeFlyConfig {
-        let mut config =
-            self.preset
-                .config()
-                .with_guidance_dims(if self.guidance {
-                    self.landing_notice.dims()
-                } else {
-                    0
-                });
+        let mut config = self.preset.config().with_guidance_dims(if self.guidance {
+            self.landing_notice.dims()
+        } else {
+            0
+        });
         config.visual.channels = if self.depth { 4 } else { 3 };
         config.target_probe = self.target_probe_weight > 0.0;
         config
