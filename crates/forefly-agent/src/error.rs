@@ -144,3 +144,18 @@ pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> Age
     let path = path.into();
     move |source| AgentError::Io { path, source }
 }
+
+/// The values of `t` on the host, as f32 (`what` names the tensor in the
+/// error).
+pub(crate) fn host<const N: usize>(
+    t: burn::tensor::Tensor<N>,
+    what: &'static str,
+) -> Result<Vec<f32>> {
+    t.into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .map_err(|e| AgentError::Readback {
+            what,
+            reason: format!("{e:?}"),
+        })
+}

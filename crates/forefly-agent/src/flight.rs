@@ -16,7 +16,7 @@ use forefly_sim::{Action, Env, EnvConfig, EpisodeSpec, SimEnv};
 use nalgebra::Vector3;
 
 use crate::batch::{BatchShape, EpisodeView, make_batch};
-use crate::error::{AgentError, Result};
+use crate::error::{AgentError, Result, host};
 use crate::features::{EpisodeFeatures, encode_views};
 use crate::inputs::Views;
 use crate::pools::{scoped_parts, thread_pools};
@@ -55,16 +55,6 @@ fn memory_error(episode: &str, e: forefly_memory::MemoryError) -> AgentError {
         episode: episode.to_owned(),
         source: e,
     })
-}
-
-fn host<const N: usize>(t: burn::tensor::Tensor<N>, what: &'static str) -> Result<Vec<f32>> {
-    t.into_data()
-        .convert::<f32>()
-        .try_to_vec()
-        .map_err(|e| AgentError::Readback {
-            what,
-            reason: format!("{e:?}"),
-        })
 }
 
 /// How closed-loop flights run.

@@ -22,7 +22,7 @@ use nalgebra::{Point2, Point3};
 
 use crate::city::{City, Landmark, Object, Solid};
 use crate::rng::Rng;
-use crate::semantic::{PALETTE, SemanticClass};
+use crate::semantic::{PALETTE, SemanticClass, TRAIN_TARGETS};
 
 /// Distractors placed around each landmark that can be a target.
 pub const PER_LANDMARK: usize = 4;
@@ -160,8 +160,8 @@ impl City {
                 let l = &self.landmarks[host];
                 (l.class, l.colour, l.position)
             };
-            let classes: Vec<SemanticClass> = if crate::TRAIN_TARGETS.contains(&class) {
-                crate::TRAIN_TARGETS.to_vec()
+            let classes: Vec<SemanticClass> = if TRAIN_TARGETS.contains(&class) {
+                TRAIN_TARGETS.to_vec()
             } else {
                 TARGETABLE.to_vec()
             };
@@ -233,8 +233,7 @@ mod tests {
                     );
                     assert!(in_distractor_ring(host, d));
                     assert!(
-                        !crate::TRAIN_TARGETS.contains(&host.class)
-                            || crate::TRAIN_TARGETS.contains(&d.class),
+                        !TRAIN_TARGETS.contains(&host.class) || TRAIN_TARGETS.contains(&d.class),
                         "a {} beside a training target",
                         d.class.noun()
                     );

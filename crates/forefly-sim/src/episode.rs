@@ -30,7 +30,7 @@ use crate::kinematics::{Pose, heading_after};
 use crate::planner::{Expert, Occupancy, PlannerConfig, resample};
 use crate::rng::Rng;
 use crate::scene::Scene;
-use crate::semantic::SemanticClass;
+use crate::semantic::{HELD_OUT_TARGETS, SemanticClass, TRAIN_TARGETS};
 
 /// Training map seeds (`seen`, `unseen_object`).
 pub const SEEN_MAP_SEEDS: std::ops::Range<u64> = 0..32;
@@ -40,12 +40,6 @@ pub const UNSEEN_MAP_SEEDS: std::ops::Range<u64> = 1000..1008;
 pub const START_ALTITUDE_M: f64 = 5.0;
 /// First episode index of `seen` evaluation episodes.
 pub const SEEN_EVAL_OFFSET: usize = 1_000_000;
-
-/// Target categories of training and of `seen`/`unseen_map` episodes.
-pub const TRAIN_TARGETS: [SemanticClass; 3] =
-    [SemanticClass::Car, SemanticClass::Bus, SemanticClass::Tent];
-/// Target categories of `unseen_object` episodes (never targets in training).
-pub const HELD_OUT_TARGETS: [SemanticClass; 2] = [SemanticClass::Statue, SemanticClass::Kiosk];
 
 /// What an episode set is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

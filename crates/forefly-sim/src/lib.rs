@@ -32,9 +32,9 @@ pub use distractors::{
 };
 pub use env::{Env, EnvConfig, Observation, SimEnv, StepInfo, Transition};
 pub use episode::{
-    EPISODES_PER_STREAM, EpisodeSpec, HELD_OUT_TARGETS, Purpose, SEEN_EVAL_OFFSET, SEEN_MAP_SEEDS,
-    START_ALTITUDE_M, TRAIN_TARGETS, TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_id,
-    episode_slot, find_episode, parse_episode_id, sample_episode, target_classes,
+    EPISODES_PER_STREAM, EpisodeSpec, Purpose, SEEN_EVAL_OFFSET, SEEN_MAP_SEEDS, START_ALTITUDE_M,
+    TargetSpec, UNSEEN_MAP_SEEDS, World, city_config, episode_id, episode_slot, find_episode,
+    parse_episode_id, sample_episode, target_classes,
 };
 pub use error::{Result, SimError};
 pub use image::{ViewImage, write_rgb_png};
@@ -44,5 +44,5 @@ pub use planner::{Expert, Occupancy, PlannerConfig, resample};
 pub use policy::{ExpertPolicy, FixedPolicy, Policy, RandomPolicy, rollout};
 pub use rng::Rng;
 pub use scene::{Hit, Scene};
-pub use semantic::{NamedColour, PALETTE, SemanticClass};
+pub use semantic::{HELD_OUT_TARGETS, NamedColour, PALETTE, SemanticClass, TRAIN_TARGETS};
 pub use world_cache::WorldCache;

@@ -82,6 +82,12 @@ impl SemanticClass {
     }
 }
 
+/// Target categories of training and of `seen`/`unseen_map` episodes.
+pub const TRAIN_TARGETS: [SemanticClass; 3] =
+    [SemanticClass::Car, SemanticClass::Bus, SemanticClass::Tent];
+/// Target categories of `unseen_object` episodes (never targets in training).
+pub const HELD_OUT_TARGETS: [SemanticClass; 2] = [SemanticClass::Statue, SemanticClass::Kiosk];
+
 /// A named colour of a landmark.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct NamedColour {

@@ -334,7 +334,7 @@ fn every_episode_has_distractors_and_the_expert_still_succeeds() {
                 position: way.position + Vector3::new(0.0, 0.0, 30.0),
                 yaw_rad: 0.0,
             };
-            let down = renderer.render(&city, &world.scene, &above, View::Down);
+            let down = renderer.render(city, &world.scene, &above, View::Down);
             let class = way.class as u8;
             seen_distractor += usize::from(down.semantic.contains(&class));
             let episode = rollout(&mut env, &mut ExpertPolicy::new(), &spec).expect("flies");
