@@ -156,7 +156,7 @@ pub struct Landmark {
     /// Whether it lies within 25 m of the river.
     pub near_river: bool,
     /// The landmark it was placed around as a distractor (never a target
-    /// itself: [`crate::distractors`]), `None` for the city's own landmarks.
+    /// itself: [`crate::targetable`]), `None` for the city's own landmarks.
     pub distractor_of: Option<usize>,
 }
 

@@ -13,7 +13,7 @@
 //!
 //! An episode starts on a street at 5 m altitude, 80 to 320 m (horizontally)
 //! from its target, with a distractor of the target (same class or same
-//! colour, [`crate::distractors`]) within 10 m of the line between them; its
+//! colour, `distractors.rs`) within 10 m of the line between them; its
 //! target is named uniquely by its description within 150 m; its ground
 //! truth is the expert's route, checked collision-free, ending within 15 m
 //! of the target.
