@@ -81,6 +81,30 @@ fn field<'a>(obj: &'a Value, key: &str, at: &str) -> Result<&'a str> {
         .with_context(|| format!("{at}: field `{key}` (a string) is missing"))
 }
 
+/// `(seed, JSON)` of each `"seed": "file"` of `files`, the files read from
+/// `dir`; `at` names the manifest entry in errors.
+fn seed_files(
+    dir: &Path,
+    at: &str,
+    files: &serde_json::Map<String, Value>,
+) -> Result<Vec<(u64, Value)>> {
+    let mut out = Vec::with_capacity(files.len());
+    for (seed, file) in files {
+        let seed: u64 = seed
+            .parse()
+            .with_context(|| format!("{at}: seed {seed:?} is not a number"))?;
+        let file = file
+            .as_str()
+            .with_context(|| format!("{at}: seed {seed}: expected a file name"))?;
+        let p = dir.join(file);
+        let text = std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
+        let v: Value =
+            serde_json::from_slice(&text).with_context(|| format!("{}: JSON", p.display()))?;
+        out.push((seed, v));
+    }
+    Ok(out)
+}
+
 fn read_manifest(dir: &Path) -> Result<BTreeMap<String, RunSet>> {
     let path = dir.join("manifest.json");
     let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
@@ -104,43 +128,20 @@ fn read_manifest(dir: &Path) -> Result<BTreeMap<String, RunSet>> {
         let Some(files) = entry.get("seeds").and_then(Value::as_object) else {
             bail!("{at}: field `seeds` (seed -> results file) is missing");
         };
-        let mut seeds = Vec::new();
-        for (seed, file) in files {
-            let seed: u64 = seed
-                .parse()
-                .with_context(|| format!("{at}: seed {seed:?} is not a number"))?;
-            let file = file
-                .as_str()
-                .with_context(|| format!("{at}: seed {seed}: expected a file name"))?;
-            let p = dir.join(file);
-            let text = std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
-            let results: Value =
-                serde_json::from_slice(&text).with_context(|| format!("{}: JSON", p.display()))?;
-            seeds.push((seed, results));
-        }
+        let mut seeds = seed_files(dir, &at, files)?;
         seeds.sort_by_key(|(s, _)| *s);
         if seeds.is_empty() {
             bail!("{at}: no seed");
         }
-        let mut further = Vec::new();
-        if let Some(files) = entry.get("further") {
-            let Some(files) = files.as_object() else {
-                bail!("{at}: field `further` must map seeds to `eval --json` files");
-            };
-            for (seed, file) in files {
-                let seed: u64 = seed
-                    .parse()
-                    .with_context(|| format!("{at}: further: seed {seed:?} is not a number"))?;
-                let file = file
-                    .as_str()
-                    .with_context(|| format!("{at}: further: seed {seed}: expected a file name"))?;
-                let p = dir.join(file);
-                let text = std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
-                let v: Value = serde_json::from_slice(&text)
-                    .with_context(|| format!("{}: JSON", p.display()))?;
-                further.push((seed, v));
+        let further = match entry.get("further") {
+            None => Vec::new(),
+            Some(files) => {
+                let Some(files) = files.as_object() else {
+                    bail!("{at}: field `further` must map seeds to `eval --json` files");
+                };
+                seed_files(dir, &format!("{at}: further"), files)?
             }
-        }
+        };
         let ideal = match entry.get("ideal") {
             None => None,
             Some(v) => Some(

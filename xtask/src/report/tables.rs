@@ -49,6 +49,14 @@ fn per_seed(runs: &RunSet, path: &[&str]) -> Result<Vec<f64>> {
     runs.seeds.iter().map(|(_, r)| num(r, path)).collect()
 }
 
+/// The mean over seeds of `policy`'s SR on each split, in [`SPLITS`] order.
+fn split_sr_means(runs: &RunSet, policy: &str) -> Result<Vec<f64>> {
+    SPLITS
+        .iter()
+        .map(|split| Ok(mean(&per_seed(runs, &[policy, split, "full", "sr"])?)))
+        .collect()
+}
+
 fn mean(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len().max(1) as f64
 }
@@ -115,7 +123,9 @@ pub(super) fn acceptance_table(
         holds(total.iter().all(|&t| t <= 900.0))
     );
     let (mut sr, mut lowest, mut collided) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut shuffled, mut blank, mut avoid) = (Vec::new(), Vec::new(), Vec::new());
+    let shuffled = split_sr_means(runs, "forefly_shuffled")?;
+    let blank = split_sr_means(runs, "forefly_blank")?;
+    let avoid = split_sr_means(runs, "bearing_avoid")?;
     for split in SPLITS {
         let f = per_seed(runs, &["forefly", split, "full", "sr"])?;
         lowest.push(f.iter().copied().fold(f64::INFINITY, f64::min));
@@ -123,18 +133,6 @@ pub(super) fn acceptance_table(
         collided.push(mean(&per_seed(
             runs,
             &["outcomes", "forefly", split, "full", "collided"],
-        )?));
-        shuffled.push(mean(&per_seed(
-            runs,
-            &["forefly_shuffled", split, "full", "sr"],
-        )?));
-        blank.push(mean(&per_seed(
-            runs,
-            &["forefly_blank", split, "full", "sr"],
-        )?));
-        avoid.push(mean(&per_seed(
-            runs,
-            &["bearing_avoid", split, "full", "sr"],
         )?));
     }
     let all_collided = mean(&per_seed(
@@ -179,10 +177,7 @@ pub(super) fn acceptance_table(
     );
     match runs.ideal.as_ref().and_then(|n| sets.get(n)) {
         Some(ideal) => {
-            let mut isr = Vec::new();
-            for split in SPLITS {
-                isr.push(mean(&per_seed(ideal, &["forefly", split, "full", "sr"])?));
-            }
+            let isr = split_sr_means(ideal, "forefly")?;
             let _ = writeln!(
                 s,
                 "| `--landing-notice ideal`: mean SR (seeds {}) | >= 80 % every split | {} % | {} |",
@@ -295,18 +290,9 @@ pub(super) fn holdout_table(runs: &RunSet) -> Result<String> {
 }
 
 pub(super) fn headline(runs: &RunSet) -> Result<String> {
-    let (mut sr, mut shuffled, mut blank) = (Vec::new(), Vec::new(), Vec::new());
-    for split in SPLITS {
-        sr.push(mean(&per_seed(runs, &["forefly", split, "full", "sr"])?));
-        shuffled.push(mean(&per_seed(
-            runs,
-            &["forefly_shuffled", split, "full", "sr"],
-        )?));
-        blank.push(mean(&per_seed(
-            runs,
-            &["forefly_blank", split, "full", "sr"],
-        )?));
-    }
+    let sr = split_sr_means(runs, "forefly")?;
+    let shuffled = split_sr_means(runs, "forefly_shuffled")?;
+    let blank = split_sr_means(runs, "forefly_blank")?;
     let collided = mean(&per_seed(
         runs,
         &["outcomes", "forefly", "all", "full", "collided"],
