@@ -169,6 +169,10 @@ impl Chunk {
             target_magnitude: self.target_mag.clone(),
             target_logit: None,
             target_below: None,
+            class_logits: None,
+            colour_logits: None,
+            target_class: None,
+            target_colour: None,
         };
         let (loss, _) = Objective::paper().forward(&batch);
         GradientsParams::from_grads((loss * weight).backward(), model)

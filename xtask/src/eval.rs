@@ -290,12 +290,12 @@ fn open_loop(args: &Args, data: &Path) -> Result<()> {
 /// The open-loop figures as a Markdown table, one row per split.
 fn open_loop_table(rows: &[(String, OpenLoop)]) -> String {
     let mut s = String::from(
-        "| Split | samples | direction err (deg) | at turns (deg) | magnitude err (m) | stop precision | stop recall | L_W | L_A |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| Split | samples | direction err (deg) | at turns (deg) | magnitude err (m) | stop precision | stop recall | target-below precision | target-below recall | L_W | L_A |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
     );
     for (name, o) in rows {
         let _ = writeln!(
             s,
-            "| {name} | {} | {:.2} | {:.2} ({} turns) | {:.3} | {:.2} | {:.2} | {:.4} | {:.4} |",
+            "| {name} | {} | {:.2} | {:.2} ({} turns) | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {:.4} | {:.4} |",
             o.samples,
             o.direction_error_deg,
             o.turn_direction_error_deg,
@@ -303,6 +303,8 @@ fn open_loop_table(rows: &[(String, OpenLoop)]) -> String {
             o.magnitude_error_m,
             o.stop_precision,
             o.stop_recall,
+            o.target_precision,
+            o.target_recall,
             o.world_loss,
             o.action_loss
         );

@@ -40,6 +40,20 @@ pub struct EpisodeView<'a> {
     pub target: [f64; 3],
     /// `ψ` of every frame.
     pub features: &'a EpisodeFeatures,
+    /// The target's class and colour, as the grounding head's labels
+    /// (`None`: not known, e.g. TravelUAV's objects, or a flight).
+    pub phrase: Option<TargetPhrase>,
+}
+
+/// A target's (class, colour) in the vocabulary of the encoder's presence
+/// head ([`forefly_model::VisualEncoder::pair_logits`]): pair label
+/// `class * colours + colour`. A training label only.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct TargetPhrase {
+    /// Class index among the head's classes.
+    pub class: usize,
+    /// Colour index among its colours.
+    pub colour: usize,
 }
 
 /// Inputs and targets of `B` samples.
@@ -59,8 +73,13 @@ pub struct TrainBatch {
     pub magnitude: Tensor<1>,
     /// 1 where the target is inside the down camera's view (the ideal
     /// detector, [`crate::LandingNotice::Ideal`]'s entry), else 0, `[B]`: the
-    /// target probe's label, whatever the network's landing-notice level.
+    /// grounding head's label, whatever the network's landing-notice level.
     pub target_below: Tensor<1>,
+    /// The target's class, one-hot `[B, C]` (a zero row where not known);
+    /// `None` for a network without the grounding head.
+    pub target_class: Option<Tensor<2>>,
+    /// The target's colour, one-hot `[B, K]`, likewise.
+    pub target_colour: Option<Tensor<2>>,
 }
 
 impl TrainBatch {
@@ -77,8 +96,12 @@ impl TrainBatch {
             target_direction: self.direction,
             magnitude: out.action.magnitude,
             target_magnitude: self.magnitude,
-            target_logit: out.target_logit,
             target_below: Some(self.target_below),
+            target_logit: out.target_logit,
+            class_logits: out.grounding.as_ref().map(|g| g.class_logits.clone()),
+            colour_logits: out.grounding.map(|g| g.colour_logits),
+            target_class: self.target_class,
+            target_colour: self.target_colour,
         }
     }
 }
@@ -95,6 +118,9 @@ pub struct BatchShape {
     /// Build the guidance vectors (for a network with `guidance_dims` of
     /// [`LandingNotice::dims`]); `None`: no guidance.
     pub guidance: Option<GuidanceConfig>,
+    /// Classes and colours of the grounding head's labels (`None`: a
+    /// network without the head; the batch then has no phrase labels).
+    pub phrase: Option<[usize; 2]>,
 }
 
 impl BatchShape {
@@ -123,6 +149,7 @@ impl BatchShape {
             max_instruction: 64,
             pad_id: 0,
             guidance,
+            phrase: None,
         })
     }
 
@@ -149,13 +176,26 @@ impl BatchShape {
 
     /// [`BatchShape::for_guidance_dims`] of a network's configuration.
     pub fn for_config(config: &ForeFlyConfig) -> Result<Self> {
-        Self::for_guidance_dims(config.guidance_dims)
+        let colours = config.grounding_colours.max(1);
+        Ok(Self {
+            phrase: config
+                .grounding
+                .then_some([config.visual.pair_labels / colours, colours]),
+            ..Self::for_guidance_dims(config.guidance_dims)?
+        })
     }
 
     /// [`BatchShape::for_guidance_dims`] of a built network (the width its
     /// guidance token's projection reads).
     pub fn for_model(model: &ForeFly) -> Result<Self> {
-        Self::for_guidance_dims(model.guidance.as_ref().map_or(0, |l| l.weight.dims()[0]))
+        let dims = model.guidance.as_ref().map_or(0, |l| l.weight.dims()[0]);
+        Ok(Self {
+            phrase: model
+                .grounding
+                .as_ref()
+                .map(|g| [g.class.weight.dims()[1], g.colour.weight.dims()[1]]),
+            ..Self::for_guidance_dims(dims)?
+        })
     }
 }
 
@@ -200,9 +240,15 @@ pub fn make_batch(
     let mut histories = Vec::with_capacity(b);
     let mut guide = Vec::with_capacity(b * GUIDANCE_DIMS);
     let mut below = Vec::with_capacity(b);
+    let [classes, colours] = shape.phrase.unwrap_or([0, 0]);
+    let (mut one_class, mut one_colour) = (vec![0f32; b * classes], vec![0f32; b * colours]);
     let detector = GuidanceConfig::default();
 
-    for ((e, s), text) in items.iter().zip(&instr) {
+    for (i, ((e, s), text)) in items.iter().zip(&instr).enumerate() {
+        if let Some(p) = e.phrase.filter(|p| p.class < classes && p.colour < colours) {
+            one_class[i * classes + p.class] = 1.0;
+            one_colour[i * colours + p.colour] = 1.0;
+        }
         for j in 0..l_i {
             ids.push(i64::from(text.get(j).copied().unwrap_or(shape.pad_id)));
             ids_pad.push(j >= text.len());
@@ -277,5 +323,11 @@ pub fn make_batch(
         direction: Tensor::from_data(TensorData::new(dir, [b, 3]), device),
         magnitude: Tensor::from_data(TensorData::new(mag, [b]), device),
         target_below: Tensor::from_data(TensorData::new(below, [b]), device),
+        target_class: shape
+            .phrase
+            .map(|_| Tensor::from_data(TensorData::new(one_class, [b, classes]), device)),
+        target_colour: shape
+            .phrase
+            .map(|_| Tensor::from_data(TensorData::new(one_colour, [b, colours]), device)),
     }
 }

@@ -426,6 +426,7 @@ impl Running {
                 .features
                 .as_ref()
                 .ok_or_else(|| missing_features(&self.spec.id))?,
+            phrase: None,
         })
     }
 }

@@ -52,7 +52,7 @@ mod inputs;
 mod pools;
 
 pub use baseline::Baseline;
-pub use batch::{BatchShape, EpisodeView, TrainBatch, make_batch};
+pub use batch::{BatchShape, EpisodeView, TargetPhrase, TrainBatch, make_batch};
 pub use bearing::BearingPolicy;
 pub use error::{AgentError, Result};
 pub use evaluate::{

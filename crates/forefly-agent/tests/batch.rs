@@ -64,6 +64,7 @@ fn batches_read_only_the_past_and_target_the_right_frames() {
         yaws: &yaws,
         target: TARGET,
         features: &feats,
+        phrase: None,
     };
     let traj = TrajectoryEncoderConfig::new(D)
         .with_max_points(8)
@@ -73,6 +74,7 @@ fn batches_read_only_the_past_and_target_the_right_frames() {
         max_instruction: 2,
         pad_id: 0,
         guidance: Some(GuidanceConfig::default()),
+        phrase: None,
     };
     let last = samples.len() - 1;
     let picks = [0, 7, 20, last];
@@ -211,6 +213,7 @@ fn without_guidance_history_and_labels_stay_in_the_body_frame() {
         yaws: &yaws,
         target: TARGET,
         features: &feats,
+        phrase: None,
     };
     let traj = TrajectoryEncoderConfig::new(D)
         .with_max_points(8)
@@ -229,4 +232,61 @@ fn without_guidance_history_and_labels_stay_in_the_body_frame() {
     for (got, want) in dir.iter().zip([1.0, 0.0, 0.0, 1.0, 0.0, 0.0]) {
         assert!((got - want).abs() < 1e-6, "{dir:?}");
     }
+}
+
+#[test]
+fn phrase_labels_are_one_hot_where_known_and_zero_where_not() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    let poses = flight();
+    let samples = build_samples("e", &poses, &SampleConfig::default()).expect("samples");
+    let feats = features(poses.len());
+    let positions: Vec<[f64; 3]> = poses.iter().map(|p| p.position).collect();
+    let yaws: Vec<f64> = poses.iter().map(|p| p.yaw_rad).collect();
+    let tokens = [5u32, 6, 7];
+    let known = EpisodeView {
+        tokens: &tokens,
+        positions: &positions,
+        yaws: &yaws,
+        target: TARGET,
+        features: &feats,
+        phrase: Some(forefly_agent::TargetPhrase {
+            class: 2,
+            colour: 1,
+        }),
+    };
+    let unknown = EpisodeView {
+        phrase: None,
+        ..known
+    };
+    let traj = TrajectoryEncoderConfig::new(D)
+        .with_max_points(8)
+        .init(&device);
+    let shape = BatchShape {
+        recent: 5,
+        max_instruction: 4,
+        pad_id: 0,
+        guidance: None,
+        phrase: Some([3, 2]),
+    };
+    let items = [(known, &samples[0]), (unknown, &samples[3])];
+    let batch = make_batch(&items, &traj, shape, &device);
+    assert_eq!(
+        host(batch.target_class.expect("labels")),
+        vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    );
+    assert_eq!(
+        host(batch.target_colour.expect("labels")),
+        vec![0.0, 1.0, 0.0, 0.0]
+    );
+    // A network without the head gets no phrase labels.
+    let none = make_batch(
+        &items,
+        &traj,
+        BatchShape {
+            phrase: None,
+            ..shape
+        },
+        &device,
+    );
+    assert!(none.target_class.is_none() && none.target_colour.is_none());
 }

@@ -23,9 +23,20 @@ pub struct LossBatch {
     pub magnitude: Tensor<1>,
     /// Label magnitude `Δρ`, `[B]`.
     pub target_magnitude: Tensor<1>,
-    /// The target probe's logits, `[B]` (`None`: a network without one).
+    /// The grounding head's logits that the target is below, `[B]`
+    /// (`None`: a network without one).
     pub target_logit: Option<Tensor<1>>,
     /// 1 where the target is below the UAV (in the down camera's view),
     /// else 0, `[B]` (`None`: not labelled).
     pub target_below: Option<Tensor<1>>,
+    /// The class the grounding head reads in the instruction, logits
+    /// `[B, C]` (`None`: no head).
+    pub class_logits: Option<Tensor<2>>,
+    /// The colour it reads, logits `[B, K]` (`None`: no head).
+    pub colour_logits: Option<Tensor<2>>,
+    /// The target's class, one-hot `[B, C]`; a row of zeros where it is not
+    /// known (`None`: not labelled).
+    pub target_class: Option<Tensor<2>>,
+    /// The target's colour, one-hot `[B, K]`, zeros where not known.
+    pub target_colour: Option<Tensor<2>>,
 }

@@ -18,6 +18,6 @@ mod world;
 pub use action::{ActionLoss, DirectionLoss};
 pub use batch::LossBatch;
 pub use objective::Objective;
-pub use target::TargetBelowLoss;
+pub use target::{PhraseLoss, TargetBelowLoss};
 pub use term::{BatchCounts, LossTerm, TermValue};
 pub use world::{WorldLoss, horizon_loss};

@@ -34,6 +34,11 @@ fn batch(d: &Device) -> LossBatch {
         target_magnitude: t1(vec![3.0, 0.0], d),
         target_logit: Some(t1(vec![0.0, 2.0], d)),
         target_below: Some(t1(vec![1.0, 0.0], d)),
+        // Two classes, two colours; sample 1's target is not known.
+        class_logits: Some(t2(vec![0.0, 0.0, 5.0, -5.0], [2, 2], d)),
+        colour_logits: Some(t2(vec![1.0, 1.0, 0.0, 0.0], [2, 2], d)),
+        target_class: Some(t2(vec![1.0, 0.0, 0.0, 0.0], [2, 2], d)),
+        target_colour: Some(t2(vec![0.0, 1.0, 0.0, 0.0], [2, 2], d)),
     }
 }
 
@@ -54,6 +59,15 @@ fn exact_values() {
         ..b.clone()
     };
     assert_eq!(scalar(forefly_losses::TargetBelowLoss.forward(&none)), 0.0);
+    // Phrase: sample 0 alone is known: ln 2 (class, even logits) + ln 2
+    // (colour, even logits); sample 1's confident logits count for nothing.
+    let phrase = scalar(forefly_losses::PhraseLoss.forward(&b));
+    assert!((phrase - 2.0 * 2f32.ln()).abs() < 1e-6, "{phrase}");
+    let unlabelled = LossBatch {
+        target_class: None,
+        ..b.clone()
+    };
+    assert_eq!(scalar(forefly_losses::PhraseLoss.forward(&unlabelled)), 0.0);
     let (total, terms) = Objective::paper().forward(&b);
     assert_eq!(scalar(total), 5.25 + 1.75);
     assert_eq!(
@@ -115,7 +129,11 @@ fn sample(b: &LossBatch, i: usize) -> LossBatch {
         magnitude: b.magnitude.clone().slice([r.clone()]),
         target_magnitude: b.target_magnitude.clone().slice([r.clone()]),
         target_logit: b.target_logit.clone().map(|t| t.slice([r.clone()])),
-        target_below: b.target_below.clone().map(|t| t.slice([r])),
+        target_below: b.target_below.clone().map(|t| t.slice([r.clone()])),
+        class_logits: b.class_logits.clone().map(|t| t.slice([r.clone()])),
+        colour_logits: b.colour_logits.clone().map(|t| t.slice([r.clone()])),
+        target_class: b.target_class.clone().map(|t| t.slice([r.clone()])),
+        target_colour: b.target_colour.clone().map(|t| t.slice([r])),
     }
 }
 

@@ -18,12 +18,13 @@ use burn::module::{Module, Param};
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::tensor::{Bool, Device, Int, Tensor};
 
+use crate::grounding::{DOWN_VIEW, Grounding, TargetGrounding, TargetGroundingConfig};
 use crate::heads::{ActionHead, ActionHeadConfig, ActionOutput, HeadStart, HeadVariant};
 use crate::llama::Llama;
 use crate::llama_config::LlamaConfig;
 use crate::priming::{ForesightQueries, ForesightQueriesConfig};
 use crate::trajectory::{TrajectoryEncoder, TrajectoryEncoderConfig};
-use crate::visual::{VisualEncoder, VisualEncoderConfig};
+use crate::visual::{TOKENS_PER_VIEW, VisualEncoder, VisualEncoderConfig};
 
 /// Everything that defines a ForeFly network.
 #[derive(Config, Debug)]
@@ -65,9 +66,22 @@ pub struct ForeFlyConfig {
     /// A probe on the action queries' states that predicts whether the
     /// target is below the UAV (a training-only auxiliary output: the
     /// policy's inputs stay the instruction, views, memories and aids; see
-    /// [`ForeFlyOutput::target_logit`]). `false`: no probe, as before issue 17.
+    /// [`ForeFlyOutput::target_logit`]). `false`: no probe, as before issue
+    /// 17. Not with [`ForeFlyConfig::grounding`], whose logit takes its place.
     #[config(default = false)]
     pub target_probe: bool,
+    /// The target grounding head ([`TargetGrounding`]): a learned detector
+    /// of the instruction's object in the down view, trained on the
+    /// target-below label, whose output the action head reads (see
+    /// [`ForeFlyOutput::grounding`]). It reads the encoder's presence head,
+    /// so `visual.pair_labels` must be a multiple of
+    /// [`ForeFlyConfig::grounding_colours`]. `false`: none, as before issue 17.
+    #[config(default = false)]
+    pub grounding: bool,
+    /// Colours of the presence head's (class, colour) pairs (the built-in
+    /// world's palette has 8).
+    #[config(default = 8)]
+    pub grounding_colours: usize,
 }
 
 impl ForeFlyConfig {
@@ -188,6 +202,21 @@ impl ForeFlyConfig {
             std: 0.02,
         };
         let head = self.effective_head();
+        let (pairs, colours) = (self.visual.pair_labels, self.grounding_colours);
+        if self.grounding && self.target_probe {
+            return Err(crate::ModelError::InvalidConfig {
+                field: "target_probe".into(),
+                reason: "the grounding head's logit is the target-below output: choose one".into(),
+            });
+        }
+        if self.grounding && (colours == 0 || pairs == 0 || !pairs.is_multiple_of(colours)) {
+            return Err(crate::ModelError::InvalidConfig {
+                field: "visual.pair_labels".into(),
+                reason: format!(
+                    "{pairs} must be a positive multiple of grounding_colours {colours} for the grounding head"
+                ),
+            });
+        }
         Ok(ForeFly {
             llm: self.llm.init(device)?,
             visual: self.visual.init(device)?.frozen(),
@@ -207,6 +236,9 @@ impl ForeFlyConfig {
             target_probe: self
                 .target_probe
                 .then(|| LinearConfig::new(d, 1).init(device)),
+            grounding: self.grounding.then(|| {
+                TargetGroundingConfig::new(d, pairs / colours.max(1), colours).init(device)
+            }),
             proximal: self.proximal,
             route_critical: self.route_critical,
         })
@@ -249,10 +281,16 @@ pub struct ForeFlyOutput {
     pub z_route: Tensor<3>,
     /// The action.
     pub action: ActionOutput,
-    /// The target probe's logit that the target is below the UAV (inside
-    /// the down camera's view), `[B]`; `None` without a probe. Read only by
-    /// the training loss: the action does not depend on it.
+    /// The logit that the target is below the UAV (inside the down camera's
+    /// view), `[B]`: the target probe's (read only by the training loss) or
+    /// the grounding head's (read by the action too); `None` with neither.
     pub target_logit: Option<Tensor<1>>,
+    /// What the grounding head says: its logit that the instruction's
+    /// object is below the UAV (inside the down camera's view) and the class
+    /// and colour it read; `None` without the head. The action reads the
+    /// logit (without gradient); the training loss fits it to the
+    /// target-below label.
+    pub grounding: Option<Grounding>,
 }
 
 /// The ForeFly network.
@@ -277,6 +315,8 @@ pub struct ForeFly {
     /// The target probe (`None`: none), reading the mean of the action
     /// queries' states.
     pub target_probe: Option<Linear>,
+    /// The target grounding head (`None`: none).
+    pub grounding: Option<TargetGrounding>,
     proximal: bool,
     route_critical: bool,
 }
@@ -328,6 +368,8 @@ impl ForeFly {
                 .forward(x.trajectory, x.trajectory_pad.clone()),
             x.views.clone(),
         ];
+        let l_i = x.instruction_pad.dims()[1];
+        let instruction_pad = x.instruction_pad.clone();
         let mut pads = vec![x.instruction_pad, x.trajectory_pad];
         if let Some(lin) = &self.guidance {
             let g = x
@@ -355,7 +397,7 @@ impl ForeFly {
         let l = seq.dims()[1];
         let h = self.llm.forward_embeddings(seq, Some(Tensor::cat(pads, 1)));
         // Queries sit at the end: [..., Q^p?, Q^c?, Q^a].
-        let h_a = h.clone().narrow(1, l - na, na);
+        let mut h_a = h.clone().narrow(1, l - na, na);
         let mut end = l - na;
         let z_route = if self.route_critical {
             end -= nc;
@@ -365,20 +407,32 @@ impl ForeFly {
         };
         let z_proximal = if self.proximal {
             end -= np;
-            self.g.forward(h.narrow(1, end, np))
+            self.g.forward(h.clone().narrow(1, end, np))
         } else {
             Tensor::zeros([b, np, d], &device)
         };
-        let target_logit = self
-            .target_probe
-            .as_ref()
-            .map(|p| p.forward(h_a.clone().mean_dim(1)).reshape([b]));
+        let grounding = self.grounding.as_ref().and_then(|g| {
+            let down = x
+                .views
+                .clone()
+                .narrow(1, DOWN_VIEW * TOKENS_PER_VIEW, TOKENS_PER_VIEW);
+            let pairs = self.visual.pair_logits(down, Some(DOWN_VIEW))?;
+            let out = g.forward(h.clone().narrow(1, 0, l_i), instruction_pad, pairs);
+            h_a = h_a.clone() + g.embed(out.logit.clone());
+            Some(out)
+        });
+        let target_logit = match (&grounding, &self.target_probe) {
+            (Some(g), _) => Some(g.logit.clone()),
+            (None, Some(p)) => Some(p.forward(h_a.clone().mean_dim(1)).reshape([b])),
+            (None, None) => None,
+        };
         let action = self.head.forward(h_a, z_proximal.clone(), z_route.clone());
         ForeFlyOutput {
             z_proximal,
             z_route,
             action,
             target_logit,
+            grounding,
         }
     }
 }

@@ -16,6 +16,7 @@ mod cpu_kernels;
 mod device;
 mod error;
 mod forefly;
+mod grounding;
 mod heads;
 mod hf;
 mod llama;
@@ -38,6 +39,7 @@ pub use checkpoint::{
 pub use device::{DeviceChoice, DeviceSpec};
 pub use error::{ModelError, Result};
 pub use forefly::{ForeFly, ForeFlyConfig, ForeFlyInput, ForeFlyOutput};
+pub use grounding::{DOWN_VIEW, Grounding, TargetGrounding, TargetGroundingConfig};
 pub use heads::{ActionHead, ActionHeadConfig, ActionMlp, ActionOutput, HeadStart, HeadVariant};
 pub use hf::load_llama;
 pub use llama::{DecoderLayer, Llama, Mlp, SelfAttention};

@@ -41,6 +41,12 @@ pub struct VisualEncoderConfig {
     /// Number of views sharing the encoder.
     #[config(default = 5)]
     pub n_views: usize,
+    /// Labels of a presence head on every token (0: none): which landmark
+    /// (class, colour) pairs the token's cell holds, trained with the
+    /// encoder on the world's free labels and frozen with it; the target
+    /// grounding head ([`crate::TargetGrounding`]) reads it.
+    #[config(default = 0)]
+    pub pair_labels: usize,
 }
 
 /// The shared ViT, its projection, and the view embeddings.
@@ -54,6 +60,8 @@ pub struct VisualEncoder {
     proj: Linear,
     /// `[n_views, d_model]`.
     views: Param<Tensor<2>>,
+    /// The presence head (`None` without [`VisualEncoderConfig::pair_labels`]).
+    pairs: Option<Linear>,
 }
 
 impl VisualEncoderConfig {
@@ -95,6 +103,8 @@ impl VisualEncoderConfig {
             norm: LayerNormConfig::new(self.d_vit).init(device),
             proj: LinearConfig::new(self.d_vit, self.d_model).init(device),
             views: init.init([self.n_views, self.d_model], device),
+            pairs: (self.pair_labels > 0)
+                .then(|| LinearConfig::new(self.d_model, self.pair_labels).init(device)),
         })
     }
 }
@@ -115,6 +125,29 @@ impl VisualEncoder {
     /// Width of the tokens it outputs (`d_model`).
     pub fn d_model(&self) -> usize {
         self.proj.weight.val().dims()[1]
+    }
+
+    /// Labels of the presence head (0: none).
+    pub fn pair_labels(&self) -> usize {
+        self.pairs.as_ref().map_or(0, |p| p.weight.val().dims()[1])
+    }
+
+    /// The presence head's logits of `tokens`: of [`encode`](Self::encode)
+    /// (`view` `None`), or of [`forward`](Self::forward)'s view `view`,
+    /// whose view embedding is taken off first. `None` without the head.
+    ///
+    /// # Shapes
+    /// - tokens: `[B, N, d_model]` -> `[B, N, pair_labels]`
+    pub fn pair_logits(&self, tokens: Tensor<3>, view: Option<usize>) -> Option<Tensor<3>> {
+        let head = self.pairs.as_ref()?;
+        let tokens = match view {
+            Some(v) => {
+                let d = tokens.dims()[2];
+                tokens - self.views.val().narrow(0, v, 1).reshape([1, 1, d])
+            }
+            None => tokens,
+        };
+        Some(head.forward(tokens))
     }
 
     /// The same encoder with gradients off for every parameter.

@@ -73,6 +73,59 @@ fn the_guidance_token_steers_the_action() {
 }
 
 #[test]
+fn the_grounding_head_reads_the_down_view_and_needs_the_presence_head() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    // Without the encoder's presence head the head is refused, by field.
+    let e = ForeFlyConfig::tiny()
+        .with_grounding(true)
+        .init(&device)
+        .expect_err("no presence head");
+    assert!(e.to_string().contains("visual.pair_labels"), "{e}");
+    let mut cfg = ForeFlyConfig::tiny().with_grounding(true);
+    cfg.visual.pair_labels = 6 * cfg.grounding_colours;
+    let model = cfg.init(&device).expect("valid");
+    let x = input(2, 6, 0, 3, 0, &device);
+    let out = model.forward(x.clone());
+    let g = out.grounding.expect("a grounding head");
+    assert_eq!(g.logit.dims(), [2]);
+    assert_eq!(g.class_logits.dims(), [2, 6]);
+    assert_eq!(g.colour_logits.dims(), [2, 8]);
+    // The logit reads the down view (tokens 68..85), not the front view.
+    let logit = |x: forefly_model::ForeFlyInput| {
+        model
+            .forward(x)
+            .grounding
+            .expect("head")
+            .logit
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32")
+    };
+    let base = logit(x.clone());
+    let mut front = x.clone();
+    front.views = front.views.clone().slice_assign(
+        [0..2, 0..17, 0..32],
+        Tensor::ones([2, 17, 32], &device) * 3.0,
+    );
+    let mut down = x.clone();
+    down.views = down.views.clone().slice_assign(
+        [0..2, 68..85, 0..32],
+        Tensor::ones([2, 17, 32], &device) * 3.0,
+    );
+    let moved = |a: &[f32], b: &[f32]| {
+        a.iter()
+            .zip(b)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f32::max)
+    };
+    assert!(moved(&base, &logit(front)) < 1e-6);
+    assert!(moved(&base, &logit(down)) > 1e-4);
+    // A network without the head has no grounding output.
+    let plain = ForeFlyConfig::tiny().init(&device).expect("valid");
+    assert!(plain.forward(x).grounding.is_none());
+}
+
+#[test]
 fn presets_are_consistent() {
     for cfg in [
         ForeFlyConfig::tiny(),

@@ -21,6 +21,7 @@ const SHAPE: BatchShape = BatchShape {
         down_fov_deg: 90.0,
         landing: forefly_train::LandingNotice::Ideal,
     }),
+    phrase: None,
 };
 
 fn spec(split: Split, k: usize) -> forefly_sim::EpisodeSpec {

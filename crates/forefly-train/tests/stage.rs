@@ -154,6 +154,7 @@ fn repeated_stops_and_turns_are_drawn_that_many_times_per_epoch() {
         yaws: &yaws,
         target: [100.0, 0.0, 1.0],
         features: &features,
+        phrase: None,
     };
     let once = TrainSet::new(vec![ep], vec![samples.clone()]);
     assert_eq!(once.len(), n);

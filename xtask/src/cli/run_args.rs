@@ -86,6 +86,13 @@ pub(crate) struct RunArgs {
     /// only; 1 by default; 0: no probe).
     #[arg(long, default_value_t = forefly_train::RunConfig::default().target_probe_weight)]
     pub(crate) target_probe_weight: f64,
+    /// Weight of the grounding head's terms: above 0 the network gets a
+    /// learned detector of the instruction's object in the down view, which
+    /// the action reads, in place of the probe, and the encoder a (class,
+    /// colour) presence head (0 by default: it flew fewer held-out training
+    /// episodes than the probe, docs/history/28-grounding-head.md)
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().grounding_weight)]
+    pub(crate) grounding_weight: f64,
     /// DAgger rounds after the two stages (0 by default: on the held-out
     /// training episodes they lowered SR, docs/history/08-dagger-again.md).
     #[arg(long, default_value_t = 0)]
@@ -234,6 +241,7 @@ impl RunArgs {
             pretrain_steps: self.pretrain_steps,
             colour_weight: self.colour_weight,
             target_probe_weight: self.target_probe_weight,
+            grounding_weight: self.grounding_weight,
             dagger_rounds: self.dagger_rounds,
             dagger_episodes: self.dagger_episodes,
             dagger_max_deviation_m: self.dagger_max_deviation,

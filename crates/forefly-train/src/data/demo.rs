@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use forefly_agent::{EpisodeFeatures, EpisodeView, pose_records};
+use forefly_agent::{EpisodeFeatures, EpisodeView, TargetPhrase, pose_records};
 use forefly_data::{ActionLabel, PoseRecord, Sample, SampleConfig, build_samples};
 use serde::{Deserialize, Serialize};
 
@@ -31,6 +31,9 @@ pub struct Demo {
     pub samples: Vec<Sample>,
     /// Whether these are DAgger states labelled by the expert.
     pub corrected: bool,
+    /// The target's class and colour, the grounding head's labels
+    /// ([`Demo::with_phrase`]; `None`: not known).
+    pub phrase: Option<TargetPhrase>,
 }
 
 impl Demo {
@@ -101,7 +104,14 @@ impl Demo {
             yaws: poses.iter().map(|p| p.yaw_rad).collect(),
             features,
             samples,
+            phrase: None,
         }
+    }
+
+    /// The same demonstration with the grounding head's labels `phrase`.
+    pub fn with_phrase(mut self, phrase: Option<TargetPhrase>) -> Self {
+        self.phrase = phrase;
+        self
     }
 
     /// What a batch reads of it.
@@ -112,6 +122,7 @@ impl Demo {
             yaws: &self.yaws,
             target: self.target,
             features: &self.features,
+            phrase: self.phrase,
         }
     }
 }
@@ -126,6 +137,9 @@ struct DemoRecord {
     target: [f64; 3],
     /// `Some` for corrected (DAgger) states.
     labels: Option<Vec<[f64; 4]>>,
+    /// The grounding head's labels.
+    #[serde(default)]
+    phrase: Option<TargetPhrase>,
 }
 
 impl Demo {
@@ -146,6 +160,7 @@ impl Demo {
                     })
                     .collect()
             }),
+            phrase: self.phrase,
         };
         self.features
             .save(&stem.with_extension("safetensors"), encoder)?;
@@ -170,7 +185,7 @@ impl Demo {
             reason: e.to_string(),
         })?;
         let features = EpisodeFeatures::load(&stem.with_extension("safetensors"), encoder, d)?;
-        match r.labels {
+        let demo = match r.labels {
             None => Self::expert(&r.id, r.tokens, &r.poses, r.target, features, cfg),
             Some(l) => {
                 let labels: Vec<ActionLabel> = l
@@ -182,7 +197,8 @@ impl Demo {
                     .collect();
                 Self::corrected(&r.id, r.tokens, &r.poses, r.target, features, &labels, cfg)
             }
-        }
+        }?;
+        Ok(demo.with_phrase(r.phrase))
     }
 }
 

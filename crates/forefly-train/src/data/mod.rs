@@ -6,6 +6,7 @@
 pub(crate) mod demo;
 pub(crate) mod demonstrations;
 pub(crate) mod perturbed;
+pub(crate) mod phrase;
 pub(crate) mod rare;
 pub(crate) mod recorded;
 pub(crate) mod relabel;

@@ -15,6 +15,7 @@ use forefly_sim::{Action, CameraConfig, Env, EnvConfig, EpisodeSpec, Expert, Rng
 use nalgebra::{Rotation3, Vector3};
 
 use crate::data::demo::Demo;
+use crate::data::phrase::spec_phrase;
 use crate::data::relabel::{expert_label, route_deviation_m};
 use crate::error::{Result, TrainError};
 
@@ -167,6 +168,7 @@ impl PerturbedFlight {
             &self.labels,
             &SampleConfig::default(),
         )
+        .map(|d| d.with_phrase(spec_phrase(&self.spec)))
     }
 }
 

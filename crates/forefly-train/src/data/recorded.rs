@@ -19,6 +19,7 @@ use forefly_sim::{EpisodeSpec, PlannerConfig, WorldCache, parse_episode_id, samp
 use serde::{Deserialize, Serialize};
 
 use crate::data::demo::Demo;
+use crate::data::phrase::target_phrase;
 use crate::error::{Result, TrainError, io};
 
 /// What a run trained on, in its folder (`data.json`), beside `results.json`.
@@ -173,14 +174,16 @@ pub(crate) fn recorded_demo(
         },
         other => other.into(),
     })?;
-    Demo::expert(
+    let phrase = target_phrase(&ep.meta.target.category, &ep.meta.target.description);
+    Ok(Demo::expert(
         &ep.meta.id,
         tokenizer.encode(&ep.meta.instruction)?,
         &ep.meta.poses,
         ep.meta.target.position,
         features,
         sample,
-    )
+    )?
+    .with_phrase(phrase))
 }
 
 /// Whether `layout`'s episodes can be flown in the built-in world at all

@@ -7,6 +7,7 @@ use forefly_data::{ActionLabel, SampleConfig};
 use forefly_sim::{Action, Expert, Pose, SimEnv};
 
 use crate::data::demo::Demo;
+use crate::data::phrase::spec_phrase;
 use crate::error::{Result, TrainError};
 
 /// DAgger (the paper's TravelUAV-DA baseline): the states `rollout` visited,
@@ -63,6 +64,7 @@ pub fn corrected_demo(
         &labels,
         sample,
     )
+    .map(|d| d.with_phrase(spec_phrase(&rollout.spec)))
 }
 
 /// The label of an expert action: its unit body-frame direction and

@@ -8,6 +8,7 @@ pub(crate) mod checkpoint;
 pub(crate) mod devices;
 pub(crate) mod open_loop;
 pub(crate) mod parallel;
+pub(crate) mod presence;
 pub(crate) mod pretrain;
 pub(crate) mod schedule;
 pub(crate) mod stage;

@@ -49,6 +49,26 @@ pub struct OpenLoop {
     /// `L_A` (unweighted) over every sample.
     #[serde(default)]
     pub action_loss: f64,
+    /// Of the states the grounding head (or the target probe) calls
+    /// "target below" (logit > 0), the share where the target is in the
+    /// down camera's view (1 when it calls none; 0 without either).
+    #[serde(default)]
+    pub target_precision: f64,
+    /// Of the states with the target in the down camera's view, the share
+    /// the grounding head (or the probe) calls (0 without either).
+    #[serde(default)]
+    pub target_recall: f64,
+    /// Of the samples whose target's class and colour are known, the share
+    /// where the grounding head reads both from the instruction (its most
+    /// likely class and colour; 0 without the head).
+    #[serde(default)]
+    pub phrase_accuracy: f64,
+}
+
+/// Row `i`'s most likely entry of `[_, width]` row-major `values`.
+fn argmax_row(values: &[f32], width: usize, i: usize) -> Option<usize> {
+    let row = values.get(i * width..(i + 1) * width)?;
+    (0..width).max_by(|&a, &b| row[a].total_cmp(&row[b]))
 }
 
 fn host<const N: usize>(t: burn::tensor::Tensor<N>) -> Result<Vec<f32>> {
@@ -84,6 +104,11 @@ pub fn open_loop(
     let (mut angle_sum, mut moving, mut mag_sum) = (0.0, 0usize, 0.0);
     let (mut turn_sum, mut turns, mut stop_mag) = (0.0, 0usize, 0.0);
     let (mut predicted, mut labelled, mut hits) = (0usize, 0usize, 0usize);
+    // Grounding head: calls, targets below, calls on a target.
+    let (mut called, mut below, mut found) = (0usize, 0usize, 0usize);
+    let has_head = model.grounding.is_some();
+    let has_logit = has_head || model.target_probe.is_some();
+    let (mut known, mut read) = (0usize, 0usize);
     let chunk = chunk.max(1);
     for (c, part) in items.chunks(chunk).enumerate() {
         let batch = make_batch(part, &model.trajectory, shape, device);
@@ -94,6 +119,38 @@ pub fn open_loop(
             .filter(|(_, s)| s.proximal_target.is_some())
             .count();
         let outputs = batch.forward(model);
+        if let (Some(logit), Some(label)) = (&outputs.target_logit, &outputs.target_below) {
+            let (logit, label) = (host(logit.clone())?, host(label.clone())?);
+            for (z, y) in logit.iter().zip(&label) {
+                let (call, truth) = (*z > 0.0, *y > 0.5);
+                called += usize::from(call);
+                below += usize::from(truth);
+                found += usize::from(call && truth);
+            }
+        }
+        if let (Some(zc), Some(zk), Some(c), Some(k)) = (
+            &outputs.class_logits,
+            &outputs.colour_logits,
+            &outputs.target_class,
+            &outputs.target_colour,
+        ) {
+            let (wc, wk) = (zc.dims()[1], zk.dims()[1]);
+            let (zc, zk, c, k) = (
+                host(zc.clone())?,
+                host(zk.clone())?,
+                host(c.clone())?,
+                host(k.clone())?,
+            );
+            for i in 0..part.len() {
+                let (want_c, want_k) = (argmax_row(&c, wc, i), argmax_row(&k, wk, i));
+                if c[i * wc..(i + 1) * wc].iter().any(|&v| v > 0.5) {
+                    known += 1;
+                    read += usize::from(
+                        argmax_row(&zc, wc, i) == want_c && argmax_row(&zk, wk, i) == want_k,
+                    );
+                }
+            }
+        }
         let dir = host(outputs.direction.clone())?;
         let mag = host(outputs.magnitude.clone())?;
         let (_, terms) = objective.forward(&outputs);
@@ -142,6 +199,9 @@ pub fn open_loop(
         stop_magnitude_m: stop_mag / labelled.max(1) as f64,
         world_loss: world_sum / with_targets.max(1) as f64,
         action_loss: action_sum / items.len().max(1) as f64,
+        target_precision: if has_logit { ratio(found, called) } else { 0.0 },
+        target_recall: if has_logit { ratio(found, below) } else { 0.0 },
+        phrase_accuracy: if has_head { ratio(read, known) } else { 0.0 },
     })
 }
 

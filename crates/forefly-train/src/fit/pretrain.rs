@@ -5,20 +5,26 @@
 //! [`PretrainConfig::colour_weight`] above 0 each token also predicts the
 //! histogram of the landmark colours it covers (the palette's named colours
 //! and "no landmark"), so that the colours an instruction names ("the red
-//! car") are in the features it is grounded in (issue 17). The encoder is
-//! then frozen for ForeFly training, as EVA-ViT-G is in the paper.
+//! car") are in the features it is grounded in (issue 17), and which
+//! landmark (class, colour) pairs it holds at all (two pixels or
+//! more pixels, one binary label per pair): a car 4 pixels long in a
+//! 144-pixel cell weighs little in a histogram but is as present as a bus,
+//! and "red car" is then one entry, not a class and a colour that a
+//! detector must put together. The encoder is then frozen for ForeFly
+//! training, as EVA-ViT-G is in the paper.
 
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::activation::log_softmax;
+use burn::tensor::activation::{log_softmax, softplus};
 use burn::tensor::{Device, Tensor, TensorData};
 use forefly_agent::image_pixels;
 use forefly_data::{Frames, VIEWS};
 use forefly_model::VisualEncoder;
-use forefly_sim::{PALETTE, Rng, SemanticClass};
+use forefly_sim::{PALETTE, Rng};
 
 use crate::error::{Result, TrainError};
+use crate::fit::presence::{LANDMARK_FROM, presence_labels};
 
 /// The encoder and the probes the pretraining loss reads.
 #[derive(Module, Debug)]
@@ -66,8 +72,10 @@ pub struct PretrainConfig {
     pub classes: usize,
     /// Weight of the depth term.
     pub depth_weight: f64,
-    /// Weight of the landmark-colour term (0: classes and depth alone, as
-    /// before issue 17).
+    /// Weight of the landmark-colour histograms (0: classes and depth
+    /// alone, as before issue 17). The (class, colour) presence labels are
+    /// trained, at weight 1, whenever the encoder has a presence head
+    /// ([`forefly_model::VisualEncoderConfig::pair_labels`]).
     pub colour_weight: f64,
     /// Seed of the image draws.
     pub seed: u64,
@@ -84,13 +92,23 @@ pub struct PretrainLog {
     pub depth: f64,
     /// Soft cross-entropy of the landmark-colour histograms (nats).
     pub colour: f64,
+    /// Binary cross-entropy of the (class, colour) presence labels, summed
+    /// over the pairs, mean over tokens (nats; 0 without a presence head).
+    pub pairs: f64,
 }
 
 const GRID: usize = 4;
 
-/// Semantic ids from here on are landmarks ([`SemanticClass::Car`] and after),
-/// whose surfaces carry a palette colour.
-const LANDMARK_CLASSES_FROM: usize = SemanticClass::Car as usize;
+/// Weight of a present pair's term in the presence loss against an
+/// absent one's (on held-out down views, weight 1 called no pair at all).
+const PRESENT_WEIGHT: f32 = 16.0;
+
+/// The (class, colour) pairs of the presence labels: every landmark class
+/// of `classes` times the palette's named colours (label
+/// `(class − Car) * 8 + colour`).
+pub(crate) fn landmark_pairs(classes: usize) -> usize {
+    classes.saturating_sub(LANDMARK_FROM).max(1) * PALETTE.len()
+}
 
 /// Trains `encoder` (trainable, on the autodiff `device`) on random views of `frames`,
 /// which must carry semantics and depth; calls `log` after every step and
@@ -133,6 +151,16 @@ pub fn pretrain_encoder(
         depth: LinearConfig::new(width, 1).init(device),
         colour: LinearConfig::new(width, COLOUR_BINS).init(device),
     };
+    // The encoder's own presence head, when it has one (frozen with it).
+    let n_pairs = net.encoder.pair_labels();
+    if n_pairs > 0 && n_pairs != landmark_pairs(cfg.classes) {
+        return Err(TrainError::Mismatch {
+            episode: "pretraining".into(),
+            what: "presence labels of the encoder",
+            expected: landmark_pairs(cfg.classes),
+            got: n_pairs,
+        });
+    }
     let mut optim: ModuleOptimizer = AdamWConfig::new().with_weight_decay(0.0).init();
     let b = cfg.batch.max(1);
     let cell = size / GRID;
@@ -143,6 +171,7 @@ pub fn pretrain_encoder(
         let mut hist = vec![0f32; b * (1 + GRID * GRID) * cfg.classes];
         let mut depth = vec![0f32; b * GRID * GRID];
         let mut colours = vec![0f32; b * (1 + GRID * GRID) * COLOUR_BINS];
+        let mut present = Vec::with_capacity(b * (1 + GRID * GRID) * n_pairs);
         for j in 0..b {
             let (i, k) = pool[rng.below(pool.len())];
             let f = frames[i];
@@ -159,7 +188,7 @@ pub fn pretrain_encoder(
                 hist[(j * (1 + GRID * GRID)) * cfg.classes + class] += 1.0 / n as f32;
                 hist[(j * (1 + GRID * GRID) + 1 + c) * cfg.classes + class] += norm;
                 depth[j * GRID * GRID + c] += f32::from(dep[p]) / 255.0 * norm;
-                let bin = if class >= LANDMARK_CLASSES_FROM {
+                let bin = if class >= LANDMARK_FROM {
                     palette_bin([rgb[3 * p], rgb[3 * p + 1], rgb[3 * p + 2]])
                 } else {
                     PALETTE.len()
@@ -167,6 +196,11 @@ pub fn pretrain_encoder(
                 colours[(j * (1 + GRID * GRID)) * COLOUR_BINS + bin] += 1.0 / n as f32;
                 colours[(j * (1 + GRID * GRID) + 1 + c) * COLOUR_BINS + bin] += norm;
             }
+            present.extend(
+                presence_labels(sem, rgb, size, n_pairs)
+                    .into_iter()
+                    .map(|on| if on { 1.0f32 } else { 0.0 }),
+            );
         }
         let images =
             Tensor::<4>::from_data(TensorData::new(pixels, [b, channels, size, size]), device);
@@ -180,6 +214,23 @@ pub fn pretrain_encoder(
             .sum_dim(2)
             .mean()
             .neg();
+        let pairs = match net.encoder.pair_logits(tokens.clone(), None) {
+            Some(z) => {
+                let present = Tensor::<3>::from_data(
+                    TensorData::new(present, [b, 1 + GRID * GRID, n_pairs]),
+                    device,
+                );
+                // softplus(z) (1 − y) + W softplus(−z) y: present pairs are
+                // rare (a few per view of 48), so unweighted the head learns
+                // to call none.
+                let absent = present.clone().neg().add_scalar(1.0);
+                (softplus(z.clone(), 1.0) * absent
+                    + softplus(z.neg(), 1.0) * present * PRESENT_WEIGHT)
+                    .sum_dim(2)
+                    .mean()
+            }
+            None => Tensor::zeros([1], device),
+        };
         let target = Tensor::<3>::from_data(
             TensorData::new(hist, [b, 1 + GRID * GRID, cfg.classes]),
             device,
@@ -193,19 +244,25 @@ pub fn pretrain_encoder(
         let depth_loss = (pred_depth - target_depth).square().mean();
         let loss = semantic.clone()
             + depth_loss.clone() * cfg.depth_weight
-            + colour.clone() * cfg.colour_weight;
+            + colour.clone() * cfg.colour_weight
+            + pairs.clone();
         let values = (
             f64::from(semantic.into_scalar::<f32>()),
             f64::from(depth_loss.into_scalar::<f32>()),
             f64::from(colour.into_scalar::<f32>()),
+            f64::from(pairs.into_scalar::<f32>()),
         );
-        if !(values.0.is_finite() && values.1.is_finite() && values.2.is_finite()) {
+        if ![values.0, values.1, values.2, values.3]
+            .iter()
+            .all(|v| v.is_finite())
+        {
             return Err(TrainError::NonFiniteLoss {
                 step,
                 terms: vec![
                     ("semantic".into(), values.0),
                     ("depth".into(), values.1),
                     ("colour".into(), values.2),
+                    ("pairs".into(), values.3),
                 ],
             });
         }
@@ -216,6 +273,7 @@ pub fn pretrain_encoder(
             semantic: values.0,
             depth: values.1,
             colour: values.2,
+            pairs: values.3,
         });
     }
     Ok(net.encoder)
@@ -230,7 +288,7 @@ mod tests {
     /// and black included, with a little haze.
     #[test]
     fn palette_colours_are_recovered_under_shading() {
-        let sky = SemanticClass::Sky.base_colour().map(f64::from);
+        let sky = forefly_sim::SemanticClass::Sky.base_colour().map(f64::from);
         for (k, named) in PALETTE.iter().enumerate() {
             for lambert in [0.55, 0.7, 1.0] {
                 for haze in [0.0, 0.03] {

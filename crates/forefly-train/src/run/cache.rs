@@ -111,12 +111,12 @@ impl Run<'_> {
         let phase = Phase::Pretrain.to_string();
         let encoder = pretrain_encoder(encoder, frames, &cfg, &dev.train, |l| {
             obs.advance(Some(&format!(
-                "pretrain ψ semantic {:.3} depth {:.4} colour {:.3}",
-                l.semantic, l.depth, l.colour
+                "pretrain ψ semantic {:.3} depth {:.4} colour {:.3} pairs {:.3}",
+                l.semantic, l.depth, l.colour, l.pairs
             )));
             if let Err(e) = log.write(&json!({
                 "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth,
-                "colour": l.colour
+                "colour": l.colour, "pairs": l.pairs
             })) {
                 log_err.get_or_insert(e);
             }

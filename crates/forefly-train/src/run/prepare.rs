@@ -20,6 +20,7 @@ use crate::data::recorded::{
     DataPlan, DataRecord, PRETRAIN_MAX_EPISODES, matches_world, world_specs,
 };
 use crate::error::{Result, TrainError};
+use crate::fit::presence::presence_scores;
 use crate::run::base::Run;
 use crate::run::cache::FEATURES_DIR;
 use crate::run::run_log::RunLog;
@@ -195,6 +196,18 @@ impl Run<'_> {
                 let clock = Instant::now();
                 obs.task("encode ψ", episodes.len(), 0);
                 let plain = encoder.valid();
+                // The presence head on the held-out demonstrations' down views.
+                let held: Vec<&Frames> = episodes[config.episodes..]
+                    .iter()
+                    .map(|e| &e.frames)
+                    .collect();
+                if let Some(p) = presence_scores(&plain, &held, &self.devices.plain)? {
+                    obs.note(&format!(
+                        "ψ's presence head on {} held-out down views: precision {:.2} recall {:.2}",
+                        p.views, p.precision, p.recall
+                    ));
+                    log.write(&serde_json::json!({"phase": "pretrain", "held_out_presence": p}))?;
+                }
                 let mut demos = Vec::with_capacity(episodes.len());
                 for (ep, spec) in episodes.iter().zip(&specs) {
                     let demo = self.encode_demo(ep, (&plain, &tokenizer, &encoder_id))?;

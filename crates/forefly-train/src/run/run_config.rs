@@ -59,9 +59,18 @@ pub struct RunConfig {
     /// the target is below it (the ideal detector's label, a training
     /// signal only; [`forefly_model::ForeFlyConfig::target_probe`]), so that
     /// it learns to find the instruction's target in its views. 1 by
-    /// default (issue 17, docs/history/26-distractor-world-no-notice.md);
-    /// 0: no probe.
+    /// default (issue 17, docs/history/27-distractor-world-no-notice.md);
+    /// 0: no probe. Unused when [`RunConfig::grounding_weight`] is above 0.
     pub target_probe_weight: f64,
+    /// Weight of the grounding head's terms (the target-below
+    /// cross-entropy and the class and colour it reads in the instruction,
+    /// [`forefly_losses::PhraseLoss`]); above 0 the network gets the head
+    /// ([`forefly_model::TargetGrounding`], which the action reads, in place
+    /// of the probe) and the encoder a (class, colour) presence head
+    /// pretrained on the world's labels. 0 by default: over the runs of
+    /// docs/history/28-grounding-head.md it flew fewer held-out training
+    /// episodes than the probe (12 against 18 %).
+    pub grounding_weight: f64,
     /// Training episodes the expert also flies with noise injected
     /// ([`crate::Prepared::perturbed`], DART): their states, off the route,
     /// are labelled with the expert's way back. 0: none.
@@ -168,6 +177,7 @@ impl Default for RunConfig {
             detour_repeat: 1,
             direction_weight: 4.0,
             target_probe_weight: 1.0,
+            grounding_weight: 0.0,
             perturbed_episodes: 200,
             perturb_deg: 20.0,
             pretrain_steps: 1200,
@@ -203,7 +213,11 @@ impl RunConfig {
             0
         });
         config.visual.channels = if self.depth { 4 } else { 3 };
-        config.target_probe = self.target_probe_weight > 0.0;
+        config.grounding = self.grounding_weight > 0.0;
+        config.target_probe = self.target_probe_weight > 0.0 && !config.grounding;
+        if config.grounding {
+            config.visual.pair_labels = crate::data::phrase::PAIR_LABELS;
+        }
         config
     }
 
@@ -272,6 +286,13 @@ impl RunConfig {
             return bad(
                 "target_probe_weight",
                 self.target_probe_weight.to_string(),
+                "a finite weight >= 0",
+            );
+        }
+        if !(self.grounding_weight.is_finite() && self.grounding_weight >= 0.0) {
+            return bad(
+                "grounding_weight",
+                self.grounding_weight.to_string(),
                 "a finite weight >= 0",
             );
         }

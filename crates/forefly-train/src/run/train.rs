@@ -322,6 +322,7 @@ fn results_json(
             "stop_repeat": config.stop_repeat,
             "turn_repeat": config.turn_repeat, "detour_repeat": config.detour_repeat, "direction_weight": config.direction_weight,
             "target_probe_weight": config.target_probe_weight,
+            "grounding_weight": config.grounding_weight,
             "perturbed_episodes": config.perturbed_episodes, "perturb_deg": config.perturb_deg,
             "dagger_rounds": config.dagger_rounds,
             "dagger_episodes": config.dagger_episodes, "dagger_epochs": config.dagger_epochs,

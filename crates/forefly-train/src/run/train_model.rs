@@ -10,7 +10,7 @@ use std::time::Instant;
 use burn::module::Module;
 use forefly_agent::BatchShape;
 use forefly_data::SampleConfig;
-use forefly_losses::{DirectionLoss, Objective, TargetBelowLoss};
+use forefly_losses::{DirectionLoss, Objective, PhraseLoss, TargetBelowLoss};
 use forefly_model::{ForeFly, ForeFlyConfig, HeadStart, HeadVariant, save_checkpoint};
 use serde_json::json;
 
@@ -86,7 +86,11 @@ impl Run<'_> {
         if config.direction_weight > 0.0 {
             objective = objective.with(config.direction_weight, DirectionLoss);
         }
-        if config.target_probe_weight > 0.0 {
+        if config.grounding_weight > 0.0 {
+            objective = objective
+                .with(config.grounding_weight, TargetBelowLoss)
+                .with(config.grounding_weight, PhraseLoss);
+        } else if config.target_probe_weight > 0.0 {
             objective = objective.with(config.target_probe_weight, TargetBelowLoss);
         }
         let sample_cfg = SampleConfig::default();
@@ -286,7 +290,7 @@ impl Run<'_> {
                     entry[key] = json!(ol);
                     log.write(&entry)?;
                     obs.note(&format!(
-                        "{phase}{which} on {} held-out samples: direction {:.1} deg ({:.1} at {} turns), magnitude {:.2} m, stop precision {:.2} recall {:.2} (predicted {:.2} m there)",
+                        "{phase}{which} on {} held-out samples: direction {:.1} deg ({:.1} at {} turns), magnitude {:.2} m, stop precision {:.2} recall {:.2} (predicted {:.2} m there), target-below precision {:.2} recall {:.2}, phrase read {:.2}",
                         ol.samples,
                         ol.direction_error_deg,
                         ol.turn_direction_error_deg,
@@ -294,7 +298,10 @@ impl Run<'_> {
                         ol.magnitude_error_m,
                         ol.stop_precision,
                         ol.stop_recall,
-                        ol.stop_magnitude_m
+                        ol.stop_magnitude_m,
+                        ol.target_precision,
+                        ol.target_recall,
+                        ol.phrase_accuracy
                     ));
                 }
             }

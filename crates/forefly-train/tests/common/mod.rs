@@ -104,6 +104,7 @@ pub const SHAPE: BatchShape = BatchShape {
     max_instruction: 16,
     pad_id: 0,
     guidance: None,
+    phrase: None,
 };
 
 /// [`flight`] as one training episode: its samples, poses and an
@@ -134,6 +135,7 @@ impl FlightEpisode {
             yaws: &self.yaws,
             target: [100.0, 0.0, 1.0],
             features,
+            phrase: None,
         }
     }
 }

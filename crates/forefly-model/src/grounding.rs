@@ -1,0 +1,208 @@
+//! The target grounding head: is the object the instruction names below the
+//! UAV? A learned detector inside the network, read by the action head
+//! (issue 17; the paper leaves where to stop to the LLM, and TravelUAV's
+//! realistic assistant level runs an open-vocabulary detector given the
+//! object's description for its "landing" notice).
+//!
+//! ```text
+//! α = softmax_i(h_i · q / √d)               over the instruction's states (pads excluded)
+//! t = Σ_i α_i h_i                            the phrase the instruction names, as read
+//! π^cls = softmax(W_cls t),  π^col = softmax(W_col t)   its class and colour
+//! s_p = Σ_{c,k} π^cls_c π^col_k z_{p,(c,k)}  each of the down view's 17 tokens
+//! logit = a · logsumexp_p s_p + b            "the named object is in the down view"
+//! ```
+//! `z` is the frozen encoder's presence head ([`crate::VisualEncoder::pair_logits`]:
+//! which (class, colour) pairs a token's cell holds, pretrained on the
+//! world's free labels), so the head learns to read the words, not to see
+//! anew. The class and colour are read apart, so a colour learnt on cars
+//! serves a statue. The LLM is causal and the instruction comes first, so
+//! `h_i` depends on the words alone. The logit is fitted to the
+//! target-below label and `π` to the target's class and colour (training
+//! signals only); the action head reads `σ(logit)` through a learned
+//! embedding, without gradient.
+
+use burn::config::Config;
+use burn::module::{Module, Param};
+use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::tensor::activation::{sigmoid, softmax};
+use burn::tensor::{Bool, Device, Tensor};
+
+/// Index of the down camera among the five views (front, rear, left,
+/// right, down).
+pub const DOWN_VIEW: usize = 4;
+
+/// Configuration of [`TargetGrounding`].
+#[derive(Config, Debug)]
+pub struct TargetGroundingConfig {
+    /// Model width `d`.
+    pub d_model: usize,
+    /// Classes of the presence head's pairs.
+    pub classes: usize,
+    /// Colours of the presence head's pairs (pair `(c, k)` is label
+    /// `c * colours + k`).
+    pub colours: usize,
+}
+
+impl TargetGroundingConfig {
+    /// Builds the head on `device`; the embedding the action queries read
+    /// starts at zero, so a new head changes no action until it trains.
+    pub fn init(&self, device: &Device) -> TargetGrounding {
+        let d = self.d_model;
+        let init = Initializer::Normal {
+            mean: 0.0,
+            std: 0.02,
+        };
+        TargetGrounding {
+            query: init.init([d], device),
+            class: LinearConfig::new(d, self.classes).init(device),
+            colour: LinearConfig::new(d, self.colours).init(device),
+            scale: Initializer::Ones.init([1], device),
+            bias: Initializer::Zeros.init([1], device),
+            found: crate::zero::zero_linear(1, d, device),
+        }
+    }
+}
+
+/// The grounding head (see the module documentation).
+#[derive(Module, Debug)]
+pub struct TargetGrounding {
+    /// `q`, `[d]`: which instruction states name the target.
+    pub query: Param<Tensor<1>>,
+    /// `W_cls`.
+    pub class: Linear,
+    /// `W_col`.
+    pub colour: Linear,
+    /// `a`, `[1]`.
+    pub scale: Param<Tensor<1>>,
+    /// `b`, `[1]`.
+    pub bias: Param<Tensor<1>>,
+    /// Embeds `σ(logit)` for the action queries' states.
+    pub found: Linear,
+}
+
+/// What the head says of a batch.
+#[derive(Debug, Clone)]
+pub struct Grounding {
+    /// The logit that the named object is in the down view, `[B]`.
+    pub logit: Tensor<1>,
+    /// The class it reads in the instruction, logits `[B, classes]`.
+    pub class_logits: Tensor<2>,
+    /// The colour it reads, logits `[B, colours]`.
+    pub colour_logits: Tensor<2>,
+}
+
+impl TargetGrounding {
+    /// Reads the instruction and looks for its object in the down view.
+    ///
+    /// # Shapes
+    /// - instruction: the LLM's states at the instruction, `[B, L_i, d]`;
+    ///   pad `[B, L_i]` (`true` = padded)
+    /// - pairs: the presence logits of the down view's tokens,
+    ///   `[B, 17, classes * colours]`
+    pub fn forward(
+        &self,
+        instruction: Tensor<3>,
+        pad: Tensor<2, Bool>,
+        pairs: Tensor<3>,
+    ) -> Grounding {
+        let [b, l, d] = instruction.dims();
+        let q = self.query.val().reshape([1, d, 1]).repeat_dim(0, b);
+        let scores = instruction.clone().matmul(q).reshape([b, l]) / (d as f64).sqrt();
+        // A fully padded row weighs its positions equally (no NaN).
+        let alpha = softmax(scores.mask_fill(pad, -1e9), 1);
+        let phrase = alpha
+            .unsqueeze_dim::<3>(1)
+            .matmul(instruction)
+            .reshape([b, d]);
+        let class_logits = self.class.forward(phrase.clone());
+        let colour_logits = self.colour.forward(phrase);
+        let (c, k) = (class_logits.dims()[1], colour_logits.dims()[1]);
+        let pi = softmax(class_logits.clone(), 1).reshape([b, c, 1])
+            * softmax(colour_logits.clone(), 1).reshape([b, 1, k]);
+        let n = pairs.dims()[1];
+        let s = pairs.matmul(pi.reshape([b, c * k, 1])).reshape([b, n]);
+        let m = s.clone().max_dim(1).detach();
+        let lse = (m.clone() + (s - m).exp().sum_dim(1).log()).reshape([b]);
+        Grounding {
+            logit: lse * self.scale.val() + self.bias.val(),
+            class_logits,
+            colour_logits,
+        }
+    }
+
+    /// What the action queries' states gain from `logit` (no gradient
+    /// flows back into the detector).
+    ///
+    /// # Shapes
+    /// - logit `[B]` -> `[B, 1, d]`
+    pub fn embed(&self, logit: Tensor<1>) -> Tensor<3> {
+        let [b] = logit.dims();
+        self.found
+            .forward(sigmoid(logit.detach()).reshape([b, 1]))
+            .unsqueeze_dim::<3>(1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::TensorData;
+
+    fn t3(v: Vec<f32>, dims: [usize; 3], device: &Device) -> Tensor<3> {
+        Tensor::<3>::from_data(TensorData::new(v, dims), device)
+    }
+
+    #[test]
+    fn the_named_pair_decides_and_padding_does_not() {
+        let device = Device::flex();
+        device.seed(3);
+        let mut g = TargetGroundingConfig::new(4, 2, 3).init(&device);
+        let (b, d) = (2, 4);
+        // One instruction state; W_cls and W_col read its first two entries:
+        // sample 0 names pair (1, 2), sample 1 pair (0, 0), sharply.
+        let mut w_cls = vec![0f32; d * 2];
+        w_cls[1] = 40.0; // state[0] -> class 1
+        w_cls[2 + 1] = -40.0;
+        let mut w_col = vec![0f32; d * 3];
+        w_col[2] = 40.0; // state[0] -> colour 2
+        w_col[3 + 2] = -40.0;
+        g.class.weight = Param::from_tensor(Tensor::<2>::from_data(
+            TensorData::new(w_cls, [d, 2]),
+            &device,
+        ));
+        g.colour.weight = Param::from_tensor(Tensor::<2>::from_data(
+            TensorData::new(w_col, [d, 3]),
+            &device,
+        ));
+        g.class.bias = None;
+        g.colour.bias = None;
+        let instr = vec![
+            1.0, 0.0, 0.0, 0.0, 5.0, 5.0, 5.0, 5.0, // sample 0, pad second
+            -1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, // sample 1
+        ];
+        let pad = crate::mask(&[false, true, false, false], [b, 2], &device);
+        // Two tokens of 6 pair logits; token 1 of both holds pair (1, 2) = 5.
+        let mut pairs = vec![-6f32; b * 2 * 6];
+        pairs[6 + 5] = 6.0;
+        pairs[12 + 6 + 5] = 6.0;
+        let out = g.forward(
+            t3(instr, [b, 2, d], &device),
+            pad,
+            t3(pairs, [b, 2, 6], &device),
+        );
+        let logit = out.logit.into_data().try_to_vec::<f32>().expect("f32");
+        // Sample 0 looks for (1, 2) and finds it: about logsumexp(-6, 6) = 6;
+        // sample 1 looks for (0, 0), absent everywhere: about -6 + ln 2.
+        assert!((logit[0] - 6.0).abs() < 1e-3, "{logit:?}");
+        assert!((logit[1] - (-6.0 + 2f32.ln())).abs() < 1e-3, "{logit:?}");
+        assert_eq!(out.class_logits.dims(), [b, 2]);
+        assert_eq!(out.colour_logits.dims(), [b, 3]);
+        // A new head adds exactly nothing to the action queries.
+        let e = g.embed(Tensor::<1>::from_data(TensorData::new(logit, [b]), &device));
+        assert_eq!(e.dims(), [b, 1, d]);
+        assert_eq!(
+            e.into_data().try_to_vec::<f32>().expect("f32"),
+            vec![0.0; b * d]
+        );
+    }
+}

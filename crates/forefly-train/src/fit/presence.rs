@@ -1,0 +1,152 @@
+//! The encoder's presence labels (which landmark (class, colour) pairs each
+//! token's cell holds) and how well a pretrained presence head reads them
+//! on frames it did not train on.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use forefly_agent::image_pixels;
+use forefly_data::{Frames, VIEWS};
+use forefly_model::{DOWN_VIEW, TOKENS_PER_VIEW, VisualEncoder};
+use forefly_sim::{PALETTE, SemanticClass};
+use serde::Serialize;
+
+use crate::error::{Result, TrainError};
+use crate::fit::pretrain::palette_bin;
+
+/// Pixels of one landmark (class, colour) pair that make it present in a
+/// cell (a single pixel can be a shading artefact at an edge).
+pub(crate) const PAIR_MIN_PIXELS: u32 = 2;
+
+/// Semantic ids from here on are landmarks ([`SemanticClass::Car`] and
+/// after, in [`SemanticClass::LANDMARKS`] order), whose surfaces carry a
+/// palette colour.
+pub(crate) const LANDMARK_FROM: usize = SemanticClass::Car as usize;
+
+/// The presence labels of one `size x size` view (`sem` its semantic ids,
+/// `rgb` its pixels): `[17, pairs]` row-major, the global token (the whole
+/// view) first, then the 4x4 cells; pair `(c, k)` is label `c * 8 + k`.
+pub(crate) fn presence_labels(sem: &[u8], rgb: &[u8], size: usize, pairs: usize) -> Vec<bool> {
+    let grid = 4;
+    let cell = (size / grid).max(1);
+    let mut counts = vec![0u32; TOKENS_PER_VIEW * pairs];
+    for (p, &s) in sem.iter().enumerate().take(size * size) {
+        let class = usize::from(s);
+        if !(LANDMARK_FROM..SemanticClass::COUNT).contains(&class) {
+            continue;
+        }
+        let pair = (class - LANDMARK_FROM) * PALETTE.len()
+            + palette_bin([rgb[3 * p], rgb[3 * p + 1], rgb[3 * p + 2]]);
+        if pair >= pairs {
+            continue;
+        }
+        let (y, x) = (p / size, p % size);
+        let c = ((y / cell).min(grid - 1)) * grid + (x / cell).min(grid - 1);
+        counts[pair] += 1;
+        counts[(1 + c) * pairs + pair] += 1;
+    }
+    counts.into_iter().map(|k| k >= PAIR_MIN_PIXELS).collect()
+}
+
+/// How a presence head reads the pairs of held-out down views.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub(crate) struct PresenceScores {
+    /// Down views scored.
+    pub views: usize,
+    /// Of the (token, pair) entries called present (logit > 0), the share
+    /// that are.
+    pub precision: f64,
+    /// Of the present entries, the share called.
+    pub recall: f64,
+}
+
+/// Scores `encoder`'s presence head on the down view of every frame of
+/// `frames` (which carry semantics; plain `device`). `None` without a head.
+pub(crate) fn presence_scores(
+    encoder: &VisualEncoder,
+    frames: &[&Frames],
+    device: &Device,
+) -> Result<Option<PresenceScores>> {
+    let pairs = encoder.pair_labels();
+    if pairs == 0 {
+        return Ok(None);
+    }
+    let size = encoder.image_size();
+    let n = size * size;
+    let (mut called, mut present, mut hits, mut views) = (0usize, 0usize, 0usize, 0usize);
+    for f in frames {
+        let (Some(sem), Some(dep)) = (f.semantic.as_deref(), f.depth.as_deref()) else {
+            continue;
+        };
+        if f.width != size || f.height != size {
+            continue;
+        }
+        for t in 0..f.steps {
+            let k = t * VIEWS.len() + DOWN_VIEW;
+            let rgb = &f.rgb[3 * k * n..3 * (k + 1) * n];
+            let labels = presence_labels(&sem[k * n..(k + 1) * n], rgb, size, pairs);
+            let pixels = image_pixels(
+                encoder.channels(),
+                rgb,
+                Some(&dep[k * n..(k + 1) * n]),
+                1,
+                n,
+            )?;
+            let c = encoder.channels();
+            let images =
+                Tensor::<4>::from_data(TensorData::new(pixels, [1, c, size, size]), device);
+            let Some(z) = encoder.pair_logits(encoder.encode(images), None) else {
+                return Ok(None);
+            };
+            let z: Vec<f32> =
+                z.into_data()
+                    .convert::<f32>()
+                    .try_to_vec()
+                    .map_err(|e| TrainError::Readback {
+                        what: "presence logits",
+                        reason: format!("{e:?}"),
+                    })?;
+            for (logit, truth) in z.iter().zip(&labels) {
+                let call = *logit > 0.0;
+                called += usize::from(call);
+                present += usize::from(*truth);
+                hits += usize::from(call && *truth);
+            }
+            views += 1;
+        }
+    }
+    let ratio = |a: usize, b: usize| if b == 0 { 1.0 } else { a as f64 / b as f64 };
+    Ok(Some(PresenceScores {
+        views,
+        precision: ratio(hits, called),
+        recall: ratio(hits, present),
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_two_pixel_red_car_is_present_in_its_cell_and_the_view() {
+        let size = 8;
+        let mut sem = vec![SemanticClass::Street as u8; size * size];
+        let mut rgb = vec![128u8; 3 * size * size];
+        // Two red car pixels in cell (row 1, column 3) of the 4x4 grid.
+        for p in [2 * size + 6, 2 * size + 7] {
+            sem[p] = SemanticClass::Car as u8;
+            rgb[3 * p..3 * p + 3].copy_from_slice(&PALETTE[0].rgb);
+        }
+        // One blue bus pixel: below the threshold.
+        sem[0] = SemanticClass::Bus as u8;
+        rgb[..3].copy_from_slice(&PALETTE[1].rgb);
+        let pairs = 48;
+        let l = presence_labels(&sem, &rgb, size, pairs);
+        let on: Vec<usize> = l
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| **b)
+            .map(|(i, _)| i)
+            .collect();
+        // Global token, pair 0 (car, red); cell 1 * 4 + 3 = 7 (token 8), pair 0.
+        assert_eq!(on, vec![0, 8 * pairs]);
+    }
+}
