@@ -60,8 +60,8 @@ fn a_run_with_the_grounding_head_trains_and_reports_it() {
     // class and colour, so the phrase accuracy is a share of all of them.
     let open = lines
         .iter()
-        .filter_map(|v| v.get("open_loop"))
-        .last()
+        .rev()
+        .find_map(|v| v.get("open_loop"))
         .expect("open-loop figures");
     for k in ["target_precision", "target_recall", "phrase_accuracy"] {
         let x = open[k].as_f64().expect("share");
