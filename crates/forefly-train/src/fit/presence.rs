@@ -10,7 +10,6 @@ use forefly_sim::{PALETTE, SemanticClass};
 use serde::Serialize;
 
 use crate::error::{Result, TrainError};
-use crate::fit::pretrain::palette_bin;
 
 /// Pixels of one landmark (class, colour) pair that make it present in a
 /// cell (a single pixel can be a shading artefact at an edge).
@@ -44,6 +43,26 @@ pub(crate) fn presence_labels(sem: &[u8], rgb: &[u8], size: usize, pairs: usize)
         counts[(1 + c) * pairs + pair] += 1;
     }
     counts.into_iter().map(|k| k >= PAIR_MIN_PIXELS).collect()
+}
+
+/// The palette colour a landmark pixel of `rgb` was shaded from: the named
+/// colour `c` nearest to `rgb` once scaled by the brightness in the
+/// renderer's shading range (0.55 to 1 of it, its Lambert factors) that fits
+/// `rgb` best.
+pub(crate) fn palette_bin(rgb: [u8; 3]) -> usize {
+    let p = rgb.map(f32::from);
+    let mut best = (f32::INFINITY, 0);
+    for (k, named) in PALETTE.iter().enumerate() {
+        let c = named.rgb.map(f32::from);
+        let cc: f32 = c.iter().map(|v| v * v).sum();
+        let pc: f32 = p.iter().zip(&c).map(|(a, b)| a * b).sum();
+        let l = (pc / cc.max(1.0)).clamp(0.55, 1.0);
+        let err: f32 = p.iter().zip(&c).map(|(a, b)| (a - l * b).powi(2)).sum();
+        if err < best.0 {
+            best = (err, k);
+        }
+    }
+    best.1
 }
 
 /// How a presence head reads the pairs of held-out down views.
@@ -124,6 +143,30 @@ pub(crate) fn presence_scores(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every named colour is read back from its pixels at the renderer's
+    /// darkest and brightest shading (lambert 0.55 and 1), white and grey
+    /// and black included, with a little haze.
+    #[test]
+    fn palette_colours_are_recovered_under_shading() {
+        let sky = forefly_sim::SemanticClass::Sky.base_colour().map(f64::from);
+        for (k, named) in PALETTE.iter().enumerate() {
+            for lambert in [0.55, 0.7, 1.0] {
+                for haze in [0.0, 0.03] {
+                    let rgb = [0, 1, 2].map(|c| {
+                        let lit = f64::from(named.rgb[c]) * lambert;
+                        (lit * (1.0 - haze) + sky[c] * haze).clamp(0.0, 255.0) as u8
+                    });
+                    assert_eq!(
+                        palette_bin(rgb),
+                        k,
+                        "{} at {lambert}, haze {haze}",
+                        named.name
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn a_two_pixel_red_car_is_present_in_its_cell_and_the_view() {
