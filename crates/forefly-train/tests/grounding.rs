@@ -9,21 +9,6 @@ use forefly_model::DeviceChoice;
 use forefly_testkit::files::Scratch;
 use forefly_train::{Devices, RunConfig, Silent, train_and_evaluate};
 
-fn config() -> RunConfig {
-    RunConfig {
-        episodes: 4,
-        holdout_episodes: 2,
-        eval_episodes: 1,
-        pretrain_steps: 4,
-        epochs: 1.5,
-        batch: 8,
-        checkpoint_every: 3,
-        ema_decay: 0.9,
-        evaluate: false,
-        ..RunConfig::default()
-    }
-}
-
 /// `--grounding-weight 1` end to end: the encoder's presence head is
 /// pretrained and scored on held-out down views, every phase trains the
 /// grounding head's two terms on labels read from the targets, and the
@@ -34,7 +19,7 @@ fn a_run_with_the_grounding_head_trains_and_reports_it() {
     let dir = Scratch::fresh("grounding-run");
     let config = RunConfig {
         grounding_weight: 1.0,
-        ..config()
+        ..common::short_run()
     };
     train_and_evaluate(&config, &devices, &dir, false, &Silent).expect("run");
     let lines = log(&dir);

@@ -19,19 +19,10 @@ fn temp(name: &str) -> Scratch {
 
 fn config() -> RunConfig {
     RunConfig {
-        episodes: 4,
-        holdout_episodes: 2,
-        eval_episodes: 1,
-        pretrain_steps: 4,
-        epochs: 1.5,
-        batch: 8,
         dagger_rounds: 1,
         dagger_episodes: 2,
         dagger_epochs: 0.2,
-        checkpoint_every: 3,
-        ema_decay: 0.9,
-        evaluate: false,
-        ..RunConfig::default()
+        ..common::short_run()
     }
 }
 

@@ -158,3 +158,20 @@ pub fn tiny(device: &burn::tensor::Device) -> forefly_model::ForeFly {
         .init(device)
         .expect("valid")
 }
+
+/// The pipeline tests' run: 4 demonstrations and 2 held out, 4 pretraining
+/// steps, 1.5 epochs of batch 8, checkpoints every 3 steps, no closed loop.
+pub fn short_run() -> forefly_train::RunConfig {
+    forefly_train::RunConfig {
+        episodes: 4,
+        holdout_episodes: 2,
+        eval_episodes: 1,
+        pretrain_steps: 4,
+        epochs: 1.5,
+        batch: 8,
+        checkpoint_every: 3,
+        ema_decay: 0.9,
+        evaluate: false,
+        ..forefly_train::RunConfig::default()
+    }
+}
