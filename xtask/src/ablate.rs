@@ -154,7 +154,8 @@ fn run_seed(
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("ablate-{}-s{}", t.preset, t.seed)));
-    std::fs::create_dir_all(&out)?;
+    // One writer per ablation folder (its variants run inside it).
+    let _lock = forefly_train::RunLock::acquire(&out)?;
     eprintln!("ablation folder {}", out.display());
     let bars = Bars::default();
     let run = Run {

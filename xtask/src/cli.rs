@@ -94,6 +94,9 @@ impl Observer for Bars {
             None => eprintln!("{line}"),
         });
     }
+    fn stop_requested(&self) -> bool {
+        crate::signals::stop_requested()
+    }
 }
 
 /// The splits named by `--split`: one split, or `all`.

@@ -174,8 +174,11 @@ pub(crate) fn run(args: &Args) -> Result<()> {
         None => args.policy.to_string(),
     };
     if let Some(p) = &args.out {
-        let file = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
-        write_episodes(std::io::BufWriter::new(file), &episodes)
+        // Written whole or not at all (a signal or a full disk mid-write
+        // leaves no half file under the name).
+        let mut bytes = Vec::new();
+        write_episodes(&mut bytes, &episodes)
+            .and_then(|()| forefly_metrics::write_atomic(p, &bytes))
             .with_context(|| format!("writing {}", p.display()))?;
         eprintln!("wrote {}", p.display());
     }
@@ -209,7 +212,8 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             }),
         );
         let text = serde_json::to_string_pretty(&json)?;
-        std::fs::write(p, text + "\n").with_context(|| format!("writing {}", p.display()))?;
+        forefly_metrics::write_atomic(p, (text + "\n").as_bytes())
+            .with_context(|| format!("writing {}", p.display()))?;
         eprintln!("wrote {}", p.display());
     }
     Ok(())
@@ -281,7 +285,8 @@ fn open_loop(args: &Args, data: &Path) -> Result<()> {
         if p.exists() && std::fs::canonicalize(p).ok() == std::fs::canonicalize(data).ok() {
             bail!("--json {} is the dataset folder", p.display());
         }
-        std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+        forefly_metrics::write_atomic(p, text.as_bytes())
+            .with_context(|| format!("writing {}", p.display()))?;
         eprintln!("wrote {}", p.display());
     }
     Ok(())

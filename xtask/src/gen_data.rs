@@ -49,7 +49,12 @@ fn prepare_out(out: &std::path::Path, force: bool) -> Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
         Err(e) => return Err(e).with_context(|| format!("reading --out {}", out.display())),
     };
-    if entries.count() == 0 {
+    // The lock this command holds does not make a folder a dataset.
+    let held = entries
+        .flatten()
+        .filter(|e| e.file_name() != forefly_train::LOCK_FILE)
+        .count();
+    if held == 0 {
         return Ok(());
     }
     if !force {
@@ -99,6 +104,9 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             args.episodes
         );
     };
+    // One writer per folder: a second gen-data (--force or not) on a folder
+    // that a live one writes is refused, naming its process.
+    let _lock = forefly_train::RunLock::acquire(&args.out)?;
     prepare_out(&args.out, args.force)?;
     let set = DemonstrationSet {
         splits,

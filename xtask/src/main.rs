@@ -23,6 +23,7 @@ mod memory_trace;
 mod plot;
 mod render;
 mod report;
+mod signals;
 mod train;
 mod train_tokenizer;
 mod validate;
@@ -86,6 +87,9 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if let Err(e) = signals::install() {
+        eprintln!("warning: SIGINT / SIGTERM will end the process at once: {e}");
+    }
     let result = match cli.command {
         Command::Anchors(a) => anchors::run(&a),
         Command::MemoryTrace(a) => memory_trace::run(&a),
@@ -107,7 +111,10 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", message(&e));
-            std::process::ExitCode::FAILURE
+            match signals::received() {
+                Some(sig) => std::process::ExitCode::from(signals::exit_code(sig)),
+                None => std::process::ExitCode::FAILURE,
+            }
         }
     }
 }

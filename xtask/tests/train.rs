@@ -1,8 +1,10 @@
 //! `cargo xtask train` end to end on the tiny preset (CI's smoke test): a
 //! few demonstrations, a few steps of both stages and a DAgger round,
-//! checkpoints, evaluation; then the same run killed with SIGKILL in stage 2
-//! and resumed gives the same losses as the uninterrupted run; then `eval
-//! --checkpoint` and `plot` on what it left.
+//! checkpoints, evaluation; then the same run killed with SIGKILL in stage 2,
+//! stopped by SIGTERM in stage 1, and killed at seeded random moments, each
+//! resumed, gives the same losses as the uninterrupted run; a second writer
+//! on a held folder is refused; then `eval --checkpoint` (and signals to
+//! it) and `plot` on what it left.
 
 use forefly_testkit::files::Scratch;
 use std::path::Path;
@@ -61,11 +63,41 @@ fn losses(out: &Path) -> Vec<(String, u64, f64)> {
         .collect()
 }
 
+/// Sends `SIG<name>` to `child` with kill(1).
+fn signal(child: &std::process::Child, name: &str) {
+    let ok = Command::new("kill")
+        .arg(format!("-{name}"))
+        .arg(child.id().to_string())
+        .status()
+        .expect("kill");
+    assert!(ok.success(), "kill -{name}");
+}
+
+/// Waits until `out`'s latest checkpoint is of `phase`.
+fn wait_for_checkpoint(out: &Path, phase: &str, child: &mut std::process::Child) {
+    let started = Instant::now();
+    let latest = out.join("checkpoints").join("latest");
+    loop {
+        let name = std::fs::read_to_string(&latest).unwrap_or_default();
+        if name.starts_with(phase) {
+            return;
+        }
+        assert!(
+            child.try_wait().expect("wait").is_none(),
+            "the run ended before {phase} was checkpointed"
+        );
+        assert!(started.elapsed() < Duration::from_secs(600), "timeout");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 #[test]
 fn train_kill_resume_eval_and_plot() {
     // Uninterrupted.
     let full = temp("full");
+    let clock = Instant::now();
     let o = train(&full, &[]).output().expect("run");
+    let full_ms = clock.elapsed().as_millis() as u64;
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     let table = String::from_utf8_lossy(&o.stdout);
@@ -114,20 +146,7 @@ fn train_kill_resume_eval_and_plot() {
         .stderr(Stdio::null())
         .spawn()
         .expect("spawn");
-    let started = Instant::now();
-    let latest = cut.join("checkpoints").join("latest");
-    loop {
-        let name = std::fs::read_to_string(&latest).unwrap_or_default();
-        if name.starts_with("stage2") {
-            break;
-        }
-        assert!(
-            child.try_wait().expect("wait").is_none(),
-            "the run ended before stage 2 was checkpointed"
-        );
-        assert!(started.elapsed() < Duration::from_secs(600), "timeout");
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    wait_for_checkpoint(&cut, "stage2", &mut child);
     child.kill().expect("SIGKILL");
     let _ = child.wait();
     let o = train(&cut, &["--resume"]).output().expect("resume");
@@ -138,6 +157,75 @@ fn train_kill_resume_eval_and_plot() {
         want,
         "the resumed run repeats the uninterrupted losses"
     );
+
+    // A second writer while a live process holds the folder (this one):
+    // refused at once, naming the folder and the holder.
+    let held = forefly_train::RunLock::acquire(&cut).expect("lock");
+    let o = train(&cut, &["--resume"]).output().expect("second writer");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!("in use by process {}", std::process::id())),
+        "{stderr}"
+    );
+    drop(held);
+
+    // SIGTERM in stage 1: a checkpoint of the current step, exit 143 within
+    // 10 s saying where to resume; --resume repeats the uninterrupted run.
+    let term = temp("sigterm");
+    let mut child = train(&term, &["--no-eval"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    wait_for_checkpoint(&term, "stage1", &mut child);
+    signal(&child, "TERM");
+    let sent = Instant::now();
+    let o = child.wait_with_output().expect("wait");
+    assert!(
+        sent.elapsed() < Duration::from_secs(10),
+        "{:?}",
+        sent.elapsed()
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(143), "{stderr}");
+    assert!(stderr.contains("SIGTERM"), "{stderr}");
+    assert!(stderr.contains("with a checkpoint"), "{stderr}");
+    let o = train(&term, &["--resume"]).output().expect("resume");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(losses(&term), want, "resumed after SIGTERM");
+
+    // kill -9 at seeded random moments of the run (FOREFLY_KILL_TRIES,
+    // default 1; the 20 tries: FOREFLY_KILL_TRIES=20), each resumed.
+    let tries: u64 = std::env::var("FOREFLY_KILL_TRIES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+    for k in 0..tries {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        let at = Duration::from_millis(300 + rng % (full_ms.max(400) - 300));
+        let dir = temp(&format!("kill{k}"));
+        let mut child = train(&dir, &["--no-eval"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn");
+        std::thread::sleep(at);
+        let ended = child.try_wait().expect("wait").is_some();
+        let _ = child.kill();
+        let _ = child.wait();
+        let o = train(&dir, &["--resume"]).output().expect("resume");
+        assert!(
+            o.status.success(),
+            "try {k} (killed at {at:?}): {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert_eq!(losses(&dir), want, "try {k}: killed at {at:?}");
+        eprintln!("kill -9 try {k}: at {at:?} (ended before: {ended}), resumed to the same losses");
+    }
 
     // eval --checkpoint and plot on what the run left.
     let eps = full.join("eval.jsonl");
@@ -161,6 +249,49 @@ fn train_kill_resume_eval_and_plot() {
         evaluated, from_train,
         "eval --checkpoint flies as train's evaluation did"
     );
+    // Signals to `eval`, which has nothing to save: two SIGINTs exit at once
+    // (130), one SIGTERM within seconds (143); no half-written --out file.
+    for (signals, code) in [(&["INT", "INT"][..], 130), (&["TERM"][..], 143)] {
+        let part = full.join("signalled.jsonl");
+        let child = Command::new(env!("CARGO_BIN_EXE_xtask"))
+            .args([
+                "eval",
+                "--split",
+                "all",
+                "--episodes",
+                "300",
+                "--checkpoint",
+            ])
+            .arg(full.join("model"))
+            .arg("--out")
+            .arg(&part)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("eval");
+        std::thread::sleep(Duration::from_millis(1500));
+        let sent = Instant::now();
+        for s in signals {
+            signal(&child, s);
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        let o = child.wait_with_output().expect("wait");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(code), "{stderr}");
+        assert!(
+            sent.elapsed() < Duration::from_secs(10),
+            "{:?}",
+            sent.elapsed()
+        );
+        let why = if signals.len() == 2 {
+            "a second signal"
+        } else {
+            "nothing to save"
+        };
+        assert!(stderr.contains(why), "{stderr}");
+        assert!(!part.exists(), "no half-written episodes file");
+    }
+
     let plots = full.join("plots");
     let o = Command::new(env!("CARGO_BIN_EXE_xtask"))
         .args(["plot", "--size", "200", "--episodes"])

@@ -151,9 +151,11 @@ pub fn write_policy_episodes(
     let mut ends = Evaluation::with_metrics(Protocol::default(), outcome_metrics())?;
     for split in Split::ALL {
         let path = dir.join(format!("{policy}-{}.jsonl", split.as_str()));
-        let file = std::fs::File::create(&path).map_err(io(&path))?;
         let of_split: Vec<&Episode> = episodes.iter().filter(|e| e.split == split).collect();
-        write_episodes(std::io::BufWriter::new(file), of_split.iter().copied())
+        // Written whole or not at all (a full disk or a signal mid-write).
+        let mut bytes = Vec::new();
+        write_episodes(&mut bytes, of_split.iter().copied())
+            .and_then(|()| forefly_metrics::write_atomic(&path, &bytes))
             .map_err(io(&path))?;
         for e in of_split {
             eval.add(e)?;

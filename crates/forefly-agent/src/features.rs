@@ -17,6 +17,8 @@ use crate::error::{AgentError, Result};
 pub const FEATURES_KEY: &str = "features";
 /// Metadata key naming the encoder the features came from.
 const ENCODER_KEY: &str = "encoder";
+/// The metadata key of the values' CRC-32 (hex).
+const CRC_KEY: &str = "crc32";
 
 /// Features `[T, 5, 17, d]` (row-major f32) of one episode's frames.
 #[derive(Debug, Clone, PartialEq)]
@@ -139,7 +141,13 @@ impl EpisodeFeatures {
         };
         let view = safetensors::tensor::TensorView::new(Dtype::F32, shape, &bytes)
             .map_err(|e| bad(e.to_string()))?;
-        let meta = HashMap::from([(ENCODER_KEY.to_string(), encoder.to_string())]);
+        let meta = HashMap::from([
+            (ENCODER_KEY.to_string(), encoder.to_string()),
+            (
+                CRC_KEY.to_string(),
+                format!("{:08x}", crc32fast::hash(&bytes)),
+            ),
+        ]);
         let data = safetensors::serialize([(FEATURES_KEY, view)], Some(meta))
             .map_err(|e| bad(e.to_string()))?;
         forefly_metrics::write_atomic(path, &data).map_err(crate::error::io(path))
@@ -186,6 +194,16 @@ impl EpisodeFeatures {
             return Err(bad(format!(
                 "shape {shape:?}, expected [T >= 1, {}, {TOKENS_PER_VIEW}, {d}]",
                 VIEWS.len()
+            )));
+        }
+        // The format has no checksum of its own: a flipped bit in the values
+        // would read back as a valid feature.
+        let want = meta.metadata().as_ref().and_then(|m| m.get(CRC_KEY));
+        let got = format!("{:08x}", crc32fast::hash(t.data()));
+        if want != Some(&got) {
+            return Err(bad(format!(
+                "checksum {got} of the values, recorded {} (a damaged file)",
+                want.map_or("none", String::as_str)
             )));
         }
         let values = t
@@ -315,6 +333,13 @@ mod tests {
             Err(AgentError::Cache { .. })
         ));
         let bytes = std::fs::read(&path).expect("read");
+        // One flipped bit in the last value: the length and header still
+        // read, the checksum does not.
+        let mut flipped = bytes.clone();
+        *flipped.last_mut().expect("bytes") ^= 0x01;
+        std::fs::write(&path, &flipped).expect("write");
+        let err = EpisodeFeatures::load(&path, "enc-v1", 16).expect_err("damaged");
+        assert!(err.to_string().contains("checksum"), "{err}");
         std::fs::write(&path, &bytes[..bytes.len() - 7]).expect("write");
         assert!(matches!(
             EpisodeFeatures::load(&path, "enc-v1", 16),

@@ -135,8 +135,26 @@ pub enum TrainError {
         /// The run folder.
         dir: PathBuf,
     },
+    /// Another live process holds the run folder ([`crate::RunLock`]).
+    #[error("{}: in use by {} (one writer per run folder: wait for it, or use another folder)", dir.display(), pid.map_or_else(|| "another process".to_string(), |p| format!("process {p}")))]
+    RunLocked {
+        /// The run folder.
+        dir: PathBuf,
+        /// The holder's process id, when it could be read.
+        pid: Option<u32>,
+    },
+    /// The observer asked the run to stop ([`crate::Observer::stop_requested`])
+    /// during a phase that keeps no checkpoint of its own; nothing of the
+    /// phase was kept, and `--resume` runs it again.
+    #[error(
+        "stopped at the observer's request during {during}; nothing of it was kept (resume runs it again)"
+    )]
+    Stopped {
+        /// The phase that was abandoned.
+        during: String,
+    },
     /// The observer stopped the run after a checkpoint; it resumes from there.
-    #[error("stopped by the observer after {phase} step {step}; resume from {}", dir.display())]
+    #[error("stopped at the observer's request after {phase} step {step}, with a checkpoint; resume from {}", dir.display())]
     Interrupted {
         /// The phase of the last checkpoint.
         phase: crate::Phase,

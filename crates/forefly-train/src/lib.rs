@@ -51,8 +51,8 @@ pub use data::relabel::corrected_demo;
 pub use error::{Result, TrainError};
 pub use fit::average::WeightAverage;
 pub use fit::checkpoint::{
-    LATEST_FILE, Resumed, latest_checkpoint, load_train_checkpoint, read_progress,
-    save_train_checkpoint,
+    LATEST_FILE, Resumed, checkpoint_folders, latest_checkpoint, load_train_checkpoint,
+    read_progress, save_train_checkpoint, verify_checkpoint,
 };
 pub use fit::devices::Devices;
 pub use fit::open_loop::{OpenLoop, evaluate_recorded, open_loop};
@@ -71,6 +71,7 @@ pub use phase::{Phase, Progress, UnknownPhase};
 pub use run::base::{CHECKPOINTS_DIR, LAST_DIR, MODEL_DIR, NO_DAGGER_DIR, Run};
 pub use run::cache::{ENCODER_FILE, FEATURES_DIR};
 pub use run::evaluate::{evaluate_baseline, evaluate_model, evaluate_model_with};
+pub use run::lock::{LOCK_FILE, RunLock};
 pub use run::prepare::Prepared;
 pub use run::run_config::RunConfig;
 pub use run::run_log::RunLog;

@@ -31,6 +31,14 @@ pub trait Observer: Sync {
     fn checkpointed(&self, _progress: &Progress) -> Flow {
         Flow::Continue
     }
+    /// Whether the run should stop at its next safe point (a signal arrived,
+    /// say): a training step writes a checkpoint and the run ends with
+    /// [`crate::TrainError::Interrupted`]; pretraining and the
+    /// demonstrations abandon their current unit and end with
+    /// [`crate::TrainError::Stopped`]. Asked once per step or unit.
+    fn stop_requested(&self) -> bool {
+        false
+    }
 }
 
 /// Shows nothing and never stops a run.

@@ -9,7 +9,10 @@
 //! run stands). The folder is written under a scratch name and renamed into
 //! place, and `latest` (a one-line file naming the newest folder) is replaced
 //! atomically after it, so a crash at any instant leaves the previous
-//! checkpoint intact.
+//! checkpoint intact. `checksums.json`, written last, holds every other
+//! file's length and CRC-32: [`verify_checkpoint`] (run by
+//! [`load_train_checkpoint`] and by a resumed run before it picks a folder)
+//! refuses a truncated or corrupted file, naming it.
 
 use std::path::{Path, PathBuf};
 
@@ -28,6 +31,7 @@ const MODEL_PACK: &str = "train.bpk";
 const OPTIM_PACK: &str = "optimizer.bpk";
 const AVERAGE_PACK: &str = "average.bpk";
 const PROGRESS_FILE: &str = "progress.json";
+const CHECKSUMS_FILE: &str = "checksums.json";
 
 /// A checkpoint read back.
 pub struct Resumed {
@@ -72,23 +76,27 @@ pub fn save_train_checkpoint(
             }
         }
     }
-    std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    save_checkpoint(&tmp, config, model)?;
-    save_pack(model, &tmp.join(MODEL_PACK))?;
-    if let Some(average) = average {
-        save_pack(average, &tmp.join(AVERAGE_PACK))?;
+    // Not create_dir_all: a run folder removed mid-run is an error here,
+    // not silently made again.
+    std::fs::create_dir(&tmp).map_err(io(&tmp))?;
+    let written = write_folder(&tmp, config, model, optim, average, progress).and_then(|()| {
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+        }
+        std::fs::rename(&tmp, &dir).map_err(io(&dir))
+    });
+    if let Err(e) = written {
+        // A full disk, say: the scratch folder goes, the previous
+        // checkpoint and `latest` were never touched.
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
     }
-    let opack = tmp.join(OPTIM_PACK);
-    optim
-        .save(&opack)
-        .map_err(|e| bad(&opack, format!("{e}")))?;
-    let json = serde_json::to_string_pretty(progress).map_err(|e| bad(&tmp, e.to_string()))?;
-    std::fs::write(tmp.join(PROGRESS_FILE), json).map_err(io(&tmp))?;
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
-    }
-    std::fs::rename(&tmp, &dir).map_err(io(&dir))?;
-    let previous = latest_checkpoint(root)?;
+    // The one before, kept only when whole: a damaged pointer or folder
+    // (one a resumed run passed over) is replaced and removed below.
+    let previous = latest_checkpoint(root)
+        .ok()
+        .flatten()
+        .filter(|d| verify_checkpoint(d).is_ok());
     let pointer = root.join(LATEST_FILE);
     forefly_metrics::write_atomic(&pointer, name.as_bytes()).map_err(io(&pointer))?;
     // Keep the new folder and the one before it.
@@ -101,6 +109,118 @@ pub fn save_train_checkpoint(
         }
     }
     Ok(dir)
+}
+
+/// The files of one checkpoint into the scratch folder `tmp`, the
+/// checksums last.
+fn write_folder(
+    tmp: &Path,
+    config: &ForeFlyConfig,
+    model: &ForeFly,
+    optim: &ModuleOptimizer,
+    average: Option<&ForeFly>,
+    progress: &Progress,
+) -> Result<()> {
+    save_checkpoint(tmp, config, model)?;
+    save_pack(model, &tmp.join(MODEL_PACK))?;
+    if let Some(average) = average {
+        save_pack(average, &tmp.join(AVERAGE_PACK))?;
+    }
+    let opack = tmp.join(OPTIM_PACK);
+    optim
+        .save(&opack)
+        .map_err(|e| bad(&opack, format!("{e}")))?;
+    let path = tmp.join(PROGRESS_FILE);
+    let json = serde_json::to_string_pretty(progress).map_err(|e| bad(&path, e.to_string()))?;
+    std::fs::write(&path, json).map_err(crate::error::io(&path))?;
+    let mut sums = serde_json::Map::new();
+    let mut names: Vec<String> = std::fs::read_dir(tmp)
+        .map_err(crate::error::io(tmp))?
+        .map(|e| e.map(|e| e.file_name().to_string_lossy().into_owned()))
+        .collect::<std::io::Result<_>>()
+        .map_err(crate::error::io(tmp))?;
+    names.sort();
+    for name in names {
+        let file = tmp.join(&name);
+        let bytes = std::fs::read(&file).map_err(crate::error::io(&file))?;
+        sums.insert(
+            name,
+            serde_json::json!({"len": bytes.len(), "crc32": format!("{:08x}", crc32fast::hash(&bytes))}),
+        );
+    }
+    let path = tmp.join(CHECKSUMS_FILE);
+    let json = serde_json::to_string_pretty(&sums).map_err(|e| bad(&path, e.to_string()))?;
+    std::fs::write(&path, json).map_err(crate::error::io(&path))
+}
+
+/// Checks every file `checksums.json` lists in the checkpoint folder `dir`:
+/// there, of its length, of its CRC-32. A folder written before checksums
+/// (no `checksums.json`) passes; its loaders still refuse a short file.
+pub fn verify_checkpoint(dir: &Path) -> Result<()> {
+    let path = dir.join(CHECKSUMS_FILE);
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = forefly_metrics::read_regular_text(&path).map_err(crate::error::io(&path))?;
+    let value = forefly_metrics::parse_json_strict(&text).map_err(|e| bad(&path, e.to_string()))?;
+    let Some(sums) = value.as_object() else {
+        return Err(bad(&path, "not an object of file checksums".into()));
+    };
+    for (name, sum) in sums {
+        let file = dir.join(name);
+        if name.contains(['/', '\\']) {
+            return Err(bad(
+                &path,
+                format!("names {name:?}, not a file of the folder"),
+            ));
+        }
+        let bytes = std::fs::read(&file).map_err(crate::error::io(&file))?;
+        let len = sum["len"].as_u64();
+        if len != Some(bytes.len() as u64) {
+            return Err(bad(
+                &file,
+                format!(
+                    "{} bytes, {} recorded (a truncated file)",
+                    bytes.len(),
+                    sum["len"]
+                ),
+            ));
+        }
+        let crc = format!("{:08x}", crc32fast::hash(&bytes));
+        if sum["crc32"].as_str() != Some(crc.as_str()) {
+            return Err(bad(
+                &file,
+                format!(
+                    "checksum {crc}, {} recorded (a corrupted file)",
+                    sum["crc32"]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The checkpoint folders in `root` that hold a `progress.json`, newest
+/// (by phase, then step) first.
+pub fn checkpoint_folders(root: &Path) -> Result<Vec<(PathBuf, Progress)>> {
+    let mut found = Vec::new();
+    let entries = match std::fs::read_dir(root) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(found),
+        Err(e) => return Err(crate::error::io(root)(e)),
+    };
+    for entry in entries.flatten() {
+        let p = entry.path();
+        let hidden = entry.file_name().to_string_lossy().starts_with('.');
+        if hidden || !p.join(PROGRESS_FILE).is_file() {
+            continue;
+        }
+        if let Ok(progress) = read_progress(&p) {
+            found.push((p, progress));
+        }
+    }
+    found.sort_by_key(|(_, p)| std::cmp::Reverse((p.phase, p.step)));
+    Ok(found)
 }
 
 /// The folder `root/latest` names, if there is one.
@@ -149,6 +269,7 @@ pub fn load_train_checkpoint(
     optim: ModuleOptimizer,
     device: &Device,
 ) -> Result<Resumed> {
+    verify_checkpoint(dir)?;
     let progress = read_progress(dir)?;
     let config_path = dir.join(forefly_model::CONFIG_FILE);
     let config: ForeFlyConfig = forefly_model::read_config(&config_path)?;

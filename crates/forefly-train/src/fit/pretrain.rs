@@ -91,14 +91,15 @@ pub(crate) fn landmark_pairs(classes: usize) -> usize {
 }
 
 /// Trains `encoder` (trainable, on the autodiff `device`) on random views of `frames`,
-/// which must carry semantics and depth; calls `log` after every step and
-/// returns the trained encoder.
+/// which must carry semantics and depth; calls `log` after every step (an
+/// error it returns, a log that cannot be written or a stop request, ends
+/// the pretraining with that error) and returns the trained encoder.
 pub fn pretrain_encoder(
     encoder: VisualEncoder,
     frames: &[&Frames],
     cfg: &PretrainConfig,
     device: &Device,
-    mut log: impl FnMut(&PretrainLog),
+    mut log: impl FnMut(&PretrainLog) -> Result<()>,
 ) -> Result<VisualEncoder> {
     let size = encoder.image_size();
     let mut pool = Vec::new();
@@ -254,7 +255,7 @@ pub fn pretrain_encoder(
             depth: values.1,
             colour: values.2,
             pairs: values.3,
-        });
+        })?;
     }
     Ok(net.encoder)
 }

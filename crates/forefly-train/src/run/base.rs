@@ -5,7 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::Result;
-use crate::fit::checkpoint::{latest_checkpoint, read_progress};
+use crate::fit::checkpoint::{
+    checkpoint_folders, latest_checkpoint, read_progress, verify_checkpoint,
+};
 use crate::fit::devices::Devices;
 use crate::observer::Observer;
 use crate::phase::Progress;
@@ -38,18 +40,53 @@ pub struct Run<'a> {
     pub observer: &'a dyn Observer,
 }
 
+/// A checkpoint folder to resume from and where it stands.
+type ResumePoint = Option<(PathBuf, Progress)>;
+
 impl Run<'_> {
-    /// The checkpoint a resumed run continues from, if any.
+    /// The checkpoint a resumed run continues from, if any: the one
+    /// `latest` names when it reads back whole ([`verify_checkpoint`]),
+    /// else the newest other one that does.
     pub fn resume_point(&self) -> Result<Option<(PathBuf, Progress)>> {
+        self.resume_point_skipping().map(|(point, _)| point)
+    }
+
+    /// [`Run::resume_point`] and a line for each checkpoint passed over as
+    /// damaged. Every checkpoint damaged is an error naming the first: the
+    /// run never starts afresh over a folder it could have resumed.
+    pub(crate) fn resume_point_skipping(&self) -> Result<(ResumePoint, Vec<String>)> {
+        let mut skipped = Vec::new();
         if !self.resume {
-            return Ok(None);
+            return Ok((None, skipped));
         }
-        match latest_checkpoint(&self.out.join(CHECKPOINTS_DIR))? {
-            Some(dir) => {
-                let p = read_progress(&dir)?;
-                Ok(Some((dir, p)))
+        let root = self.out.join(CHECKPOINTS_DIR);
+        let mut first_err = None;
+        let latest = match latest_checkpoint(&root) {
+            Ok(dir) => dir,
+            Err(e) => {
+                skipped.push(format!("{e}"));
+                first_err.get_or_insert(e);
+                None
             }
-            None => Ok(None),
+        };
+        let mut candidates: Vec<PathBuf> = latest.into_iter().collect();
+        for (dir, _) in checkpoint_folders(&root)? {
+            if !candidates.contains(&dir) {
+                candidates.push(dir);
+            }
+        }
+        for dir in candidates {
+            match verify_checkpoint(&dir).and_then(|()| read_progress(&dir)) {
+                Ok(p) => return Ok((Some((dir, p)), skipped)),
+                Err(e) => {
+                    skipped.push(format!("{e}"));
+                    first_err.get_or_insert(e);
+                }
+            }
+        }
+        match first_err {
+            Some(e) => Err(e),
+            None => Ok((None, skipped)),
         }
     }
 }

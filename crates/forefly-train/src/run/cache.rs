@@ -15,7 +15,7 @@ use serde_json::json;
 
 use crate::data::demo::Demo;
 use crate::data::recorded::recorded_demo;
-use crate::error::{Result, io};
+use crate::error::{Result, TrainError, io};
 use crate::fit::pretrain::{PretrainConfig, pretrain_encoder};
 use crate::phase::Phase;
 use crate::run::base::Run;
@@ -60,19 +60,35 @@ impl Run<'_> {
         if !all {
             return Ok(None);
         }
-        let encoder = load_weights(model.visual.init(&self.devices.train)?, &enc_path)?.frozen();
-        let encoder_id = encoder_id(&enc_path)?;
-        let demos = ids
-            .iter()
-            .map(|id| {
-                Demo::load(
-                    &feat_dir.join(id),
-                    &encoder_id,
-                    model.llm.d_model,
-                    &SampleConfig::default(),
-                )
-            })
-            .collect::<Result<Vec<_>>>()?;
+        // A cache that does not read back whole (a truncated or corrupted
+        // file: the features carry a checksum) is rebuilt, never reused.
+        let read = || -> Result<(VisualEncoder, String, Vec<Demo>)> {
+            let encoder =
+                load_weights(model.visual.init(&self.devices.train)?, &enc_path)?.frozen();
+            let encoder_id = encoder_id(&enc_path)?;
+            let demos = ids
+                .iter()
+                .map(|id| {
+                    Demo::load(
+                        &feat_dir.join(id),
+                        &encoder_id,
+                        model.llm.d_model,
+                        &SampleConfig::default(),
+                    )
+                })
+                .collect::<Result<Vec<_>>>()?;
+            Ok((encoder, encoder_id, demos))
+        };
+        let (encoder, encoder_id, demos) = match read() {
+            Ok(read) => read,
+            Err(e) => {
+                self.observer.note(&format!(
+                    "the cache in {} is damaged ({e}): rebuilding it",
+                    self.out.display()
+                ));
+                return Ok(None);
+            }
+        };
         self.observer.note(&format!(
             "reusing {} demonstrations and the encoder in {}",
             demos.len(),
@@ -107,24 +123,24 @@ impl Run<'_> {
             seed: config.seed,
         };
         obs.task("pretrain ψ", cfg.steps, 0);
-        let mut log_err = None;
         let phase = Phase::Pretrain.to_string();
         let encoder = pretrain_encoder(encoder, frames, &cfg, &dev.train, |l| {
             obs.advance(Some(&format!(
                 "pretrain ψ semantic {:.3} depth {:.4} colour {:.3} pairs {:.3}",
                 l.semantic, l.depth, l.colour, l.pairs
             )));
-            if let Err(e) = log.write(&json!({
+            log.write(&json!({
                 "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth,
                 "colour": l.colour, "pairs": l.pairs
-            })) {
-                log_err.get_or_insert(e);
+            }))?;
+            if obs.stop_requested() {
+                return Err(TrainError::Stopped {
+                    during: "the pretraining of ψ".into(),
+                });
             }
+            Ok(())
         })?;
         obs.task_done();
-        if let Some(e) = log_err {
-            return Err(e);
-        }
         let encoder = encoder.frozen();
         let enc_path = self.out.join(ENCODER_FILE);
         save_weights(&encoder, &enc_path)?;

@@ -7,6 +7,7 @@ pub(crate) mod base;
 pub(crate) mod cache;
 pub(crate) mod dagger;
 pub(crate) mod evaluate;
+pub(crate) mod lock;
 pub(crate) mod prepare;
 pub(crate) mod run_config;
 pub(crate) mod run_log;

@@ -21,6 +21,7 @@ use crate::data::recorded::{
 };
 use crate::error::{Result, TrainError};
 use crate::fit::presence::presence_scores;
+use crate::observer::Observer;
 use crate::run::base::Run;
 use crate::run::cache::FEATURES_DIR;
 use crate::run::run_log::RunLog;
@@ -111,7 +112,7 @@ impl Run<'_> {
             .collect();
         let d = model.llm.d_model;
         if cached.len() == ids.len() {
-            return ids
+            let read: Result<Vec<Demo>> = ids
                 .iter()
                 .map(|id| {
                     Demo::load(
@@ -122,6 +123,13 @@ impl Run<'_> {
                     )
                 })
                 .collect();
+            match read {
+                Ok(demos) => return Ok(demos),
+                // Never reused damaged: flown and encoded again below.
+                Err(e) => obs.note(&format!(
+                    "the perturbed flights' cache is damaged ({e}): rebuilding it"
+                )),
+            }
         }
         let cfg = PerturbConfig {
             sigma_deg: config.perturb_deg,
@@ -219,6 +227,7 @@ impl Run<'_> {
                     }
                     demos.push(demo);
                     obs.advance(None);
+                    stop_point(obs, "the feature cache")?;
                 }
                 obs.task_done();
                 timings.push(("features".into(), clock.elapsed().as_secs_f64()));
@@ -368,6 +377,7 @@ impl Run<'_> {
                     }
                     demos.push(self.encode_demo(&ep, (&plain, &tokenizer, &encoder_id))?);
                     obs.advance(None);
+                    stop_point(obs, "the feature cache")?;
                 }
                 obs.task_done();
                 timings.push(("features".into(), clock.elapsed().as_secs_f64()));
@@ -405,4 +415,14 @@ impl Run<'_> {
             timings,
         })
     }
+}
+
+/// [`TrainError::Stopped`] during `what` when the observer asks to stop.
+fn stop_point(obs: &dyn Observer, what: &str) -> Result<()> {
+    if obs.stop_requested() {
+        return Err(TrainError::Stopped {
+            during: what.into(),
+        });
+    }
+    Ok(())
 }

@@ -24,14 +24,22 @@ impl RunLog {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
             Err(e) => return Err(io(path)(e)),
         };
-        let kept: Vec<&str> = old
+        let mut kept = String::new();
+        for l in old
             .lines()
             .filter(|l| serde_json::from_str::<Value>(l).is_ok_and(|v| keep(&v)))
-            .collect();
-        let mut file = std::io::BufWriter::new(std::fs::File::create(path).map_err(io(path))?);
-        for l in kept {
-            writeln!(file, "{l}").map_err(io(path))?;
+        {
+            kept.push_str(l);
+            kept.push('\n');
         }
+        // The kept lines replace the old log whole or not at all: a full
+        // disk here leaves the old log as it was.
+        forefly_metrics::write_atomic(path, kept.as_bytes()).map_err(io(path))?;
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(io(path))?;
+        let file = std::io::BufWriter::new(file);
         Ok(Self {
             path: path.to_path_buf(),
             file,

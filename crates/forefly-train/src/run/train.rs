@@ -31,6 +31,7 @@ use crate::phase::Phase;
 use crate::run::base::{CHECKPOINTS_DIR, LAST_DIR, NO_DAGGER_DIR, Run};
 use crate::run::cache::ENCODER_FILE;
 use crate::run::evaluate::{evaluate_baseline, evaluate_model, evaluate_model_with};
+use crate::run::lock::RunLock;
 use crate::run::run_config::RunConfig;
 use crate::run::run_log::RunLog;
 
@@ -74,13 +75,15 @@ pub fn train_and_evaluate(
         });
     }
     let model_cfg = config.model_config();
+    // One writer per folder, held to the end of the run (a second `train`,
+    // `--resume` or not, on a live run's folder is refused here).
+    let _lock = RunLock::acquire(out)?;
     let ckpt = out.join(CHECKPOINTS_DIR).join(LATEST_FILE);
     if !resume && ckpt.is_file() {
         return Err(TrainError::RunExists {
             dir: out.to_path_buf(),
         });
     }
-    std::fs::create_dir_all(out).map_err(io(out))?;
     let run = Run {
         config,
         devices,

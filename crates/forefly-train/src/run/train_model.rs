@@ -73,7 +73,10 @@ impl Run<'_> {
         let (config, dev, obs) = (self.config, self.devices, self.observer);
         let ckpt_root = self.out.join(CHECKPOINTS_DIR);
         std::fs::create_dir_all(&ckpt_root).map_err(io(&ckpt_root))?;
-        let mut resume = self.resume_point()?;
+        let (mut resume, skipped) = self.resume_point_skipping()?;
+        for damaged in &skipped {
+            obs.note(&format!("passing over a damaged checkpoint: {damaged}"));
+        }
         if let Some((dir, p)) = &resume {
             obs.note(&format!(
                 "resuming from {} ({} step {})",
@@ -200,7 +203,6 @@ impl Run<'_> {
             let name = phase.to_string();
             obs.task(&name, total, first);
             let clock = Instant::now();
-            let mut log_err: Option<TrainError> = None;
             let every = config.checkpoint_every.max(1);
             let stage = Stage {
                 set: &set,
@@ -228,14 +230,16 @@ impl Run<'_> {
                     for (n, v) in &l.terms {
                         entry[n.as_str()] = json!(v);
                     }
-                    if let Err(e) = log.write(&entry) {
-                        log_err.get_or_insert(e);
-                    }
+                    // A log that cannot be written (a full disk) stops the
+                    // run at this step: the last checkpoint stays, and
+                    // `--resume` repeats the steps after it.
+                    log.write(&entry)?;
                     if let Some(a) = average.as_mut() {
                         a.update(m)?;
                     }
                     let done = l.step + 1 == total;
-                    if done || (l.step + 1).is_multiple_of(every) {
+                    let stop = obs.stop_requested();
+                    if done || stop || (l.step + 1).is_multiple_of(every) {
                         let progress = Progress {
                             phase,
                             step: l.step + 1,
@@ -243,7 +247,7 @@ impl Run<'_> {
                         };
                         let a = average.as_ref().map(WeightAverage::model);
                         save_train_checkpoint(&ckpt_root, &phase_cfg, m, o, a, &progress)?;
-                        if obs.checkpointed(&progress) == Flow::Stop {
+                        if obs.checkpointed(&progress) == Flow::Stop || (stop && !done) {
                             return Err(TrainError::Interrupted {
                                 phase,
                                 step: l.step + 1,
@@ -262,9 +266,6 @@ impl Run<'_> {
                 other => other,
             })?;
             obs.task_done();
-            if let Some(e) = log_err {
-                return Err(e);
-            }
             obs.note(&format!(
                 "{phase}: {} steps of {} samples in {:.1} s ({} samples in the set)",
                 total - first,
