@@ -95,9 +95,7 @@ fn wait_for_checkpoint(out: &Path, phase: &str, child: &mut std::process::Child)
 fn train_kill_resume_eval_and_plot() {
     // Uninterrupted.
     let full = temp("full");
-    let clock = Instant::now();
     let o = train(&full, &[]).output().expect("run");
-    let full_ms = clock.elapsed().as_millis() as u64;
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     let table = String::from_utf8_lossy(&o.stdout);
@@ -141,6 +139,7 @@ fn train_kill_resume_eval_and_plot() {
 
     // Killed once stage 2 has a checkpoint, then resumed.
     let cut = temp("cut");
+    let clock = Instant::now();
     let mut child = train(&cut, &["--no-eval"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -150,6 +149,9 @@ fn train_kill_resume_eval_and_plot() {
     child.kill().expect("SIGKILL");
     let _ = child.wait();
     let o = train(&cut, &["--resume"]).output().expect("resume");
+    // About one uninterrupted `--no-eval` run: the random kills below fall
+    // inside it.
+    let run_ms = clock.elapsed().as_millis() as u64;
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("resuming from"));
     assert_eq!(
@@ -202,19 +204,31 @@ fn train_kill_resume_eval_and_plot() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(1);
     let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+    let mut run_ms = run_ms;
     for k in 0..tries {
         rng ^= rng << 13;
         rng ^= rng >> 7;
         rng ^= rng << 17;
-        let at = Duration::from_millis(300 + rng % (full_ms.max(400) - 300));
+        let at = Duration::from_millis(300 + rng % (run_ms.max(400) - 300));
         let dir = temp(&format!("kill{k}"));
         let mut child = train(&dir, &["--no-eval"])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
             .expect("spawn");
-        std::thread::sleep(at);
-        let ended = child.try_wait().expect("wait").is_some();
+        // Sleep until `at`, or until the run ends first (then later draws
+        // fall within its length).
+        let started = Instant::now();
+        let ended = loop {
+            if child.try_wait().expect("wait").is_some() {
+                run_ms = run_ms.min(started.elapsed().as_millis() as u64).max(400);
+                break true;
+            }
+            if started.elapsed() >= at {
+                break false;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
         let _ = child.kill();
         let _ = child.wait();
         let o = train(&dir, &["--resume"]).output().expect("resume");

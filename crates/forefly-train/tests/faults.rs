@@ -303,6 +303,17 @@ fn faults_mid_run_stop_it_cleanly_and_resume_repeats_the_losses() {
         "{said}"
     );
     assert_eq!(losses(&cut), want, "resumed over damaged files");
+    let pretraining = |out: &Path| {
+        common::log(out)
+            .iter()
+            .filter(|v| v["phase"] == "pretrain")
+            .count()
+    };
+    assert_eq!(
+        pretraining(&cut),
+        pretraining(&full),
+        "the rebuilt cache's pretraining is logged once"
+    );
 
     // `latest` naming a folder that is gone, every other checkpoint gone
     // too: an error naming it, not a fresh start over the folder.

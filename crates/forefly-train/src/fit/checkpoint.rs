@@ -174,7 +174,13 @@ pub fn verify_checkpoint(dir: &Path) -> Result<()> {
                 format!("names {name:?}, not a file of the folder"),
             ));
         }
-        let bytes = std::fs::read(&file).map_err(crate::error::io(&file))?;
+        let bytes = match std::fs::read(&file) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(bad(&file, "missing (checksums.json lists it)".into()));
+            }
+            Err(e) => return Err(crate::error::io(&file)(e)),
+        };
         let len = sum["len"].as_u64();
         if len != Some(bytes.len() as u64) {
             return Err(bad(

@@ -110,6 +110,9 @@ impl Run<'_> {
         log: &mut RunLog,
     ) -> Result<(VisualEncoder, String)> {
         let (config, dev, obs) = (self.config, self.devices, self.observer);
+        // A cache rebuilt on resume (it was damaged) pretrains again: its
+        // earlier pretraining lines go, so the log holds one pretraining.
+        log.retain(|v| v["phase"] != "pretrain")?;
         let clock = Instant::now();
         dev.train.seed(config.seed ^ 0xe4c0);
         let encoder = model.visual.init(&dev.train)?;

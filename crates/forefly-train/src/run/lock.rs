@@ -28,7 +28,12 @@ impl RunLock {
     /// [`TrainError::RunLocked`] while another process (or another
     /// [`RunLock`] of this one) holds it.
     pub fn acquire(dir: &Path) -> Result<Self> {
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        std::fs::create_dir_all(dir).map_err(|e| {
+            io(dir)(std::io::Error::new(
+                e.kind(),
+                format!("cannot create this folder: {e}"),
+            ))
+        })?;
         let path = dir.join(LOCK_FILE);
         let mut file = OpenOptions::new()
             .read(true)

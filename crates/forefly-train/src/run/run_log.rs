@@ -46,6 +46,14 @@ impl RunLog {
         })
     }
 
+    /// Keeps only the lines for which `keep` holds (a phase run again drops
+    /// its earlier lines first), the file replaced whole.
+    pub fn retain(&mut self, keep: impl Fn(&Value) -> bool) -> Result<()> {
+        self.file.flush().map_err(io(&self.path))?;
+        *self = Self::open(&self.path, keep)?;
+        Ok(())
+    }
+
     /// Its file.
     pub fn path(&self) -> &Path {
         &self.path
