@@ -63,6 +63,15 @@ fn losses(out: &Path) -> Vec<(String, u64, f64)> {
         .collect()
 }
 
+/// `train --no-eval` into `out` as a child process, its output dropped.
+fn spawn_quiet(out: &Path) -> std::process::Child {
+    train(out, &["--no-eval"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn")
+}
+
 /// Sends `SIG<name>` to `child` with kill(1).
 fn signal(child: &std::process::Child, name: &str) {
     let ok = Command::new("kill")
@@ -140,11 +149,7 @@ fn train_kill_resume_eval_and_plot() {
     // Killed once stage 2 has a checkpoint, then resumed.
     let cut = temp("cut");
     let clock = Instant::now();
-    let mut child = train(&cut, &["--no-eval"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn");
+    let mut child = spawn_quiet(&cut);
     wait_for_checkpoint(&cut, "stage2", &mut child);
     child.kill().expect("SIGKILL");
     let _ = child.wait();
@@ -211,11 +216,7 @@ fn train_kill_resume_eval_and_plot() {
         rng ^= rng << 17;
         let at = Duration::from_millis(300 + rng % (run_ms.max(400) - 300));
         let dir = temp(&format!("kill{k}"));
-        let mut child = train(&dir, &["--no-eval"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn");
+        let mut child = spawn_quiet(&dir);
         // Sleep until `at`, or until the run ends first (then later draws
         // fall within its length).
         let started = Instant::now();

@@ -1,6 +1,7 @@
 //! What a run tells whoever started it: progress of its tasks, lines worth
 //! reading, and checkpoints, at which the observer may stop the run.
 
+use crate::error::{Result, TrainError};
 use crate::phase::Progress;
 
 /// Whether a run goes on after a checkpoint.
@@ -46,3 +47,14 @@ pub trait Observer: Sync {
 pub struct Silent;
 
 impl Observer for Silent {}
+
+/// [`TrainError::Stopped`] during `what` when `obs` asks the run to stop: the
+/// check of a phase that keeps no checkpoint of its own, once per unit.
+pub(crate) fn stop_point(obs: &dyn Observer, what: &str) -> Result<()> {
+    if obs.stop_requested() {
+        return Err(TrainError::Stopped {
+            during: what.into(),
+        });
+    }
+    Ok(())
+}

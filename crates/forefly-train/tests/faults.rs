@@ -7,6 +7,8 @@
 
 mod common;
 
+use common::StopInStage2;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Mutex;
@@ -100,29 +102,6 @@ impl Observer for RemoveFolder {
             std::fs::remove_dir_all(&self.out).expect("remove the run folder");
         }
         Flow::Continue
-    }
-}
-
-/// Stops the run at the first stage-2 checkpoint and keeps the notes.
-#[derive(Default)]
-struct StopInStage2 {
-    stopped: AtomicBool,
-    notes: Mutex<Vec<String>>,
-}
-
-impl Observer for StopInStage2 {
-    fn note(&self, line: &str) {
-        self.notes
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .push(line.to_owned());
-    }
-    fn checkpointed(&self, progress: &Progress) -> Flow {
-        if progress.phase == Phase::Stage2 && !self.stopped.swap(true, Ordering::SeqCst) {
-            Flow::Stop
-        } else {
-            Flow::Continue
-        }
     }
 }
 

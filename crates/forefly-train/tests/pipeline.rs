@@ -5,13 +5,10 @@
 mod common;
 
 use forefly_testkit::files::Scratch;
-use std::sync::atomic::{AtomicBool, Ordering};
 
-use common::{log, tensors};
+use common::{StopInStage2, log, tensors};
 use forefly_model::DeviceChoice;
-use forefly_train::{
-    Devices, Flow, Observer, Phase, Progress, RunConfig, Silent, TrainError, train_and_evaluate,
-};
+use forefly_train::{Devices, Phase, RunConfig, Silent, TrainError, train_and_evaluate};
 
 fn temp(name: &str) -> Scratch {
     Scratch::fresh(&format!("pipeline-{name}"))
@@ -23,22 +20,6 @@ fn config() -> RunConfig {
         dagger_episodes: 2,
         dagger_epochs: 0.2,
         ..common::short_run()
-    }
-}
-
-/// Stops the run at the first stage-2 checkpoint.
-#[derive(Default)]
-struct StopInStage2 {
-    stopped: AtomicBool,
-}
-
-impl Observer for StopInStage2 {
-    fn checkpointed(&self, progress: &Progress) -> Flow {
-        if progress.phase == Phase::Stage2 && !self.stopped.swap(true, Ordering::SeqCst) {
-            Flow::Stop
-        } else {
-            Flow::Continue
-        }
     }
 }
 

@@ -91,12 +91,7 @@ pub fn save_train_checkpoint(
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(e);
     }
-    // The one before, kept only when whole: a damaged pointer or folder
-    // (one a resumed run passed over) is replaced and removed below.
-    let previous = latest_checkpoint(root)
-        .ok()
-        .flatten()
-        .filter(|d| verify_checkpoint(d).is_ok());
+    let previous = latest_checkpoint(root)?;
     let pointer = root.join(LATEST_FILE);
     forefly_metrics::write_atomic(&pointer, name.as_bytes()).map_err(io(&pointer))?;
     // Keep the new folder and the one before it.

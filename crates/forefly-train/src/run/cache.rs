@@ -15,8 +15,9 @@ use serde_json::json;
 
 use crate::data::demo::Demo;
 use crate::data::recorded::recorded_demo;
-use crate::error::{Result, TrainError, io};
+use crate::error::{Result, io};
 use crate::fit::pretrain::{PretrainConfig, pretrain_encoder};
+use crate::observer::stop_point;
 use crate::phase::Phase;
 use crate::run::base::Run;
 use crate::run::run_log::RunLog;
@@ -136,12 +137,7 @@ impl Run<'_> {
                 "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth,
                 "colour": l.colour, "pairs": l.pairs
             }))?;
-            if obs.stop_requested() {
-                return Err(TrainError::Stopped {
-                    during: "the pretraining of ψ".into(),
-                });
-            }
-            Ok(())
+            stop_point(obs, "the pretraining of ψ")
         })?;
         obs.task_done();
         let encoder = encoder.frozen();

@@ -21,7 +21,7 @@ use crate::data::recorded::{
 };
 use crate::error::{Result, TrainError};
 use crate::fit::presence::presence_scores;
-use crate::observer::Observer;
+use crate::observer::stop_point;
 use crate::run::base::Run;
 use crate::run::cache::FEATURES_DIR;
 use crate::run::run_log::RunLog;
@@ -415,14 +415,4 @@ impl Run<'_> {
             timings,
         })
     }
-}
-
-/// [`TrainError::Stopped`] during `what` when the observer asks to stop.
-fn stop_point(obs: &dyn Observer, what: &str) -> Result<()> {
-    if obs.stop_requested() {
-        return Err(TrainError::Stopped {
-            during: what.into(),
-        });
-    }
-    Ok(())
 }

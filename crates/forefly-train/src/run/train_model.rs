@@ -17,7 +17,7 @@ use serde_json::json;
 use crate::data::demo::Demo;
 use crate::error::{Result, TrainError, io};
 use crate::fit::average::WeightAverage;
-use crate::fit::checkpoint::{load_train_checkpoint, save_train_checkpoint};
+use crate::fit::checkpoint::{LATEST_FILE, load_train_checkpoint, save_train_checkpoint};
 use crate::fit::open_loop::open_loop;
 use crate::fit::schedule::Schedule;
 use crate::fit::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
@@ -76,6 +76,15 @@ impl Run<'_> {
         let (mut resume, skipped) = self.resume_point_skipping()?;
         for damaged in &skipped {
             obs.note(&format!("passing over a damaged checkpoint: {damaged}"));
+        }
+        // `latest` names the checkpoint resumed from, so the next save keeps
+        // it as the one before and removes the damaged ones.
+        if let (Some((dir, _)), false) = (&resume, skipped.is_empty())
+            && let Some(name) = dir.file_name()
+        {
+            let pointer = ckpt_root.join(LATEST_FILE);
+            forefly_metrics::write_atomic(&pointer, name.as_encoded_bytes())
+                .map_err(io(&pointer))?;
         }
         if let Some((dir, p)) = &resume {
             obs.note(&format!(

@@ -175,3 +175,30 @@ pub fn short_run() -> forefly_train::RunConfig {
         ..forefly_train::RunConfig::default()
     }
 }
+
+/// Stops the run at its first stage-2 checkpoint (once) and keeps the notes
+/// it was told.
+#[derive(Default)]
+pub struct StopInStage2 {
+    pub stopped: std::sync::atomic::AtomicBool,
+    pub notes: std::sync::Mutex<Vec<String>>,
+}
+
+impl forefly_train::Observer for StopInStage2 {
+    fn note(&self, line: &str) {
+        self.notes
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push(line.to_owned());
+    }
+    fn checkpointed(&self, progress: &forefly_train::Progress) -> forefly_train::Flow {
+        use std::sync::atomic::Ordering;
+        if progress.phase == forefly_train::Phase::Stage2
+            && !self.stopped.swap(true, Ordering::SeqCst)
+        {
+            forefly_train::Flow::Stop
+        } else {
+            forefly_train::Flow::Continue
+        }
+    }
+}
