@@ -223,6 +223,7 @@ def main():
                 forward_cores=fwd_cores,
                 train_cores=train_cores,
                 torch=torch.__version__,
+                cpu_capability=torch.backends.cpu.get_cpu_capability(),
             )
         )
     )

@@ -17,8 +17,11 @@ use forefly_model::{DeviceChoice, DeviceSpec, ForeFly, ForeFlyConfig, ForeFlyInp
 
 use crate::cli::cpu_seconds;
 
+mod flops;
+mod machine;
 mod torch;
 
+use flops::BenchShape;
 use torch::{Figure as Rate, median, ratio_cell};
 
 #[derive(clap::Args, Debug)]
@@ -94,12 +97,18 @@ fn preset(name: &str) -> Result<ForeFlyConfig> {
     Ok(p.config())
 }
 
-/// The batch of `scripts/bench_model_torch.py`: 24 instruction tokens (the
-/// last 4 padding), 16 trajectory slots (half padding), 85 view tokens, a
-/// recent memory of 4 frames and 6 route tokens.
+/// The batch of `scripts/bench_model_torch.py` ([`BenchShape::DEFAULT`]):
+/// 24 instruction tokens (the last 4 padding), 16 trajectory slots (half
+/// padding), 85 view tokens, a recent memory of 4 frames and 6 route tokens.
 fn input(cfg: &ForeFlyConfig, b: usize, device: &Device) -> ForeFlyInput {
     let d = cfg.llm.d_model;
-    let (instr, k, recent, route) = (24, cfg.trajectory_points, 4 * 17, 6);
+    let shape = BenchShape::DEFAULT;
+    let (instr, k, recent, route) = (
+        shape.instruction,
+        cfg.trajectory_points,
+        shape.recent,
+        shape.route,
+    );
     let mask = |f: &dyn Fn(usize) -> bool, total: usize| {
         let v: Vec<bool> = (0..b * total).map(|i| f(i % total)).collect();
         forefly_model::mask(&v, [b, total], device)
@@ -114,7 +123,7 @@ fn input(cfg: &ForeFlyConfig, b: usize, device: &Device) -> ForeFlyInput {
         instruction_pad: mask(&|j| j >= instr - 4, instr),
         trajectory: normal([b, k, 3]),
         trajectory_pad: mask(&|j| j < k / 2, k),
-        views: normal([b, 85, d]),
+        views: normal([b, shape.views, d]),
         recent: normal([b, recent, d]),
         recent_pad: mask(&|_| false, recent),
         route: normal([b, route, d]),
@@ -301,14 +310,25 @@ pub(crate) fn run(args: &Args) -> Result<()> {
     };
     let rounds = args.rounds.max(1);
     println!(
-        "| preset | backend | forward batches/s | train steps/s | forward vs PyTorch | train vs PyTorch | cores busy (forward / train) | replicas / gradients / optimizer ms per step |"
+        "CPU: {} ({}); {}",
+        machine::cpu_model(),
+        machine::host_simd(),
+        machine::our_simd()
     );
-    println!("|---|---|---:|---:|---:|---:|---:|---:|");
+    println!();
+    println!(
+        "| preset | backend | forward batches/s | train steps/s | forward vs PyTorch | train vs PyTorch | forward / train GFLOP/s | train % of GEMM | cores busy (forward / train) | replicas / gradients / optimizer ms per step |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     let mut notes = Vec::new();
+    let mut gemm_all = Vec::new();
+    let flex = DeviceChoice::Flex.device()?;
     for name in args.presets.split(',').map(str::trim) {
         let cfg = preset(name)?;
         let mut reference: Vec<Option<torch::Reference>> = Vec::new();
         let mut ours: Vec<Vec<Measured>> = vec![Vec::new(); rows.len()];
+        let mut gemm = Vec::new();
+        let (fwd_flops, train_flops) = flops::per_batch(&cfg, &BenchShape::DEFAULT, args.batch);
         let call = torch::Call {
             python: &args.python,
             preset: name,
@@ -331,17 +351,26 @@ pub(crate) fn run(args: &Args) -> Result<()> {
                 eprintln!("{name}, round {round} of {rounds}: {} ...", label(spread));
                 row.push(measure(&cfg, spread, args)?);
             }
+            eprintln!("{name}, round {round} of {rounds}: GEMM rate ...");
+            gemm.push(machine::gemm_rate(&flex, machine::GEMM_SIDE, args.seconds));
         }
+        let gemm_rate = median(gemm.clone());
+        gemm_all.extend(gemm);
+        let gflops = |per_s: f64, flops: f64| per_s * flops / 1e9;
+        let share = |per_s: f64| 100.0 * gflops(per_s, train_flops) / gemm_rate;
         let took: Vec<&torch::Reference> = reference.iter().flatten().collect();
         let med =
             |f: &dyn Fn(&torch::Reference) -> f64| median(took.iter().map(|r| f(r)).collect());
         if let Some(first) = took.first() {
+            let (f, t) = (med(&|r| r.forward.per_s), med(&|r| r.train.per_s));
             println!(
-                "| {name} | PyTorch {} CPU, {} threads | {:.2} | {:.2} | 1.00 | 1.00 | {:.2} / {:.2} | - |",
+                "| {name} | PyTorch {} CPU ({}), {} threads | {f:.2} | {t:.2} | 1.00 | 1.00 | {:.1} / {:.1} | {:.1} | {:.2} / {:.2} | - |",
                 first.version,
+                first.capability,
                 args.threads,
-                med(&|r| r.forward.per_s),
-                med(&|r| r.train.per_s),
+                gflops(f, fwd_flops),
+                gflops(t, train_flops),
+                share(t),
                 med(&|r| r.forward.cores),
                 med(&|r| r.train.cores),
             );
@@ -367,24 +396,37 @@ pub(crate) fn run(args: &Args) -> Result<()> {
             } else {
                 format!("{:.2} / {:.2} / {:.2}", ms(0), ms(1), ms(2))
             };
+            let (f, t) = (median(forward.clone()), median(train.clone()));
             println!(
-                "| {name} | {}{replicas} | {:.2} | {:.2} | {} | {} | {:.2} / {:.2} | {serial} |",
+                "| {name} | {}{replicas} | {f:.2} | {t:.2} | {} | {} | {:.1} / {:.1} | {:.1} | {:.2} / {:.2} | {serial} |",
                 label(spread),
-                median(forward.clone()),
-                median(train.clone()),
                 ratio_cell(&forward, &ref_forward),
                 ratio_cell(&train, &ref_train),
+                gflops(f, fwd_flops),
+                gflops(t, train_flops),
+                share(t),
                 median(col(&|m| m.0.cores)),
                 median(col(&|m| m.1.cores)),
             );
         }
+        notes.push(format!(
+            "{name}: {:.4} GFLOP per forward and {:.4} per train step of {} samples (counted from the shapes, xtask/src/bench_model/flops.rs); GEMM rate {gemm_rate:.1} GFLOP/s (median of the rounds)",
+            fwd_flops / 1e9,
+            train_flops / 1e9,
+            args.batch
+        ));
     }
     println!();
     println!(
-        "batch {} ({} per replica), {} s per figure, {rounds} rounds with PyTorch and burn alternated: rates are the rounds' medians, ratios the median of the rounds' ratios (their range in brackets); cores busy = process CPU time / wall time",
+        "batch {} ({} per replica), {} s per figure, {rounds} rounds with PyTorch and burn alternated: rates are the rounds' medians, ratios the median of the rounds' ratios (their range in brackets); cores busy = process CPU time / wall time; GFLOP/s = the counted model FLOPs times the rate; % of GEMM = train GFLOP/s over the GEMM rate of the same run (burn's matmul on flex, {n} x {n} f32, every core; all rounds {:?} GFLOP/s)",
         args.batch,
         args.batch / args.replicas.max(1),
-        args.seconds
+        args.seconds,
+        gemm_all
+            .iter()
+            .map(|g| (g * 10.0).round() / 10.0)
+            .collect::<Vec<_>>(),
+        n = machine::GEMM_SIDE,
     );
     for n in notes {
         println!("{n}");

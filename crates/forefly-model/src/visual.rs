@@ -17,6 +17,8 @@ use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::module::adaptive_avg_pool2d;
 use burn::tensor::{Device, Tensor};
 
+use crate::stem::{ConvStem, ConvStemConfig};
+
 /// Tokens per view: 1 global + 4 x 4 local.
 pub const TOKENS_PER_VIEW: usize = 17;
 
@@ -47,11 +49,18 @@ pub struct VisualEncoderConfig {
     /// grounding head ([`crate::TargetGrounding`]) reads it.
     #[config(default = 0)]
     pub pair_labels: usize,
+    /// Channels of a convolutional stem at full resolution before the
+    /// patch embedding ([`crate::ConvStem`]; 0: none, the patches read the
+    /// pixels, as before issue 17).
+    #[config(default = 0)]
+    pub stem_channels: usize,
 }
 
 /// The shared ViT, its projection, and the view embeddings.
 #[derive(Module, Debug)]
 pub struct VisualEncoder {
+    /// The stem (`None` without [`VisualEncoderConfig::stem_channels`]).
+    stem: Option<ConvStem>,
     patch: Conv2d,
     cls: Param<Tensor<2>>,
     pos: Param<Tensor<2>>,
@@ -82,13 +91,14 @@ impl VisualEncoderConfig {
             mean: 0.0,
             std: 0.02,
         };
+        let stem = (self.stem_channels > 0)
+            .then(|| ConvStemConfig::new(self.channels, self.stem_channels).init(device));
+        let patch_in = stem.as_ref().map_or(self.channels, ConvStem::width);
         Ok(VisualEncoder {
-            patch: Conv2dConfig::new(
-                [self.channels, self.d_vit],
-                [self.patch_size, self.patch_size],
-            )
-            .with_stride([self.patch_size, self.patch_size])
-            .init(device),
+            stem,
+            patch: Conv2dConfig::new([patch_in, self.d_vit], [self.patch_size, self.patch_size])
+                .with_stride([self.patch_size, self.patch_size])
+                .init(device),
             cls: init.init([1, self.d_vit], device),
             pos: init.init([1 + grid * grid, self.d_vit], device),
             encoder: TransformerEncoderConfig::new(
@@ -119,7 +129,33 @@ impl VisualEncoder {
 
     /// Input channels it reads (3: RGB; 4: RGB and depth).
     pub fn channels(&self) -> usize {
-        self.patch.weight.val().dims()[1]
+        match &self.stem {
+            Some(stem) => stem.channels(),
+            None => self.patch.weight.val().dims()[1],
+        }
+    }
+
+    /// Output channels of the stem, `None` without one.
+    pub fn stem_width(&self) -> Option<usize> {
+        self.stem.as_ref().map(ConvStem::width)
+    }
+
+    /// The stem's output on `images`, `None` without a stem (the
+    /// pretraining's per-pixel probes read it).
+    ///
+    /// # Shapes
+    /// - images: `[B, C, H, W]` -> `[B, stem_channels, H, W]`
+    pub fn stem_features(&self, images: Tensor<4>) -> Option<Tensor<4>> {
+        self.stem.as_ref().map(|s| s.forward(images))
+    }
+
+    /// Tokens of stem features ([`stem_features`](Self::stem_features)) or,
+    /// without a stem, of images: [`encode`](Self::encode) after the stem.
+    ///
+    /// # Shapes
+    /// - x: `[B, stem_channels or C, H, W]` -> `[B, 17, d_model]`
+    pub fn encode_stemmed(&self, x: Tensor<4>) -> Tensor<3> {
+        self.tokens(x)
     }
 
     /// Width of the tokens it outputs (`d_model`).
@@ -160,7 +196,14 @@ impl VisualEncoder {
     /// # Shapes
     /// - images: `[B, C, H, W]` (values in `[0, 1]`) -> `[B, 17, d_model]`
     pub fn encode(&self, images: Tensor<4>) -> Tensor<3> {
-        let x = self.patch.forward(images);
+        match &self.stem {
+            Some(stem) => self.tokens(stem.forward(images)),
+            None => self.tokens(images),
+        }
+    }
+
+    fn tokens(&self, x: Tensor<4>) -> Tensor<3> {
+        let x = self.patch.forward(x);
         let [b, d, g, _] = x.dims();
         let patches = x.clone().reshape([b, d, g * g]).swap_dims(1, 2);
         let cls = self.cls.val().unsqueeze::<3>().repeat_dim(0, b);

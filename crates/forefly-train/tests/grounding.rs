@@ -17,8 +17,12 @@ use forefly_train::{Devices, RunConfig, Silent, train_and_evaluate};
 fn a_run_with_the_grounding_head_trains_and_reports_it() {
     let devices = Devices::new(DeviceChoice::Flex).expect("flex");
     let dir = Scratch::fresh("grounding-run");
+    // With a convolutional stem too (history 29): its pretraining logs
+    // the per-pixel probes' term, and every later phase reads features
+    // through it.
     let config = RunConfig {
         grounding_weight: 1.0,
+        stem_channels: 4,
         ..common::short_run()
     };
     train_and_evaluate(&config, &devices, &dir, false, &Silent).expect("run");
@@ -28,7 +32,21 @@ fn a_run_with_the_grounding_head_trains_and_reports_it() {
         .find_map(|v| v.get("held_out_presence"))
         .expect("the presence head scored on held-out views");
     assert!(presence["views"].as_u64().expect("count") > 0, "{presence}");
-    for k in ["precision", "recall"] {
+    let pixels: Vec<f64> = lines
+        .iter()
+        .filter(|v| v["phase"] == "pretrain")
+        .filter_map(|v| v.get("pixels").and_then(serde_json::Value::as_f64))
+        .collect();
+    assert_eq!(
+        pixels.len(),
+        config.pretrain_steps,
+        "one per pretraining step"
+    );
+    assert!(
+        pixels.iter().all(|p| p.is_finite() && *p > 0.0),
+        "{pixels:?}"
+    );
+    for k in ["precision", "recall", "precision_half", "recall_half"] {
         let x = presence[k].as_f64().expect("share");
         assert!((0.0..=1.0).contains(&x), "{k} {x}");
     }

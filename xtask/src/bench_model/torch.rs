@@ -17,6 +17,9 @@ pub(super) struct Reference {
     pub(super) forward: Figure,
     pub(super) train: Figure,
     pub(super) version: String,
+    /// `torch.backends.cpu.get_cpu_capability()`: the SIMD level its
+    /// kernels dispatch to (`?` if the script did not say).
+    pub(super) capability: String,
 }
 
 /// The options the script is run with.
@@ -62,6 +65,7 @@ pub(super) fn reference(call: &Call<'_>) -> Result<Reference, String> {
                 cores: cores("train_cores"),
             },
             version: v["torch"].as_str().unwrap_or("?").to_string(),
+            capability: v["cpu_capability"].as_str().unwrap_or("?").to_string(),
         }),
         _ => Err("output lacks forward_per_s / train_steps_per_s".into()),
     }

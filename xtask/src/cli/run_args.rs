@@ -81,6 +81,10 @@ pub(crate) struct RunArgs {
     /// features; 0: classes and depth alone).
     #[arg(long, default_value_t = forefly_train::RunConfig::default().colour_weight)]
     pub(crate) colour_weight: f64,
+    /// Channels of a convolutional stem before the encoder's patches,
+    /// pretrained with per-pixel class and colour probes (0: none).
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().stem_channels)]
+    pub(crate) stem_channels: usize,
     /// Weight of the target probe's term: the network also predicts from its
     /// action queries whether the target is below it (a training signal
     /// only; 1 by default; 0: no probe).
@@ -240,6 +244,7 @@ impl RunArgs {
             perturb_deg: self.perturb_deg,
             pretrain_steps: self.pretrain_steps,
             colour_weight: self.colour_weight,
+            stem_channels: self.stem_channels,
             target_probe_weight: self.target_probe_weight,
             grounding_weight: self.grounding_weight,
             dagger_rounds: self.dagger_rounds,

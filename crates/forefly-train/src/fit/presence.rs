@@ -15,6 +15,11 @@ use crate::error::{Result, TrainError};
 /// cell (a single pixel can be a shading artefact at an edge).
 pub(crate) const PAIR_MIN_PIXELS: u32 = 2;
 
+/// Weight of a present pair's term in the pretraining's presence loss
+/// against an absent one's (on held-out down views, weight 1 called no
+/// pair at all).
+pub(crate) const PRESENT_WEIGHT: f32 = 16.0;
+
 /// Semantic ids from here on are landmarks ([`SemanticClass::Car`] and
 /// after, in [`SemanticClass::LANDMARKS`] order), whose surfaces carry a
 /// palette colour.
@@ -66,6 +71,11 @@ pub(crate) fn palette_bin(rgb: [u8; 3]) -> usize {
 }
 
 /// How a presence head reads the pairs of held-out down views.
+///
+/// The head is trained with present pairs weighted `W` (16), so its logit
+/// is the calibrated log-odds plus `ln W`: `logit > 0` calls a pair
+/// present from a probability of `1 / (1 + W)`, `logit > ln W` from one
+/// half. Both are reported.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub(crate) struct PresenceScores {
     /// Down views scored.
@@ -73,8 +83,12 @@ pub(crate) struct PresenceScores {
     /// Of the (token, pair) entries called present (logit > 0), the share
     /// that are.
     pub precision: f64,
-    /// Of the present entries, the share called.
+    /// Of the present entries, the share called (logit > 0).
     pub recall: f64,
+    /// Precision at the calibrated one half (logit > ln W).
+    pub precision_half: f64,
+    /// Recall at the calibrated one half.
+    pub recall_half: f64,
 }
 
 /// Scores `encoder`'s presence head on the down view of every frame of
@@ -91,6 +105,8 @@ pub(crate) fn presence_scores(
     let size = encoder.image_size();
     let n = size * size;
     let (mut called, mut present, mut hits, mut views) = (0usize, 0usize, 0usize, 0usize);
+    let (mut called_half, mut hits_half) = (0usize, 0usize);
+    let half = PRESENT_WEIGHT.ln();
     for f in frames {
         let (Some(sem), Some(dep)) = (f.semantic.as_deref(), f.depth.as_deref()) else {
             continue;
@@ -128,6 +144,9 @@ pub(crate) fn presence_scores(
                 called += usize::from(call);
                 present += usize::from(*truth);
                 hits += usize::from(call && *truth);
+                let call = *logit > half;
+                called_half += usize::from(call);
+                hits_half += usize::from(call && *truth);
             }
             views += 1;
         }
@@ -137,6 +156,8 @@ pub(crate) fn presence_scores(
         views,
         precision: ratio(hits, called),
         recall: ratio(hits, present),
+        precision_half: ratio(hits_half, called_half),
+        recall_half: ratio(hits_half, present),
     }))
 }
 

@@ -24,7 +24,7 @@ use forefly_model::VisualEncoder;
 use forefly_sim::{PALETTE, Rng};
 
 use crate::error::{Result, TrainError};
-use crate::fit::presence::{LANDMARK_FROM, palette_bin, presence_labels};
+use crate::fit::presence::{LANDMARK_FROM, PRESENT_WEIGHT, palette_bin, presence_labels};
 
 /// The encoder and the probes the pretraining loss reads.
 #[derive(Module, Debug)]
@@ -33,7 +33,16 @@ struct Pretrainer {
     semantic: Linear,
     depth: Linear,
     colour: Linear,
+    /// Per-pixel class and colour probes on the stem's output (only with a
+    /// stem, drawn after the others so that a run without one draws as
+    /// before).
+    pixel_class: Option<Linear>,
+    pixel_colour: Option<Linear>,
 }
+
+/// Weight of a landmark pixel's term in the per-pixel probes against any
+/// other pixel's: landmarks cover about 1 % of a view.
+const LANDMARK_PIXEL_WEIGHT: f32 = 8.0;
 
 /// Colour bins of the colour labels: the palette's named colours, then
 /// "no landmark".
@@ -57,6 +66,10 @@ pub struct PretrainConfig {
     /// trained, at weight 1, whenever the encoder has a presence head
     /// ([`forefly_model::VisualEncoderConfig::pair_labels`]).
     pub colour_weight: f64,
+    /// Weight of the per-pixel class and colour cross-entropies on the
+    /// stem's output (landmark pixels weighted 8), used when the encoder
+    /// has a stem ([`forefly_model::VisualEncoderConfig::stem_channels`]).
+    pub pixel_weight: f64,
     /// Seed of the image draws.
     pub seed: u64,
 }
@@ -75,13 +88,12 @@ pub struct PretrainLog {
     /// Binary cross-entropy of the (class, colour) presence labels, summed
     /// over the pairs, mean over tokens (nats; 0 without a presence head).
     pub pairs: f64,
+    /// The per-pixel probes' weighted cross-entropy, class plus colour
+    /// (nats; 0 without a stem).
+    pub pixels: f64,
 }
 
 const GRID: usize = 4;
-
-/// Weight of a present pair's term in the presence loss against an
-/// absent one's (on held-out down views, weight 1 called no pair at all).
-const PRESENT_WEIGHT: f32 = 16.0;
 
 /// The (class, colour) pairs of the presence labels: every landmark class
 /// of `classes` times the palette's named colours (label
@@ -131,7 +143,13 @@ pub fn pretrain_encoder(
         semantic: LinearConfig::new(width, cfg.classes).init(device),
         depth: LinearConfig::new(width, 1).init(device),
         colour: LinearConfig::new(width, COLOUR_BINS).init(device),
+        pixel_class: None,
+        pixel_colour: None,
     };
+    if let Some(s) = net.encoder.stem_width() {
+        net.pixel_class = Some(LinearConfig::new(s, cfg.classes).init(device));
+        net.pixel_colour = Some(LinearConfig::new(s, COLOUR_BINS).init(device));
+    }
     // The encoder's own presence head, when it has one (frozen with it).
     let n_pairs = net.encoder.pair_labels();
     if n_pairs > 0 && n_pairs != landmark_pairs(cfg.classes) {
@@ -153,10 +171,17 @@ pub fn pretrain_encoder(
         let mut depth = vec![0f32; b * GRID * GRID];
         let mut colours = vec![0f32; b * (1 + GRID * GRID) * COLOUR_BINS];
         let mut present = Vec::with_capacity(b * (1 + GRID * GRID) * n_pairs);
+        let n = size * size;
+        let with_pixels = net.pixel_class.is_some();
+        let pixel_len = if with_pixels { b * n } else { 0 };
+        let (mut px_class, mut px_colour) = (
+            vec![0f32; pixel_len * cfg.classes],
+            vec![0f32; pixel_len * COLOUR_BINS],
+        );
+        let mut px_total = 0f32;
         for j in 0..b {
             let (i, k) = pool[rng.below(pool.len())];
             let f = frames[i];
-            let n = size * size;
             let rgb = &f.rgb[k * 3 * n..(k + 1) * 3 * n];
             let sem = &f.semantic.as_deref().unwrap_or_default()[k * n..(k + 1) * n];
             let dep = &f.depth.as_deref().unwrap_or_default()[k * n..(k + 1) * n];
@@ -176,6 +201,16 @@ pub fn pretrain_encoder(
                 };
                 colours[(j * (1 + GRID * GRID)) * COLOUR_BINS + bin] += 1.0 / n as f32;
                 colours[(j * (1 + GRID * GRID) + 1 + c) * COLOUR_BINS + bin] += norm;
+                if with_pixels {
+                    let w = if class >= LANDMARK_FROM {
+                        LANDMARK_PIXEL_WEIGHT
+                    } else {
+                        1.0
+                    };
+                    px_class[(j * n + p) * cfg.classes + class] = w;
+                    px_colour[(j * n + p) * COLOUR_BINS + bin] = w;
+                    px_total += w;
+                }
             }
             present.extend(
                 presence_labels(sem, rgb, size, n_pairs)
@@ -185,7 +220,27 @@ pub fn pretrain_encoder(
         }
         let images =
             Tensor::<4>::from_data(TensorData::new(pixels, [b, channels, size, size]), device);
-        let tokens = net.encoder.encode(images);
+        let stem = with_pixels
+            .then(|| net.encoder.stem_features(images.clone()))
+            .flatten();
+        let (tokens, pixel_loss) = match (&net.pixel_class, &net.pixel_colour, stem) {
+            (Some(cls), Some(col), Some(x)) => {
+                let s = x.dims()[1];
+                let flat = x.clone().reshape([b, s, n]).swap_dims(1, 2);
+                let target = |v: Vec<f32>, k: usize| {
+                    Tensor::<3>::from_data(TensorData::new(v, [b, n, k]), device)
+                };
+                let ce = (log_softmax(cls.forward(flat.clone()), 2)
+                    * target(px_class, cfg.classes))
+                .sum()
+                    + (log_softmax(col.forward(flat), 2) * target(px_colour, COLOUR_BINS)).sum();
+                (
+                    net.encoder.encode_stemmed(x),
+                    ce.neg() / f64::from(px_total.max(1.0)),
+                )
+            }
+            _ => (net.encoder.encode(images), Tensor::zeros([1], device)),
+        };
         let logits = net.semantic.forward(tokens.clone());
         let colour_target = Tensor::<3>::from_data(
             TensorData::new(colours, [b, 1 + GRID * GRID, COLOUR_BINS]),
@@ -227,13 +282,19 @@ pub fn pretrain_encoder(
             + depth_loss.clone() * cfg.depth_weight
             + colour.clone() * cfg.colour_weight
             + pairs.clone();
+        let loss = if with_pixels {
+            loss + pixel_loss.clone() * cfg.pixel_weight
+        } else {
+            loss
+        };
         let values = (
             f64::from(semantic.into_scalar::<f32>()),
             f64::from(depth_loss.into_scalar::<f32>()),
             f64::from(colour.into_scalar::<f32>()),
             f64::from(pairs.into_scalar::<f32>()),
+            f64::from(pixel_loss.into_scalar::<f32>()),
         );
-        if ![values.0, values.1, values.2, values.3]
+        if ![values.0, values.1, values.2, values.3, values.4]
             .iter()
             .all(|v| v.is_finite())
         {
@@ -244,6 +305,7 @@ pub fn pretrain_encoder(
                     ("depth".into(), values.1),
                     ("colour".into(), values.2),
                     ("pairs".into(), values.3),
+                    ("pixels".into(), values.4),
                 ],
             });
         }
@@ -255,6 +317,7 @@ pub fn pretrain_encoder(
             depth: values.1,
             colour: values.2,
             pairs: values.3,
+            pixels: values.4,
         })?;
     }
     Ok(net.encoder)
@@ -267,5 +330,73 @@ mod tests {
     #[test]
     fn nine_colour_bins() {
         assert_eq!(COLOUR_BINS, 9);
+    }
+
+    /// Views of grass (semantic 0 in a made-up 4-class world) with a red
+    /// 4x2 "car" (class 3) somewhere in each, one step of 5 views.
+    fn toy_frames(seed: u64) -> Frames {
+        let (size, views) = (48, VIEWS.len());
+        let n = size * size;
+        let mut rng = Rng::derive(seed, 1);
+        let mut rgb = vec![0u8; views * n * 3];
+        let mut sem = vec![0u8; views * n];
+        for v in 0..views {
+            let (y0, x0) = (rng.below(size - 2), rng.below(size - 4));
+            for p in 0..n {
+                let car = (y0..y0 + 2).contains(&(p / size)) && (x0..x0 + 4).contains(&(p % size));
+                let px = if car { PALETTE[0].rgb } else { [60, 140, 60] };
+                rgb[3 * (v * n + p)..3 * (v * n + p) + 3].copy_from_slice(&px);
+                sem[v * n + p] = if car { LANDMARK_FROM as u8 } else { 0 };
+            }
+        }
+        Frames {
+            steps: 1,
+            height: size,
+            width: size,
+            rgb,
+            depth: Some(vec![76; views * n]),
+            semantic: Some(sem),
+        }
+    }
+
+    /// With a stem the per-pixel probes train (their loss falls); without
+    /// one the pretraining reports no pixel term and draws as before.
+    #[test]
+    fn a_stem_trains_its_pixel_probes() {
+        let device = Device::flex().autodiff();
+        let frames = [toy_frames(1), toy_frames(2)];
+        let refs: Vec<&Frames> = frames.iter().collect();
+        let cfg = PretrainConfig {
+            steps: 60,
+            batch: 4,
+            lr: 2e-2,
+            classes: LANDMARK_FROM + 1,
+            depth_weight: 1.0,
+            colour_weight: 1.0,
+            pixel_weight: 1.0,
+            seed: 0,
+        };
+        for stem in [0, 4] {
+            device.seed(7);
+            let encoder = forefly_model::VisualEncoderConfig::new(48, 12, 16, 1, 2, 16)
+                .with_channels(4)
+                .with_stem_channels(stem)
+                .init(&device)
+                .expect("encoder");
+            let mut pixels = Vec::new();
+            pretrain_encoder(encoder, &refs, &cfg, &device, |l| {
+                pixels.push(l.pixels);
+                Ok(())
+            })
+            .expect("pretraining");
+            assert_eq!(pixels.len(), cfg.steps);
+            if stem == 0 {
+                assert!(pixels.iter().all(|p| *p == 0.0), "{pixels:?}");
+            } else {
+                let (first, last) = (pixels[0], pixels[cfg.steps - 1]);
+                assert!(first.is_finite() && first > 0.0, "{pixels:?}");
+                assert!(last < 0.5 * first, "pixel loss {first} -> {last}");
+            }
+        }
     }
 }

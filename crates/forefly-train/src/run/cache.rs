@@ -124,18 +124,19 @@ impl Run<'_> {
             classes: SemanticClass::COUNT,
             depth_weight: 4.0,
             colour_weight: config.colour_weight,
+            pixel_weight: 1.0,
             seed: config.seed,
         };
         obs.task("pretrain ψ", cfg.steps, 0);
         let phase = Phase::Pretrain.to_string();
         let encoder = pretrain_encoder(encoder, frames, &cfg, &dev.train, |l| {
             obs.advance(Some(&format!(
-                "pretrain ψ semantic {:.3} depth {:.4} colour {:.3} pairs {:.3}",
-                l.semantic, l.depth, l.colour, l.pairs
+                "pretrain ψ semantic {:.3} depth {:.4} colour {:.3} pairs {:.3} pixels {:.3}",
+                l.semantic, l.depth, l.colour, l.pairs, l.pixels
             )));
             log.write(&json!({
                 "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth,
-                "colour": l.colour, "pairs": l.pairs
+                "colour": l.colour, "pairs": l.pairs, "pixels": l.pixels
             }))?;
             stop_point(obs, "the pretraining of ψ")
         })?;

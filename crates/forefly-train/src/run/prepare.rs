@@ -211,8 +211,9 @@ impl Run<'_> {
                     .collect();
                 if let Some(p) = presence_scores(&plain, &held, &self.devices.plain)? {
                     obs.note(&format!(
-                        "ψ's presence head on {} held-out down views: precision {:.2} recall {:.2}",
-                        p.views, p.precision, p.recall
+                        "ψ's presence head on {} held-out down views: precision {:.2} recall {:.2} \
+                         (at the calibrated one half: {:.2} / {:.2})",
+                        p.views, p.precision, p.recall, p.precision_half, p.recall_half
                     ));
                     log.write(&serde_json::json!({"phase": "pretrain", "held_out_presence": p}))?;
                 }

@@ -86,6 +86,11 @@ pub struct RunConfig {
     /// instruction's colours can be found in the features (issue 17); 0:
     /// classes and depth alone.
     pub colour_weight: f64,
+    /// Channels of a convolutional stem before the encoder's patches
+    /// ([`forefly_model::VisualEncoderConfig::stem_channels`]), pretrained
+    /// with per-pixel class and colour probes, so that a car a few pixels
+    /// wide is resolved (issue 17). 0: none.
+    pub stem_channels: usize,
     /// DAgger rounds after the two stages.
     pub dagger_rounds: usize,
     /// Training episodes flown per DAgger round.
@@ -182,6 +187,7 @@ impl Default for RunConfig {
             perturb_deg: 20.0,
             pretrain_steps: 1200,
             colour_weight: 1.0,
+            stem_channels: 0,
             dagger_rounds: 0,
             dagger_episodes: 60,
             dagger_max_deviation_m: 25.0,
@@ -213,6 +219,7 @@ impl RunConfig {
             0
         });
         config.visual.channels = if self.depth { 4 } else { 3 };
+        config.visual.stem_channels = self.stem_channels;
         config.grounding = self.grounding_weight > 0.0;
         config.target_probe = self.target_probe_weight > 0.0 && !config.grounding;
         if config.grounding {

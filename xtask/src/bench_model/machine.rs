@@ -1,0 +1,109 @@
+//! What bench-model runs on: the CPU, the SIMD level each side's kernels
+//! use, and the machine's GEMM rate measured in the same run (issue 20).
+
+use std::time::Instant;
+
+use burn::tensor::{Device, Distribution, Tensor};
+
+/// The CPU's model name (`/proc/cpuinfo`), or `unknown CPU`.
+pub(crate) fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into())
+}
+
+/// The host's widest x86 vector extensions, as they are detected at run
+/// time.
+pub(crate) fn host_simd() -> String {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let mut f = Vec::new();
+        if std::is_x86_feature_detected!("avx512f") {
+            f.push("AVX-512F");
+        }
+        if std::is_x86_feature_detected!("avx2") {
+            f.push("AVX2");
+        }
+        if std::is_x86_feature_detected!("fma") {
+            f.push("FMA");
+        }
+        if f.is_empty() {
+            "no AVX".into()
+        } else {
+            f.join(", ")
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        std::env::consts::ARCH.to_string()
+    }
+}
+
+/// The level our own kernels (`forefly_model`'s softmax and gathers,
+/// through pulp) dispatch to on this host, and the one burn-flex's GEMM
+/// (the `gemm` crate) can reach as built.
+pub(crate) fn our_simd() -> String {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let ours = if pulp::x86::V3::try_new().is_some() {
+            "AVX2 + FMA (pulp V3)"
+        } else {
+            "scalar (pulp, no AVX2 here)"
+        };
+        let avx512 = std::is_x86_feature_detected!("avx512f");
+        let gemm = if avx512 {
+            "gemm's AVX2 + FMA kernels: burn is built without burn-flex's x86-v4 feature, so the host's AVX-512 is unused"
+        } else {
+            "gemm's AVX2 + FMA kernels (no AVX-512 on this host)"
+        };
+        format!("our kernels {ours}; burn-flex matmul {gemm}")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        "our kernels and burn-flex's gemm at their portable level".into()
+    }
+}
+
+/// Side of the square f32 matrices of the GEMM rate.
+pub(crate) const GEMM_SIDE: usize = 1024;
+
+/// GFLOP/s of `n x n` times `n x n` f32 products on `device` through
+/// burn's matmul (on flex: the `gemm` crate, on every core), over about
+/// `seconds` after one warm-up product.
+pub(crate) fn gemm_rate(device: &Device, n: usize, seconds: f64) -> f64 {
+    let a = Tensor::<2>::random([n, n], Distribution::Normal(0.0, 1.0), device);
+    let b = Tensor::<2>::random([n, n], Distribution::Normal(0.0, 1.0), device);
+    let product = || {
+        let c = a.clone().matmul(b.clone());
+        // Read one value back so that the product is computed.
+        let _: f32 = c.slice([0..1, 0..1]).into_scalar();
+    };
+    product();
+    let start = Instant::now();
+    let mut k = 0u32;
+    while k < 3 || start.elapsed().as_secs_f64() < seconds {
+        product();
+        k += 1;
+    }
+    2.0 * (n as f64).powi(3) * f64::from(k) / start.elapsed().as_secs_f64() / 1e9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_the_machine_and_measures_a_positive_rate() {
+        assert!(!cpu_model().is_empty());
+        assert!(!host_simd().is_empty());
+        assert!(our_simd().contains("burn-flex"));
+        let rate = gemm_rate(&Device::flex(), 64, 0.0);
+        assert!(rate.is_finite() && rate > 0.0, "{rate}");
+    }
+}
