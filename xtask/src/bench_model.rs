@@ -30,8 +30,8 @@ pub(crate) struct Args {
     /// Presets, comma-separated (tiny, small).
     #[arg(long, default_value = "tiny,small")]
     presets: String,
-    /// Backends, comma-separated (flex, ndarray, wgpu).
-    #[arg(long, default_value = "flex,ndarray")]
+    /// Backends, comma-separated (flex; ndarray and wgpu with their features).
+    #[arg(long, default_value = "flex")]
     devices: String,
     /// Samples per batch (by default `cargo xtask train`'s, 16).
     #[arg(long, default_value_t = forefly_train::RunConfig::default().batch)]

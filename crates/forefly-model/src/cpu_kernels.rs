@@ -35,12 +35,18 @@ fn pieces(buf: &mut [f32], piece: usize, f: impl Fn(&mut [f32]) + Sync + Send) {
 /// Whether `device` (or the device an autodiff device wraps) is a CPU backend.
 fn on_cpu(device: &Device) -> bool {
     let plain = device.clone().without_autodiff();
-    plain == Device::flex() || plain == ndarray()
+    plain == Device::flex() || is_ndarray(&plain)
 }
 
+#[cfg(feature = "ndarray")]
 #[allow(deprecated)] // burn 0.22 deprecates ndarray; forefly still offers it.
-fn ndarray() -> Device {
-    Device::ndarray()
+fn is_ndarray(device: &Device) -> bool {
+    *device == Device::ndarray()
+}
+
+#[cfg(not(feature = "ndarray"))]
+fn is_ndarray(_device: &Device) -> bool {
+    false
 }
 
 /// `e^x` in single precision, without branches, so that a loop of it

@@ -20,7 +20,8 @@ pub enum DeviceChoice {
     /// burn-flex, pure Rust CPU (default).
     #[default]
     Flex,
-    /// burn-ndarray CPU (deprecated in burn 0.22, still supported).
+    /// burn-ndarray CPU (deprecated in burn 0.22, still supported; needs
+    /// the `ndarray` feature).
     Ndarray,
     /// burn-wgpu (needs the `wgpu` feature and an adapter).
     Wgpu,
@@ -53,13 +54,12 @@ impl fmt::Display for DeviceChoice {
 }
 
 impl DeviceChoice {
-    /// The device, or an error when it cannot run here (wgpu without the
-    /// feature or without an adapter).
-    #[allow(deprecated)] // ndarray is deprecated in burn 0.22 but requested by users.
+    /// The device, or an error when it cannot run here (ndarray or wgpu
+    /// without its feature, wgpu without an adapter).
     pub fn device(self) -> Result<Device> {
         match self {
             Self::Flex => Ok(Device::flex()),
-            Self::Ndarray => Ok(Device::ndarray()),
+            Self::Ndarray => ndarray_device(),
             Self::Wgpu => wgpu_device(0),
         }
     }
@@ -129,6 +129,23 @@ impl DeviceSpec {
             cpu => cpu.device(),
         }
     }
+}
+
+/// burn-ndarray's device, when this build has it.
+#[cfg(feature = "ndarray")]
+#[allow(deprecated)] // ndarray is deprecated in burn 0.22 but requested by users.
+fn ndarray_device() -> Result<Device> {
+    Ok(Device::ndarray())
+}
+
+#[cfg(not(feature = "ndarray"))]
+fn ndarray_device() -> Result<Device> {
+    Err(ModelError::Device {
+        name: "ndarray".into(),
+        reason: "this build has no ndarray backend (rebuild with --features ndarray, e.g. \
+                 `cargo run --release -p xtask --features ndarray -- ...`)"
+            .into(),
+    })
 }
 
 #[cfg(feature = "wgpu")]

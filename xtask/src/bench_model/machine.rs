@@ -56,11 +56,13 @@ pub(crate) fn our_simd() -> String {
         } else {
             "scalar (pulp, no AVX2 here)"
         };
-        let avx512 = std::is_x86_feature_detected!("avx512f");
-        let gemm = if avx512 {
-            "gemm's AVX2 + FMA kernels: burn is built without burn-flex's x86-v4 feature, so the host's AVX-512 is unused"
+        // burn-flex is built with its `x86-v4` feature (the workspace
+        // Cargo.toml): gemm takes its AVX-512 kernels where pulp's V4 level
+        // (AVX-512 F, BW, CD, DQ, VL) is detected at run time.
+        let gemm = if pulp::x86::V4::try_new().is_some() {
+            "gemm's AVX-512 kernels (pulp V4, chosen at run time)"
         } else {
-            "gemm's AVX2 + FMA kernels (no AVX-512 on this host)"
+            "gemm's AVX2 + FMA kernels (no AVX-512 level V4 on this host)"
         };
         format!("our kernels {ours}; burn-flex matmul {gemm}")
     }
