@@ -11,16 +11,17 @@ use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::grad_clipping::GradientClippingConfig;
 use burn::optim::{AdamWConfig, GradientsParams};
-use burn::tensor::{Device, Distribution, Int, Tensor, TensorData};
-use forefly_losses::{LossBatch, Objective};
+use burn::tensor::Device;
 use forefly_model::{DeviceChoice, DeviceSpec, ForeFly, ForeFlyConfig, ForeFlyInput, Preset};
 
 use crate::cli::cpu_seconds;
 
+mod batch;
 mod flops;
 mod machine;
 mod torch;
 
+use batch::{Chunk, input};
 use flops::BenchShape;
 use torch::{Figure as Rate, median, ratio_cell};
 
@@ -97,97 +98,6 @@ fn preset(name: &str) -> Result<ForeFlyConfig> {
     Ok(p.config())
 }
 
-/// The batch of `scripts/bench_model_torch.py` ([`BenchShape::DEFAULT`]):
-/// 24 instruction tokens (the last 4 padding), 16 trajectory slots (half
-/// padding), 85 view tokens, a recent memory of 4 frames and 6 route tokens.
-fn input(cfg: &ForeFlyConfig, b: usize, device: &Device) -> ForeFlyInput {
-    let d = cfg.llm.d_model;
-    let shape = BenchShape::DEFAULT;
-    let (instr, k, recent, route) = (
-        shape.instruction,
-        cfg.trajectory_points,
-        shape.recent,
-        shape.route,
-    );
-    let mask = |f: &dyn Fn(usize) -> bool, total: usize| {
-        let v: Vec<bool> = (0..b * total).map(|i| f(i % total)).collect();
-        forefly_model::mask(&v, [b, total], device)
-    };
-    let ids: Vec<i64> = (0..b * instr)
-        .map(|i| 1 + (i * 7919 % (cfg.llm.vocab_size - 1)) as i64)
-        .collect();
-    let normal =
-        |dims: [usize; 3]| Tensor::<3>::random(dims, Distribution::Normal(0.0, 1.0), device);
-    ForeFlyInput {
-        instruction: Tensor::<2, Int>::from_data(TensorData::new(ids, [b, instr]), device),
-        instruction_pad: mask(&|j| j >= instr - 4, instr),
-        trajectory: normal([b, k, 3]),
-        trajectory_pad: mask(&|j| j < k / 2, k),
-        views: normal([b, shape.views, d]),
-        recent: normal([b, recent, d]),
-        recent_pad: mask(&|_| false, recent),
-        route: normal([b, route, d]),
-        route_pad: mask(&|_| false, route),
-        guidance: (cfg.guidance_dims > 0).then(|| {
-            Tensor::<2>::random(
-                [b, cfg.guidance_dims],
-                Distribution::Normal(0.0, 1.0),
-                device,
-            )
-        }),
-    }
-}
-
-/// One replica's share of a batch: inputs and targets.
-struct Chunk {
-    x: ForeFlyInput,
-    target_p: Tensor<3>,
-    target_c: Tensor<3>,
-    target_dir: Tensor<2>,
-    target_mag: Tensor<1>,
-}
-
-impl Chunk {
-    fn new(cfg: &ForeFlyConfig, b: usize, device: &Device) -> Self {
-        let (n, d) = (cfg.n_foresight, cfg.llm.d_model);
-        let normal =
-            |dims: [usize; 3]| Tensor::<3>::random(dims, Distribution::Normal(0.0, 1.0), device);
-        let dir = Tensor::<2>::random([b, 3], Distribution::Normal(0.0, 1.0), device);
-        Self {
-            x: input(cfg, b, device),
-            target_p: normal([b, n, d]),
-            target_c: normal([b, n, d]),
-            target_dir: dir.clone() / dir.square().sum_dim(1).sqrt(),
-            target_mag: Tensor::<1>::random([b], Distribution::Uniform(0.0, 1.0), device),
-        }
-    }
-
-    /// Forward, `weight * (L_W + L_A)`, backward: the gradients of `model`.
-    fn grads(&self, model: &ForeFly, weight: f32) -> GradientsParams {
-        let out = model.forward(self.x.clone());
-        let b = self.target_mag.dims()[0];
-        let batch = LossBatch {
-            z_proximal: out.z_proximal,
-            target_proximal: self.target_p.clone(),
-            z_route: out.z_route,
-            target_route: self.target_c.clone(),
-            has_targets: Tensor::ones([b], &self.target_mag.device()),
-            direction: out.action.direction,
-            target_direction: self.target_dir.clone(),
-            magnitude: out.action.magnitude,
-            target_magnitude: self.target_mag.clone(),
-            target_logit: None,
-            target_below: None,
-            class_logits: None,
-            colour_logits: None,
-            target_class: None,
-            target_colour: None,
-        };
-        let (loss, _) = Objective::paper().forward(&batch);
-        GradientsParams::from_grads((loss * weight).backward(), model)
-    }
-}
-
 /// Forward passes and train steps per second with `args.replicas` threads
 /// sharing each batch, replica `k` on `spread[k % len]` (the first is the
 /// main device), and the mean replica scatter, gradient gather (`NaN` with
@@ -209,10 +119,11 @@ fn measure(
         bail!("--batch {} is not a multiple of --replicas {r}", args.batch);
     }
     let b = args.batch / r;
+    let tokens = BenchShape::DEFAULT.tokens();
     let on = |k: usize| &plain[k % plain.len()];
     let model = cfg.init(&device)?;
     let xs: Vec<(ForeFlyInput, ForeFly)> = (0..r)
-        .map(|k| (input(cfg, b, on(k)), model.clone().to_device(on(k))))
+        .map(|k| (input(cfg, b, tokens, on(k)), model.clone().to_device(on(k))))
         .collect();
     // Each replica's forward on a rayon pool of its own, as the closed-loop
     // forward runs its parts (and the training its replicas).
@@ -233,7 +144,7 @@ fn measure(
     let ad: Vec<Device> = plain.iter().map(|d| d.clone().autodiff()).collect();
     let model = cfg.init(&ad[0])?;
     let chunks: Vec<Chunk> = (0..r)
-        .map(|k| Chunk::new(cfg, b, &ad[k % ad.len()]))
+        .map(|k| Chunk::new(cfg, b, tokens, &ad[k % ad.len()]))
         .collect();
     let mut optim = AdamWConfig::new()
         .with_weight_decay(0.01)

@@ -35,6 +35,12 @@ impl BenchShape {
         recent: 68,
         route: 6,
     };
+
+    /// The instruction, view, recent-memory and route token counts, in the
+    /// order the bench's batch builder takes them.
+    pub(crate) const fn tokens(self) -> [usize; 4] {
+        [self.instruction, self.views, self.recent, self.route]
+    }
 }
 
 /// FLOPs of `rows x d_in` times `d_in x d_out`.
