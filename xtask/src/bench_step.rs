@@ -2,8 +2,8 @@
 //! episode (batch 1), as an agent flying alone pays it: the world's step
 //! with its five views rendered (RGB and depth), `ψ` over those views, and
 //! the model's forward on the state (memory samples, batch, read-back), on
-//! a thread pool of `--threads` (one core by default). The issue's target
-//! is 10 ms a step on one core.
+//! a thread pool of `--threads` (one core by default). The target (issue
+//! 20; 10 ms before it) is 5 ms a step on one core.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -16,7 +16,7 @@ use forefly_train::{EvalSet, FlightConfig, FlightTimes, RunConfig, fly_timed};
 use crate::cli::{cpu_seconds, devices};
 
 /// The step time the throughput issue asks for, milliseconds on one core.
-const TARGET_MS: f64 = 10.0;
+const TARGET_MS: f64 = 5.0;
 
 #[derive(clap::Args, Debug)]
 pub(crate) struct Args {

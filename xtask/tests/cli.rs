@@ -410,7 +410,7 @@ fn bench_step_times_a_closed_loop_step() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
         out.contains("| default tiny, fresh weights | flex | 1 | 1 |")
-            && out.contains("ms a step against the target of 10 ms on one core"),
+            && out.contains("ms a step against the target of 5 ms on one core"),
         "{out}"
     );
     refused(&["bench-step", "--threads", "0"], &["--threads"]);
