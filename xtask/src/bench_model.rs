@@ -263,7 +263,8 @@ pub(crate) fn run(args: &Args) -> Result<()> {
                 row.push(measure(&cfg, spread, args)?);
             }
             eprintln!("{name}, round {round} of {rounds}: GEMM rate ...");
-            gemm.push(machine::gemm_rate(&flex, machine::GEMM_SIDE, args.seconds));
+            let (flops, product) = machine::gemm_product(&flex, machine::GEMM_SIDE);
+            gemm.push(rate(args.seconds, product).per_s * flops / 1e9);
         }
         let gemm_rate = median(gemm.clone());
         gemm_all.extend(gemm);

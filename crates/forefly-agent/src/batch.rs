@@ -180,7 +180,7 @@ impl BatchShape {
         Ok(Self {
             phrase: config
                 .grounding
-                .then_some([config.visual.pair_labels / colours, colours]),
+                .then_some([config.visual.grounding_pairs() / colours, colours]),
             ..Self::for_guidance_dims(config.guidance_dims)?
         })
     }
@@ -243,6 +243,15 @@ pub fn make_batch(
     let [classes, colours] = shape.phrase.unwrap_or([0, 0]);
     let (mut one_class, mut one_colour) = (vec![0f32; b * classes], vec![0f32; b * colours]);
     let detector = GuidanceConfig::default();
+    // The pixel detector's pair scores, where every item's features carry
+    // them (a batch mixing features with and without reads none).
+    let pairs = items.first().map_or(0, |(e, _)| e.features.pairs());
+    let pairs = if items.iter().all(|(e, _)| e.features.pairs() == pairs) {
+        pairs
+    } else {
+        0
+    };
+    let mut down = Vec::with_capacity(b * tok * pairs);
 
     for (i, ((e, s), text)) in items.iter().zip(&instr).enumerate() {
         if let Some(p) = e.phrase.filter(|p| p.class < classes && p.colour < colours) {
@@ -254,6 +263,9 @@ pub fn make_batch(
             ids_pad.push(j >= text.len());
         }
         views.extend_from_slice(e.features.frame(s.t));
+        if let Some(p) = e.features.down_pairs(s.t) {
+            down.extend_from_slice(p);
+        }
         // Recent memory: the newest `R` frames of M_t^p, oldest first, padding after.
         let kept = &s.recent[s.recent.len().saturating_sub(shape.recent.max(1))..];
         for &f in kept {
@@ -316,6 +328,7 @@ pub fn make_batch(
             guidance: shape
                 .guidance
                 .map(|cfg| Tensor::<2>::from_data(TensorData::new(guide, [b, cfg.dims()]), device)),
+            down_pairs: (pairs > 0).then(|| f3(down, [b, tok, pairs])),
         },
         target_proximal: f3(tp, [b, tok, d]),
         target_route: f3(tc, [b, tok, d]),

@@ -6,9 +6,11 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 use forefly_data::{Frames, VIEWS};
 use forefly_model::{TOKENS_PER_VIEW, VisualEncoder};
+
+use crate::encode::encode_views;
 use safetensors::{Dtype, SafeTensors};
 
 use crate::error::{AgentError, Result};
@@ -19,13 +21,22 @@ pub const FEATURES_KEY: &str = "features";
 const ENCODER_KEY: &str = "encoder";
 /// The metadata key of the values' CRC-32 (hex).
 const CRC_KEY: &str = "crc32";
+/// The tensor name of the down view's pixel-detector pair scores.
+const PAIRS_KEY: &str = "down_pairs";
+/// The metadata key of the pair scores' CRC-32 (hex).
+const PAIRS_CRC_KEY: &str = "down_pairs_crc32";
 
-/// Features `[T, 5, 17, d]` (row-major f32) of one episode's frames.
+/// Features `[T, 5, 17, d]` (row-major f32) of one episode's frames, and,
+/// for an encoder with a pixel detector, the down view's pair scores
+/// `[T, 17, P]` ([`VisualEncoder::detector_pairs`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeFeatures {
     steps: usize,
     d: usize,
     values: Vec<f32>,
+    /// Pairs per token `P` (0: no detector).
+    pairs: usize,
+    pair_values: Vec<f32>,
 }
 
 impl EpisodeFeatures {
@@ -50,7 +61,7 @@ impl EpisodeFeatures {
         }
         let (h, w) = (frames.height, frames.width);
         let per_frame = VIEWS.len() * h * w;
-        let mut values = Vec::new();
+        let (mut values, mut pair_values) = (Vec::new(), Vec::new());
         for start in (0..frames.steps).step_by(chunk.max(1)) {
             let n = chunk.max(1).min(frames.steps - start);
             let rgb = &frames.rgb[3 * start * per_frame..3 * (start + n) * per_frame];
@@ -58,13 +69,17 @@ impl EpisodeFeatures {
                 .depth
                 .as_deref()
                 .map(|d| &d[start * per_frame..(start + n) * per_frame]);
-            values.extend(encode_views(encoder, rgb, depth, [n, h, w], device)?);
+            let (v, p) = encode_views(encoder, rgb, depth, [n, h, w], device)?;
+            values.extend(v);
+            pair_values.extend(p);
         }
         let d = values.len() / (frames.steps.max(1) * VIEWS.len() * TOKENS_PER_VIEW);
         Ok(Self {
             steps: frames.steps,
             d,
             values,
+            pairs: encoder.detector_pair_count(),
+            pair_values,
         })
     }
 
@@ -80,13 +95,51 @@ impl EpisodeFeatures {
                 expected: want,
             });
         }
-        Ok(Self { steps, d, values })
+        Ok(Self {
+            steps,
+            d,
+            values,
+            pairs: 0,
+            pair_values: Vec::new(),
+        })
     }
 
-    /// Appends frame `T` (`5 * 17 * d` values, as [`frame`](Self::frame)).
-    pub(crate) fn push(&mut self, frame: &[f32]) {
+    /// The same features with the down view's pair scores `[T, 17, P]`
+    /// (row-major); the length must match.
+    pub fn with_pairs(mut self, pairs: usize, values: Vec<f32>) -> Result<Self> {
+        let want = self.steps * TOKENS_PER_VIEW * pairs;
+        if pairs == 0 || values.len() != want {
+            return Err(AgentError::FeatureShape {
+                values: values.len(),
+                steps: self.steps,
+                d: pairs,
+                expected: want,
+            });
+        }
+        self.pairs = pairs;
+        self.pair_values = values;
+        Ok(self)
+    }
+
+    /// Features of one frame (`5 * 17 * d` values, as [`frame`](Self::frame))
+    /// and its pair scores (`17 * P`, empty without a detector).
+    pub(crate) fn first(frame: &[f32], pairs: &[f32]) -> Result<Self> {
+        let d = frame.len() / (VIEWS.len() * TOKENS_PER_VIEW);
+        let f = Self::from_values(1, d, frame.to_vec())?;
+        if pairs.is_empty() {
+            Ok(f)
+        } else {
+            f.with_pairs(pairs.len() / TOKENS_PER_VIEW, pairs.to_vec())
+        }
+    }
+
+    /// Appends frame `T` (`5 * 17 * d` values, as [`frame`](Self::frame))
+    /// and its pair scores (`17 * P`, empty without a detector).
+    pub(crate) fn push(&mut self, frame: &[f32], pairs: &[f32]) {
         debug_assert_eq!(frame.len(), VIEWS.len() * TOKENS_PER_VIEW * self.d);
+        debug_assert_eq!(pairs.len(), TOKENS_PER_VIEW * self.pairs);
         self.values.extend_from_slice(frame);
+        self.pair_values.extend_from_slice(pairs);
         self.steps += 1;
     }
 
@@ -98,7 +151,21 @@ impl EpisodeFeatures {
             steps,
             d: self.d,
             values: self.values[..steps * n].to_vec(),
+            pairs: self.pairs,
+            pair_values: self.pair_values[..steps * TOKENS_PER_VIEW * self.pairs].to_vec(),
         }
+    }
+
+    /// Pairs per token of the pair scores (0: none).
+    pub fn pairs(&self) -> usize {
+        self.pairs
+    }
+
+    /// The down view's pair scores of frame `t`, `17 * P` values (`None`
+    /// without a detector).
+    pub fn down_pairs(&self, t: usize) -> Option<&[f32]> {
+        let n = TOKENS_PER_VIEW * self.pairs;
+        (self.pairs > 0).then(|| &self.pair_values[t * n..(t + 1) * n])
     }
 
     /// Frames `T`.
@@ -148,8 +215,26 @@ impl EpisodeFeatures {
                 format!("{:08x}", crc32fast::hash(&bytes)),
             ),
         ]);
-        let data = safetensors::serialize([(FEATURES_KEY, view)], Some(meta))
-            .map_err(|e| bad(e.to_string()))?;
+        let pair_bytes: Vec<u8> = self
+            .pair_values
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let mut tensors = vec![(FEATURES_KEY, view)];
+        let mut meta = meta;
+        if self.pairs > 0 {
+            let shape = vec![self.steps, TOKENS_PER_VIEW, self.pairs];
+            tensors.push((
+                PAIRS_KEY,
+                safetensors::tensor::TensorView::new(Dtype::F32, shape, &pair_bytes)
+                    .map_err(|e| bad(e.to_string()))?,
+            ));
+            meta.insert(
+                PAIRS_CRC_KEY.to_string(),
+                format!("{:08x}", crc32fast::hash(&pair_bytes)),
+            );
+        }
+        let data = safetensors::serialize(tensors, Some(meta)).map_err(|e| bad(e.to_string()))?;
         forefly_metrics::write_atomic(path, &data).map_err(crate::error::io(path))
     }
 
@@ -206,73 +291,46 @@ impl EpisodeFeatures {
                 want.map_or("none", String::as_str)
             )));
         }
-        let values = t
-            .data()
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
+        let floats = |b: &[u8]| -> Vec<f32> {
+            b.chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect()
+        };
+        let steps = shape[0];
+        let (pairs, pair_values) = match st.tensor(PAIRS_KEY) {
+            Err(_) => (0, Vec::new()),
+            Ok(p) => {
+                let ps = p.shape();
+                if p.dtype() != Dtype::F32
+                    || ps.len() != 3
+                    || ps[0] != steps
+                    || ps[1] != TOKENS_PER_VIEW
+                    || ps[2] == 0
+                {
+                    return Err(bad(format!(
+                        "`{PAIRS_KEY}`: {:?} {ps:?}, expected F32 [{steps}, {TOKENS_PER_VIEW}, P >= 1]",
+                        p.dtype()
+                    )));
+                }
+                let want = meta.metadata().as_ref().and_then(|m| m.get(PAIRS_CRC_KEY));
+                let got = format!("{:08x}", crc32fast::hash(p.data()));
+                if want != Some(&got) {
+                    return Err(bad(format!(
+                        "checksum {got} of `{PAIRS_KEY}`, recorded {} (a damaged file)",
+                        want.map_or("none", String::as_str)
+                    )));
+                }
+                (ps[2], floats(p.data()))
+            }
+        };
         Ok(Self {
-            steps: shape[0],
+            steps,
             d,
-            values,
+            values: floats(t.data()),
+            pairs,
+            pair_values,
         })
     }
-}
-
-/// The encoder's input of `count` images: RGB (`[count, H, W, 3]` bytes)
-/// and, for an encoder of 4 channels, depth (`[count, H, W]` bytes,
-/// [`forefly_data::depth_byte`]) as the fourth; values in `[0, 1]`, laid
-/// out `[count, C, H, W]`.
-pub fn image_pixels(
-    channels: usize,
-    rgb: &[u8],
-    depth: Option<&[u8]>,
-    count: usize,
-    hw: usize,
-) -> Result<Vec<f32>> {
-    let depth = match (channels, depth) {
-        (3, _) => None,
-        (_, Some(d)) => Some(d),
-        (_, None) => return Err(AgentError::MissingDepth { channels }),
-    };
-    let mut out = Vec::with_capacity(count * channels * hw);
-    for k in 0..count {
-        let img = &rgb[3 * k * hw..3 * (k + 1) * hw];
-        for c in 0..3 {
-            out.extend((0..hw).map(|p| f32::from(img[3 * p + c]) / 255.0));
-        }
-        if let Some(d) = depth {
-            out.extend(
-                d[k * hw..(k + 1) * hw]
-                    .iter()
-                    .map(|&b| f32::from(b) / 255.0),
-            );
-        }
-    }
-    Ok(out)
-}
-
-/// `ψ` of `n` observations of five views each (`rgb` `[n, 5, H, W, 3]`
-/// bytes, `depth` `[n, 5, H, W]` bytes where the encoder reads depth).
-pub(crate) fn encode_views(
-    encoder: &VisualEncoder,
-    rgb: &[u8],
-    depth: Option<&[u8]>,
-    [n, h, w]: [usize; 3],
-    device: &Device,
-) -> Result<Vec<f32>> {
-    let c = encoder.channels();
-    let pixels = image_pixels(c, rgb, depth, n * VIEWS.len(), h * w)?;
-    let images = Tensor::<5>::from_data(TensorData::new(pixels, [n, VIEWS.len(), c, h, w]), device);
-    encoder
-        .forward(images)
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec()
-        .map_err(|e| AgentError::Readback {
-            what: "ψ features",
-            reason: format!("{e:?}"),
-        })
 }
 
 #[cfg(test)]
@@ -349,6 +407,30 @@ mod tests {
             EpisodeFeatures::load(&dir.join("none"), "enc-v1", 16),
             Err(AgentError::Io { .. })
         ));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn pair_scores_travel_with_the_features_and_carry_their_own_checksum() {
+        let a = EpisodeFeatures::from_values(2, 3, vec![0.25; 2 * 5 * 17 * 3]).expect("valid");
+        assert!(a.down_pairs(0).is_none());
+        let pairs: Vec<f32> = (0..2 * 17 * 4).map(|i| -(i as f32) / 10.0).collect();
+        assert!(a.clone().with_pairs(4, pairs[1..].to_vec()).is_err());
+        let b = a.with_pairs(4, pairs.clone()).expect("pairs");
+        assert_eq!(b.pairs(), 4);
+        assert_eq!(b.down_pairs(1), Some(&pairs[68..136]));
+        assert_eq!(b.truncated(1).down_pairs(0), Some(&pairs[..68]));
+        let dir = temp("pairs");
+        let path = dir.join("f.safetensors");
+        b.save(&path, "enc").expect("save");
+        assert_eq!(EpisodeFeatures::load(&path, "enc", 3).expect("load"), b);
+        // Each tensor has its checksum: a flipped bit in the file's last
+        // value (of whichever tensor the format wrote last) is refused.
+        let mut bytes = std::fs::read(&path).expect("read");
+        *bytes.last_mut().expect("bytes") ^= 0x01;
+        std::fs::write(&path, &bytes).expect("write");
+        let err = EpisodeFeatures::load(&path, "enc", 3).expect_err("damaged");
+        assert!(err.to_string().contains("checksum"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -16,8 +16,9 @@ use forefly_sim::{Action, Env, EnvConfig, EpisodeSpec, SimEnv};
 use nalgebra::Vector3;
 
 use crate::batch::{BatchShape, EpisodeView, make_batch};
+use crate::encode::encode_views;
 use crate::error::{AgentError, Result, host};
-use crate::features::{EpisodeFeatures, encode_views};
+use crate::features::EpisodeFeatures;
 use crate::inputs::Views;
 use crate::pools::{scoped_parts, thread_pools};
 
@@ -208,10 +209,11 @@ pub fn fly_timed(
             .iter()
             .flat_map(|r| r.depth.iter().copied())
             .collect();
-        let values = encode_views(&model.visual, &bytes, Some(&depth), [n, h, w], device)?;
+        let (values, pairs) = encode_views(&model.visual, &bytes, Some(&depth), [n, h, w], device)?;
         let per = values.len() / n;
-        for (r, f) in running.iter_mut().zip(values.chunks_exact(per)) {
-            r.push_features(f)?;
+        let per_pairs = pairs.len() / n;
+        for (j, (r, f)) in running.iter_mut().zip(values.chunks_exact(per)).enumerate() {
+            r.push_features(f, &pairs[j * per_pairs..(j + 1) * per_pairs])?;
         }
         times.encode_s += clock.elapsed().as_secs_f64();
         let clock = Instant::now();
@@ -392,13 +394,10 @@ impl Running {
             .map_err(|e| memory_error(&self.spec.id, e))
     }
 
-    fn push_features(&mut self, frame: &[f32]) -> Result<()> {
+    fn push_features(&mut self, frame: &[f32], pairs: &[f32]) -> Result<()> {
         match &mut self.features {
-            Some(f) => f.push(frame),
-            None => {
-                let d = frame.len() / (5 * forefly_model::TOKENS_PER_VIEW);
-                self.features = Some(EpisodeFeatures::from_values(1, d, frame.to_vec())?);
-            }
+            Some(f) => f.push(frame, pairs),
+            None => self.features = Some(EpisodeFeatures::first(frame, pairs)?),
         }
         Ok(())
     }

@@ -43,6 +43,7 @@
 mod baseline;
 mod batch;
 mod bearing;
+mod encode;
 mod error;
 mod evaluate;
 mod features;
@@ -54,12 +55,13 @@ mod pools;
 pub use baseline::Baseline;
 pub use batch::{BatchShape, EpisodeView, TargetPhrase, TrainBatch, make_batch};
 pub use bearing::BearingPolicy;
+pub use encode::image_pixels;
 pub use error::{AgentError, Result};
 pub use evaluate::{
     EvalSet, PolicyReport, evaluate_baseline, evaluate_model, evaluate_model_with, report,
     write_policy_episodes,
 };
-pub use features::{EpisodeFeatures, FEATURES_KEY, image_pixels};
+pub use features::{EpisodeFeatures, FEATURES_KEY};
 pub use flight::{FlightConfig, FlightTimes, Rollout, fly, fly_timed, pose_records};
 pub use guidance::{
     GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, LandingNotice, guidance,

@@ -202,7 +202,7 @@ impl ForeFlyConfig {
             std: 0.02,
         };
         let head = self.effective_head();
-        let (pairs, colours) = (self.visual.pair_labels, self.grounding_colours);
+        let (pairs, colours) = (self.visual.grounding_pairs(), self.grounding_colours);
         if self.grounding && self.target_probe {
             return Err(crate::ModelError::InvalidConfig {
                 field: "target_probe".into(),
@@ -270,6 +270,11 @@ pub struct ForeFlyInput {
     /// ignored by a network without guidance. A network with guidance given
     /// `None` embeds a zero vector.
     pub guidance: Option<Tensor<2>>,
+    /// The pixel detector's pair scores of the current down view,
+    /// `[B, 17, L * K]` ([`VisualEncoder::detector_pairs`], computed with
+    /// `ψ`'s features); the grounding head reads them in place of the
+    /// presence head's. `None`: the presence head's, from `views`.
+    pub down_pairs: Option<Tensor<3>>,
 }
 
 /// The network's predictions.
@@ -411,12 +416,18 @@ impl ForeFly {
         } else {
             Tensor::zeros([b, np, d], &device)
         };
+        let down_pairs = x.down_pairs;
         let grounding = self.grounding.as_ref().and_then(|g| {
-            let down = x
-                .views
-                .clone()
-                .narrow(1, DOWN_VIEW * TOKENS_PER_VIEW, TOKENS_PER_VIEW);
-            let pairs = self.visual.pair_logits(down, Some(DOWN_VIEW))?;
+            let pairs = match down_pairs {
+                Some(p) => p,
+                None => {
+                    let down =
+                        x.views
+                            .clone()
+                            .narrow(1, DOWN_VIEW * TOKENS_PER_VIEW, TOKENS_PER_VIEW);
+                    self.visual.pair_logits(down, Some(DOWN_VIEW))?
+                }
+            };
             let out = g.forward(h.clone().narrow(1, 0, l_i), instruction_pad, pairs);
             h_a = h_a.clone() + g.embed(out.logit.clone());
             Some(out)

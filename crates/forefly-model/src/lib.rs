@@ -13,6 +13,7 @@
 mod budget;
 mod checkpoint;
 mod cpu_kernels;
+mod detector;
 mod device;
 mod error;
 mod forefly;
@@ -37,6 +38,7 @@ pub use checkpoint::{
     CONFIG_FILE, WEIGHTS_FILE, load_checkpoint, load_weights, read_config, save_checkpoint,
     save_weights,
 };
+pub use detector::{PixelDetector, PixelDetectorConfig, PixelLogits};
 pub use device::{DeviceChoice, DeviceSpec};
 pub use error::{ModelError, Result};
 pub use forefly::{ForeFly, ForeFlyConfig, ForeFlyInput, ForeFlyOutput};

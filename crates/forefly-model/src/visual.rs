@@ -17,6 +17,7 @@ use burn::nn::{Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::tensor::module::adaptive_avg_pool2d;
 use burn::tensor::{Device, Tensor};
 
+use crate::detector::{PixelDetector, PixelDetectorConfig};
 use crate::stem::{ConvStem, ConvStemConfig};
 
 /// Tokens per view: 1 global + 4 x 4 local.
@@ -54,6 +55,24 @@ pub struct VisualEncoderConfig {
     /// pixels, as before issue 17).
     #[config(default = 0)]
     pub stem_channels: usize,
+    /// A per-pixel landmark detector for the down view
+    /// ([`crate::PixelDetector`]; `None`: none, as before issue 17's fourth
+    /// pass), trained after the encoder on the world's per-pixel labels and
+    /// frozen with it; its pair scores take the presence head's place in
+    /// the grounding head.
+    #[config(default = "None")]
+    pub detector: Option<PixelDetectorConfig>,
+}
+
+impl VisualEncoderConfig {
+    /// The (class, colour) pairs the grounding head reads: the detector's
+    /// when there is one, else the presence head's (0: neither).
+    pub fn grounding_pairs(&self) -> usize {
+        match &self.detector {
+            Some(d) => d.classes * d.colours,
+            None => self.pair_labels,
+        }
+    }
 }
 
 /// The shared ViT, its projection, and the view embeddings.
@@ -71,6 +90,9 @@ pub struct VisualEncoder {
     views: Param<Tensor<2>>,
     /// The presence head (`None` without [`VisualEncoderConfig::pair_labels`]).
     pairs: Option<Linear>,
+    /// The down view's pixel detector (`None` without
+    /// [`VisualEncoderConfig::detector`]).
+    detector: Option<PixelDetector>,
 }
 
 impl VisualEncoderConfig {
@@ -115,6 +137,8 @@ impl VisualEncoderConfig {
             views: init.init([self.n_views, self.d_model], device),
             pairs: (self.pair_labels > 0)
                 .then(|| LinearConfig::new(self.d_model, self.pair_labels).init(device)),
+            // Drawn last, so an encoder without one draws as before.
+            detector: self.detector.as_ref().map(|d| d.init(device)),
         })
     }
 }
@@ -184,6 +208,34 @@ impl VisualEncoder {
             None => tokens,
         };
         Some(head.forward(tokens))
+    }
+
+    /// The pair scores of the down view's pixel detector, `None` without one.
+    ///
+    /// # Shapes
+    /// - images: `[B, C, H, W]` -> `[B, 17, L * K]`
+    pub fn detector_pairs(&self, images: Tensor<4>) -> Option<Tensor<3>> {
+        self.detector.as_ref().map(|d| d.pair_scores(images))
+    }
+
+    /// Pairs of the pixel detector (0: none).
+    pub fn detector_pair_count(&self) -> usize {
+        self.detector
+            .as_ref()
+            .map_or(0, |d| d.classes() * d.colours())
+    }
+
+    /// The encoder without its pixel detector, and the detector (to train it
+    /// alone; [`with_detector`](Self::with_detector) puts it back).
+    pub fn take_detector(mut self) -> (Self, Option<PixelDetector>) {
+        let d = self.detector.take();
+        (self, d)
+    }
+
+    /// The encoder with `detector` as its pixel detector.
+    pub fn with_detector(mut self, detector: PixelDetector) -> Self {
+        self.detector = Some(detector);
+        self
     }
 
     /// The same encoder with gradients off for every parameter.

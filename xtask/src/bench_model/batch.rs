@@ -45,6 +45,7 @@ pub(super) fn input(
                 device,
             )
         }),
+        down_pairs: None,
     }
 }
 

@@ -1,8 +1,6 @@
 //! What bench-model runs on: the CPU, the SIMD level each side's kernels
 //! use, and the machine's GEMM rate measured in the same run (issue 20).
 
-use std::time::Instant;
-
 use burn::tensor::{Device, Distribution, Tensor};
 
 /// The CPU's model name (`/proc/cpuinfo`), or `unknown CPU`.
@@ -75,37 +73,35 @@ pub(crate) fn our_simd() -> String {
 /// Side of the square f32 matrices of the GEMM rate.
 pub(crate) const GEMM_SIDE: usize = 1024;
 
-/// GFLOP/s of `n x n` times `n x n` f32 products on `device` through
-/// burn's matmul (on flex: the `gemm` crate, on every core), over about
-/// `seconds` after one warm-up product.
-pub(crate) fn gemm_rate(device: &Device, n: usize, seconds: f64) -> f64 {
+/// One `n x n` times `n x n` f32 product on `device` through burn's matmul
+/// (on flex: the `gemm` crate, on every core), and its FLOPs: the parent
+/// times it with the same loop as every other rate (`bench_model::rate`).
+pub(crate) fn gemm_product(device: &Device, n: usize) -> (f64, impl FnMut() + use<>) {
     let a = Tensor::<2>::random([n, n], Distribution::Normal(0.0, 1.0), device);
     let b = Tensor::<2>::random([n, n], Distribution::Normal(0.0, 1.0), device);
-    let product = || {
+    let product = move || {
         let c = a.clone().matmul(b.clone());
         // Read one value back so that the product is computed.
         let _: f32 = c.slice([0..1, 0..1]).into_scalar();
     };
-    product();
-    let start = Instant::now();
-    let mut k = 0u32;
-    while k < 3 || start.elapsed().as_secs_f64() < seconds {
-        product();
-        k += 1;
-    }
-    2.0 * (n as f64).powi(3) * f64::from(k) / start.elapsed().as_secs_f64() / 1e9
+    (2.0 * (n as f64).powi(3), product)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::time::Instant;
 
     #[test]
     fn names_the_machine_and_measures_a_positive_rate() {
         assert!(!cpu_model().is_empty());
         assert!(!host_simd().is_empty());
         assert!(our_simd().contains("burn-flex"));
-        let rate = gemm_rate(&Device::flex(), 64, 0.0);
+        let (flops, mut product) = gemm_product(&Device::flex(), 64);
+        assert_eq!(flops, 2.0 * 64f64.powi(3));
+        let start = Instant::now();
+        product();
+        let rate = flops / start.elapsed().as_secs_f64() / 1e9;
         assert!(rate.is_finite() && rate > 0.0, "{rate}");
     }
 }

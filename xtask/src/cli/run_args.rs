@@ -85,6 +85,11 @@ pub(crate) struct RunArgs {
     /// pretrained with per-pixel class and colour probes (0: none).
     #[arg(long, default_value_t = forefly_train::RunConfig::default().stem_channels)]
     pub(crate) stem_channels: usize,
+    /// A per-pixel landmark detector on the down view, read by the grounding
+    /// head in place of the encoder's presence head (needs
+    /// `--grounding-weight` above 0; on by default); `--detector true|false`.
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().detector, action = clap::ArgAction::Set)]
+    pub(crate) detector: bool,
     /// Weight of the target probe's term: the network also predicts from its
     /// action queries whether the target is below it (a training signal
     /// only; 1 by default; 0: no probe).
@@ -92,9 +97,11 @@ pub(crate) struct RunArgs {
     pub(crate) target_probe_weight: f64,
     /// Weight of the grounding head's terms: above 0 the network gets a
     /// learned detector of the instruction's object in the down view, which
-    /// the action reads, in place of the probe, and the encoder a (class,
-    /// colour) presence head (0 by default: it flew fewer held-out training
-    /// episodes than the probe, docs/history/28-grounding-head.md)
+    /// the action reads, in place of the probe, fed by the pixel detector
+    /// (`--detector`, on by default) or else by a (class, colour) presence
+    /// head on the encoder's tokens (1 by default: with the detector it flew
+    /// 32 % of the held-out training episodes against the probe's 18 %,
+    /// docs/history/30-pixel-detector.md; 0: the probe)
     #[arg(long, default_value_t = forefly_train::RunConfig::default().grounding_weight)]
     pub(crate) grounding_weight: f64,
     /// DAgger rounds after the two stages (0 by default: on the held-out
@@ -245,6 +252,7 @@ impl RunArgs {
             pretrain_steps: self.pretrain_steps,
             colour_weight: self.colour_weight,
             stem_channels: self.stem_channels,
+            detector: self.detector,
             target_probe_weight: self.target_probe_weight,
             grounding_weight: self.grounding_weight,
             dagger_rounds: self.dagger_rounds,

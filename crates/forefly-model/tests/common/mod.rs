@@ -55,6 +55,7 @@ pub fn input(
         route: route_all,
         route_pad: mask(route, route + pad_route),
         guidance: None,
+        down_pairs: None,
     }
 }
 
@@ -83,6 +84,7 @@ pub fn to_device(x: ForeFlyInput, device: &Device) -> ForeFlyInput {
         route: x.route.to_device(device),
         route_pad: forefly_model::mask_to_device(x.route_pad, device),
         guidance: x.guidance.map(|g| g.to_device(device)),
+        down_pairs: x.down_pairs.map(|p| p.to_device(device)),
     }
 }
 

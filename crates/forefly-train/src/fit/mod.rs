@@ -5,6 +5,7 @@
 
 pub(crate) mod average;
 pub(crate) mod checkpoint;
+pub(crate) mod detect;
 pub(crate) mod devices;
 pub(crate) mod open_loop;
 pub(crate) mod parallel;

@@ -76,7 +76,7 @@ pub(crate) fn palette_bin(rgb: [u8; 3]) -> usize {
 /// is the calibrated log-odds plus `ln W`: `logit > 0` calls a pair
 /// present from a probability of `1 / (1 + W)`, `logit > ln W` from one
 /// half. Both are reported.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub(crate) struct PresenceScores {
     /// Down views scored.
     pub views: usize,
@@ -89,16 +89,67 @@ pub(crate) struct PresenceScores {
     pub precision_half: f64,
     /// Recall at the calibrated one half.
     pub recall_half: f64,
+    /// The false calls at one half by what the cell does hold: the pair's
+    /// class in another colour, its colour in another class, another
+    /// landmark, no landmark (of two pixels or more).
+    pub false_half: [usize; 4],
+    /// Of the false calls of a class where the cell holds the pair's colour
+    /// in another class, how many per (called class, held class), landmark
+    /// classes in [`SemanticClass::LANDMARKS`] order, row-major.
+    pub class_confusion: Vec<usize>,
 }
 
-/// Scores `encoder`'s presence head on the down view of every frame of
-/// `frames` (which carry semantics; plain `device`). `None` without a head.
+impl PresenceScores {
+    /// The `top` most frequent (called, held) class confusions, as
+    /// "called for held: count".
+    pub(crate) fn top_confusions(&self, top: usize) -> String {
+        let l = SemanticClass::LANDMARKS.len();
+        let mut v: Vec<(usize, usize)> = self
+            .class_confusion
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, n)| *n > 0)
+            .collect();
+        v.sort_by_key(|&(_, n)| std::cmp::Reverse(n));
+        v.iter()
+            .take(top)
+            .map(|&(i, n)| {
+                format!(
+                    "{} for {}: {n}",
+                    SemanticClass::LANDMARKS[i / l].noun(),
+                    SemanticClass::LANDMARKS[i % l].noun()
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+/// Which pair scores of the down view [`presence_scores`] reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum PairSource {
+    /// The encoder's presence head on its tokens: logits, thresholds 0 and
+    /// `ln W` (the calibrated one half).
+    Tokens,
+    /// The pixel detector's best pixel per cell: log-probabilities,
+    /// thresholds `ln 0.1` and `ln 0.5`.
+    Detector,
+}
+
+/// Scores `encoder`'s presence head (or its pixel detector) on the down
+/// view of every frame of `frames` (which carry semantics; plain
+/// `device`). `None` without one.
 pub(crate) fn presence_scores(
     encoder: &VisualEncoder,
     frames: &[&Frames],
     device: &Device,
+    source: PairSource,
 ) -> Result<Option<PresenceScores>> {
-    let pairs = encoder.pair_labels();
+    let (pairs, low, half) = match source {
+        PairSource::Tokens => (encoder.pair_labels(), 0.0, PRESENT_WEIGHT.ln()),
+        PairSource::Detector => (encoder.detector_pair_count(), 0.1f32.ln(), 0.5f32.ln()),
+    };
     if pairs == 0 {
         return Ok(None);
     }
@@ -106,7 +157,10 @@ pub(crate) fn presence_scores(
     let n = size * size;
     let (mut called, mut present, mut hits, mut views) = (0usize, 0usize, 0usize, 0usize);
     let (mut called_half, mut hits_half) = (0usize, 0usize);
-    let half = PRESENT_WEIGHT.ln();
+    let mut false_half = [0usize; 4];
+    let classes = SemanticClass::LANDMARKS.len();
+    let mut class_confusion = vec![0usize; classes * classes];
+    let colours = PALETTE.len();
     for f in frames {
         let (Some(sem), Some(dep)) = (f.semantic.as_deref(), f.depth.as_deref()) else {
             continue;
@@ -128,7 +182,11 @@ pub(crate) fn presence_scores(
             let c = encoder.channels();
             let images =
                 Tensor::<4>::from_data(TensorData::new(pixels, [1, c, size, size]), device);
-            let Some(z) = encoder.pair_logits(encoder.encode(images), None) else {
+            let z = match source {
+                PairSource::Tokens => encoder.pair_logits(encoder.encode(images), None),
+                PairSource::Detector => encoder.detector_pairs(images),
+            };
+            let Some(z) = z else {
                 return Ok(None);
             };
             let z: Vec<f32> =
@@ -139,14 +197,35 @@ pub(crate) fn presence_scores(
                         what: "presence logits",
                         reason: format!("{e:?}"),
                     })?;
-            for (logit, truth) in z.iter().zip(&labels) {
-                let call = *logit > 0.0;
+            for (e, (logit, truth)) in z.iter().zip(&labels).enumerate() {
+                let call = *logit > low;
                 called += usize::from(call);
                 present += usize::from(*truth);
                 hits += usize::from(call && *truth);
                 let call = *logit > half;
                 called_half += usize::from(call);
                 hits_half += usize::from(call && *truth);
+                if call && !*truth {
+                    let (row, q) = (&labels[e - e % pairs..][..pairs], e % pairs);
+                    let (c, k) = (q / colours, q % colours);
+                    let on = |f: &dyn Fn(usize) -> bool| (0..pairs).any(|r| row[r] && f(r));
+                    let kind = if on(&|r| r / colours == c) {
+                        0
+                    } else if on(&|r| r % colours == k) {
+                        for r in (0..pairs).filter(|&r| row[r] && r % colours == k) {
+                            let held = r / colours;
+                            if c < classes && held < classes {
+                                class_confusion[c * classes + held] += 1;
+                            }
+                        }
+                        1
+                    } else if on(&|_| true) {
+                        2
+                    } else {
+                        3
+                    };
+                    false_half[kind] += 1;
+                }
             }
             views += 1;
         }
@@ -158,7 +237,51 @@ pub(crate) fn presence_scores(
         recall: ratio(hits, present),
         precision_half: ratio(hits_half, called_half),
         recall_half: ratio(hits_half, present),
+        false_half,
+        class_confusion,
     }))
+}
+
+/// What a run notes and logs of `encoder`'s presence head and pixel
+/// detector (where it has them) on held-out `frames`: `(note, log line)`.
+pub(crate) fn held_out_scores(
+    encoder: &VisualEncoder,
+    frames: &[&Frames],
+    device: &Device,
+) -> Result<Vec<(String, serde_json::Value)>> {
+    let mut out = Vec::new();
+    if let Some(p) = presence_scores(encoder, frames, device, PairSource::Tokens)? {
+        out.push((
+            format!(
+                "ψ's presence head on {} held-out down views: precision {:.2} recall {:.2} \
+                 (at the calibrated one half: {:.2} / {:.2})",
+                p.views, p.precision, p.recall, p.precision_half, p.recall_half
+            ),
+            serde_json::json!({"phase": "pretrain", "held_out_presence": p}),
+        ));
+    }
+    if let Some(p) = presence_scores(encoder, frames, device, PairSource::Detector)? {
+        out.push((
+            format!(
+                "the pixel detector on {} held-out down views: (class, colour) pairs per cell at \
+                 p > 0.1 precision {:.2} recall {:.2}, at p > 0.5 {:.2} / {:.2} (its false calls \
+                 there: {} its class in another colour, {} its colour in another class, {} \
+                 another landmark, {} no landmark; classes called for others most: {})",
+                p.views,
+                p.precision,
+                p.recall,
+                p.precision_half,
+                p.recall_half,
+                p.false_half[0],
+                p.false_half[1],
+                p.false_half[2],
+                p.false_half[3],
+                p.top_confusions(4)
+            ),
+            serde_json::json!({"phase": "pretrain", "held_out_detector": p}),
+        ));
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

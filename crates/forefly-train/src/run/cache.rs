@@ -16,6 +16,7 @@ use serde_json::json;
 use crate::data::demo::Demo;
 use crate::data::recorded::recorded_demo;
 use crate::error::{Result, io};
+use crate::fit::detect::{DetectorConfig, pretrain_detector};
 use crate::fit::pretrain::{PretrainConfig, pretrain_encoder};
 use crate::observer::stop_point;
 use crate::phase::Phase;
@@ -141,6 +142,30 @@ impl Run<'_> {
             stop_point(obs, "the pretraining of ψ")
         })?;
         obs.task_done();
+        let encoder = if model.visual.detector.is_some() {
+            // As many steps as ψ's pretraining (1,200 by default).
+            let det = DetectorConfig {
+                steps: config.pretrain_steps,
+                seed: config.seed,
+                ..DetectorConfig::default()
+            };
+            obs.task("pretrain the pixel detector", det.steps, 0);
+            let encoder = pretrain_detector(encoder, frames, &det, &dev.train, |l| {
+                obs.advance(Some(&format!(
+                    "pixel detector class {:.3} colour {:.3} cells {:.3}",
+                    l.class, l.colour, l.cells
+                )));
+                log.write(&json!({
+                    "phase": phase, "detector_step": l.step, "class": l.class, "colour": l.colour,
+                    "cells": l.cells
+                }))?;
+                stop_point(obs, "the pixel detector's training")
+            })?;
+            obs.task_done();
+            encoder
+        } else {
+            encoder
+        };
         let encoder = encoder.frozen();
         let enc_path = self.out.join(ENCODER_FILE);
         save_weights(&encoder, &enc_path)?;

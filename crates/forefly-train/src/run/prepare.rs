@@ -20,7 +20,7 @@ use crate::data::recorded::{
     DataPlan, DataRecord, PRETRAIN_MAX_EPISODES, matches_world, world_specs,
 };
 use crate::error::{Result, TrainError};
-use crate::fit::presence::presence_scores;
+use crate::fit::presence::held_out_scores;
 use crate::observer::stop_point;
 use crate::run::base::Run;
 use crate::run::cache::FEATURES_DIR;
@@ -209,14 +209,7 @@ impl Run<'_> {
                     .iter()
                     .map(|e| &e.frames)
                     .collect();
-                if let Some(p) = presence_scores(&plain, &held, &self.devices.plain)? {
-                    obs.note(&format!(
-                        "ψ's presence head on {} held-out down views: precision {:.2} recall {:.2} \
-                         (at the calibrated one half: {:.2} / {:.2})",
-                        p.views, p.precision, p.recall, p.precision_half, p.recall_half
-                    ));
-                    log.write(&serde_json::json!({"phase": "pretrain", "held_out_presence": p}))?;
-                }
+                self.score_held_out(&plain, &held, log)?;
                 let mut demos = Vec::with_capacity(episodes.len());
                 for (ep, spec) in episodes.iter().zip(&specs) {
                     let demo = self.encode_demo(ep, (&plain, &tokenizer, &encoder_id))?;
@@ -253,6 +246,21 @@ impl Run<'_> {
             recorded: None,
             timings,
         })
+    }
+
+    /// The encoder's presence head and pixel detector (where it has them)
+    /// on the held-out demonstrations' down views, noted and logged.
+    fn score_held_out(
+        &self,
+        plain: &VisualEncoder,
+        held: &[&Frames],
+        log: &mut RunLog,
+    ) -> Result<()> {
+        for (note, line) in held_out_scores(plain, held, &self.devices.plain)? {
+            self.observer.note(&note);
+            log.write(&line)?;
+        }
+        Ok(())
     }
 
     fn prepare_recorded(
@@ -361,6 +369,7 @@ impl Run<'_> {
                 obs.task("encode ψ", order.len(), 0);
                 let plain = encoder.valid();
                 let mut demos = Vec::with_capacity(order.len());
+                let mut held = Vec::with_capacity(plan.holdout.len());
                 let mut head = head.into_iter();
                 for (k, &i) in order.iter().enumerate() {
                     let ep = match head.next() {
@@ -377,10 +386,15 @@ impl Run<'_> {
                         specs = None;
                     }
                     demos.push(self.encode_demo(&ep, (&plain, &tokenizer, &encoder_id))?);
+                    if k >= plan.train.len() {
+                        held.push(ep.frames);
+                    }
                     obs.advance(None);
                     stop_point(obs, "the feature cache")?;
                 }
                 obs.task_done();
+                let held: Vec<&Frames> = held.iter().collect();
+                self.score_held_out(&plain, &held, log)?;
                 timings.push(("features".into(), clock.elapsed().as_secs_f64()));
                 (encoder, encoder_id, demos, on)
             }

@@ -2,7 +2,7 @@
 //! flags, as a plain serde value a library user fills in.
 
 use forefly_agent::LandingNotice;
-use forefly_model::{ForeFlyConfig, Preset};
+use forefly_model::{ForeFlyConfig, PixelDetectorConfig, Preset};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError};
@@ -67,9 +67,12 @@ pub struct RunConfig {
     /// [`forefly_losses::PhraseLoss`]); above 0 the network gets the head
     /// ([`forefly_model::TargetGrounding`], which the action reads, in place
     /// of the probe) and the encoder a (class, colour) presence head
-    /// pretrained on the world's labels. 0 by default: over the runs of
-    /// docs/history/28-grounding-head.md it flew fewer held-out training
-    /// episodes than the probe (12 against 18 %).
+    /// pretrained on the world's labels (or, with [`RunConfig::detector`],
+    /// reads the pixel detector). 1 by default, with the detector: seed 0
+    /// flew 32 % of the 50 held-out training episodes against the probe's
+    /// 18 % (docs/history/30-pixel-detector.md); without the detector it
+    /// flew fewer than the probe (12 against 18 %, docs/history/28-grounding-head.md).
+    /// 0: the target probe ([`RunConfig::target_probe_weight`]) instead.
     pub grounding_weight: f64,
     /// Training episodes the expert also flies with noise injected
     /// ([`crate::Prepared::perturbed`], DART): their states, off the route,
@@ -91,6 +94,14 @@ pub struct RunConfig {
     /// with per-pixel class and colour probes, so that a car a few pixels
     /// wide is resolved (issue 17). 0: none.
     pub stem_channels: usize,
+    /// A per-pixel landmark detector on the down view
+    /// ([`forefly_model::PixelDetector`]), trained after the encoder on the
+    /// world's per-pixel labels, whose pair scores the grounding head reads
+    /// in place of the encoder's presence head (which the encoder then does
+    /// not get). Needs [`RunConfig::grounding_weight`] above 0. `true` by
+    /// default (docs/history/30-pixel-detector.md); `false`: the presence
+    /// head on the encoder's tokens.
+    pub detector: bool,
     /// DAgger rounds after the two stages.
     pub dagger_rounds: usize,
     /// Training episodes flown per DAgger round.
@@ -182,12 +193,13 @@ impl Default for RunConfig {
             detour_repeat: 1,
             direction_weight: 4.0,
             target_probe_weight: 1.0,
-            grounding_weight: 0.0,
+            grounding_weight: 1.0,
             perturbed_episodes: 200,
             perturb_deg: 20.0,
             pretrain_steps: 1200,
             colour_weight: 1.0,
             stem_channels: 0,
+            detector: true,
             dagger_rounds: 0,
             dagger_episodes: 60,
             dagger_max_deviation_m: 25.0,
@@ -222,7 +234,13 @@ impl RunConfig {
         config.visual.stem_channels = self.stem_channels;
         config.grounding = self.grounding_weight > 0.0;
         config.target_probe = self.target_probe_weight > 0.0 && !config.grounding;
-        if config.grounding {
+        if config.grounding && self.detector {
+            config.visual.detector = Some(PixelDetectorConfig::new(
+                config.visual.channels,
+                crate::data::phrase::PAIR_LABELS / config.grounding_colours.max(1),
+                config.grounding_colours,
+            ));
+        } else if config.grounding {
             config.visual.pair_labels = crate::data::phrase::PAIR_LABELS;
         }
         config
@@ -301,6 +319,13 @@ impl RunConfig {
                 "grounding_weight",
                 self.grounding_weight.to_string(),
                 "a finite weight >= 0",
+            );
+        }
+        if self.detector && self.grounding_weight <= 0.0 {
+            return bad(
+                "detector",
+                "true".into(),
+                "the detector feeds the grounding head: set grounding_weight above 0",
             );
         }
         if !(self.colour_weight.is_finite() && self.colour_weight >= 0.0) {

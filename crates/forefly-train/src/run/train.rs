@@ -322,7 +322,7 @@ fn results_json(
             "eval_episodes": config.eval_episodes,
             "epochs": config.epochs, "batch": config.batch, "lr": config.lr,
             "pretrain_steps": config.pretrain_steps, "colour_weight": config.colour_weight,
-            "stem_channels": config.stem_channels,
+            "stem_channels": config.stem_channels, "detector": config.detector,
             "stop_repeat": config.stop_repeat,
             "turn_repeat": config.turn_repeat, "detour_repeat": config.detour_repeat, "direction_weight": config.direction_weight,
             "target_probe_weight": config.target_probe_weight,

@@ -1,0 +1,318 @@
+//! Training the down view's pixel detector ([`forefly_model::PixelDetector`])
+//! on what the world labels for free: every pixel's semantic class (a
+//! landmark class or "none") and, on landmark pixels, the palette colour it
+//! was shaded from. It trains after `ψ` on the same training frames, alone
+//! (the encoder's weights are untouched), and is frozen with it.
+
+use burn::module::Module;
+use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use forefly_agent::image_pixels;
+use forefly_data::{Frames, VIEWS};
+use forefly_model::{DOWN_VIEW, VisualEncoder};
+use forefly_sim::{PALETTE, Rng, SemanticClass};
+
+use crate::error::{Result, TrainError};
+use crate::fit::presence::{LANDMARK_FROM, PRESENT_WEIGHT, palette_bin, presence_labels};
+
+/// The detector's training parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectorConfig {
+    /// Optimizer steps.
+    pub steps: usize,
+    /// Down views per step.
+    pub batch: usize,
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// Weight of a landmark pixel's class term against any other pixel's
+    /// (landmarks cover about 1 % of a down view).
+    pub landmark_weight: f32,
+    /// Seed of the view draws.
+    pub seed: u64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        Self {
+            steps: 1200,
+            batch: 16,
+            lr: 3e-3,
+            landmark_weight: 4.0,
+            seed: 0,
+        }
+    }
+}
+
+/// What one step reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DetectorLog {
+    /// Step index.
+    pub step: usize,
+    /// Weighted cross-entropy of the pixels' classes (nats).
+    pub class: f64,
+    /// Cross-entropy of the landmark pixels' colours (nats; 0 in a batch
+    /// without one).
+    pub colour: f64,
+    /// Binary cross-entropy of the pooled pair scores against the cells'
+    /// (class, colour) presence labels (present pairs weighted 16), summed
+    /// over the pairs, mean over the 17 tokens (nats).
+    pub cells: f64,
+}
+
+/// The detector's per-pixel labels of one down view: class (0: no
+/// landmark, `1 + c`: landmark class `c`) and, for landmark pixels, the
+/// palette colour.
+pub(crate) fn pixel_labels(sem: &[u8], rgb: &[u8]) -> Vec<(usize, Option<usize>)> {
+    sem.iter()
+        .enumerate()
+        .map(|(p, &s)| {
+            let class = usize::from(s);
+            if (LANDMARK_FROM..SemanticClass::COUNT).contains(&class) {
+                let bin = palette_bin([rgb[3 * p], rgb[3 * p + 1], rgb[3 * p + 2]]);
+                (1 + class - LANDMARK_FROM, Some(bin))
+            } else {
+                (0, None)
+            }
+        })
+        .collect()
+}
+
+/// Trains `encoder`'s pixel detector (the autodiff `device`) on random down
+/// views of `frames`, which must carry semantics and depth; returns the
+/// encoder unchanged without a detector. `log` is called after every step
+/// (an error it returns ends the training with that error).
+pub fn pretrain_detector(
+    encoder: VisualEncoder,
+    frames: &[&Frames],
+    cfg: &DetectorConfig,
+    device: &Device,
+    mut log: impl FnMut(&DetectorLog) -> Result<()>,
+) -> Result<VisualEncoder> {
+    let (encoder, detector) = encoder.take_detector();
+    let Some(mut det) = detector else {
+        return Ok(encoder);
+    };
+    let (classes, colours) = (det.classes(), det.colours());
+    if classes != SemanticClass::COUNT - LANDMARK_FROM || colours != PALETTE.len() {
+        return Err(TrainError::Mismatch {
+            episode: "pixel detector".into(),
+            what: "landmark classes and colours",
+            expected: (SemanticClass::COUNT - LANDMARK_FROM) * PALETTE.len(),
+            got: classes * colours,
+        });
+    }
+    let size = encoder.image_size();
+    let channels = det.channels();
+    let n = size * size;
+    // Down views with a landmark pixel, and the others: half of every batch
+    // comes from each (where both exist), so the rare landmarks are seen.
+    let (mut with, mut pool) = (Vec::new(), Vec::new());
+    for (i, f) in frames.iter().enumerate() {
+        if f.semantic.is_none() || f.depth.is_none() || f.width != size || f.height != size {
+            return Err(TrainError::Mismatch {
+                episode: format!("#{i}"),
+                what: "semantic and depth channels at the encoder's size",
+                expected: size,
+                got: f.width,
+            });
+        }
+        let sem = f.semantic.as_deref().unwrap_or_default();
+        for t in 0..f.steps {
+            let k = t * VIEWS.len() + DOWN_VIEW;
+            let has = sem[k * n..(k + 1) * n]
+                .iter()
+                .any(|&s| usize::from(s) >= LANDMARK_FROM);
+            if has { &mut with } else { &mut pool }.push((i, k));
+        }
+    }
+    if pool.is_empty() && with.is_empty() {
+        return Err(TrainError::EmptyTrainSet);
+    }
+    let mut optim: ModuleOptimizer = AdamWConfig::new().with_weight_decay(0.0).init();
+    let b = cfg.batch.max(1);
+    for step in 0..cfg.steps {
+        let mut rng = Rng::derive(cfg.seed, 0x00de_7ec7 ^ step as u64);
+        let mut pixels = Vec::with_capacity(b * channels * n);
+        let mut class_t = vec![0f32; b * n * (1 + classes)];
+        let mut colour_t = vec![0f32; b * n * colours];
+        let (mut class_w, mut colour_w) = (0f32, 0f32);
+        let mut present = Vec::with_capacity(b * 17 * classes * colours);
+        for j in 0..b {
+            let from = if (j % 2 == 0 && !with.is_empty()) || pool.is_empty() {
+                &with
+            } else {
+                &pool
+            };
+            let (i, k) = from[rng.below(from.len())];
+            let f = frames[i];
+            let rgb = &f.rgb[k * 3 * n..(k + 1) * 3 * n];
+            let sem = &f.semantic.as_deref().unwrap_or_default()[k * n..(k + 1) * n];
+            let dep = &f.depth.as_deref().unwrap_or_default()[k * n..(k + 1) * n];
+            pixels.extend(image_pixels(channels, rgb, Some(dep), 1, n)?);
+            present.extend(
+                presence_labels(sem, rgb, size, classes * colours)
+                    .into_iter()
+                    .map(|on| if on { 1.0f32 } else { 0.0 }),
+            );
+            for (p, (class, colour)) in pixel_labels(sem, rgb).into_iter().enumerate() {
+                let w = if class > 0 { cfg.landmark_weight } else { 1.0 };
+                class_t[(j * n + p) * (1 + classes) + class] = w;
+                class_w += w;
+                if let Some(k) = colour {
+                    colour_t[(j * n + p) * colours + k] = 1.0;
+                    colour_w += 1.0;
+                }
+            }
+        }
+        let images =
+            Tensor::<4>::from_data(TensorData::new(pixels, [b, channels, size, size]), device);
+        let out = det.forward(images);
+        // The pooled scores are what the grounding head reads: trained on
+        // the cells' labels too, so a cell's best pixel is not a confident
+        // wrong one. p = exp(z) (z is a log-probability).
+        let z = det.pool(out.clone(), [b, size, size]).clamp_max(-1e-4);
+        let present =
+            Tensor::<3>::from_data(TensorData::new(present, [b, 17, classes * colours]), device);
+        let absent = present.clone().neg().add_scalar(1.0);
+        let cells = (present * z.clone() * PRESENT_WEIGHT
+            + absent * z.exp().neg().add_scalar(1.0).clamp_min(1e-6).log())
+        .sum_dim(2)
+        .mean()
+        .neg();
+        let target =
+            |v: Vec<f32>, k: usize| Tensor::<3>::from_data(TensorData::new(v, [b, n, k]), device);
+        let class = (out.class * target(class_t, 1 + classes)).sum().neg() / f64::from(class_w);
+        let colour =
+            (out.colour * target(colour_t, colours)).sum().neg() / f64::from(colour_w.max(1.0));
+        let loss = class.clone() + colour.clone() + cells.clone();
+        let values = (
+            f64::from(class.into_scalar::<f32>()),
+            f64::from(colour.into_scalar::<f32>()),
+            f64::from(cells.into_scalar::<f32>()),
+        );
+        if !(values.0.is_finite() && values.1.is_finite() && values.2.is_finite()) {
+            return Err(TrainError::NonFiniteLoss {
+                step,
+                terms: vec![
+                    ("class".into(), values.0),
+                    ("colour".into(), values.1),
+                    ("cells".into(), values.2),
+                ],
+            });
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &det);
+        det = optim.step(cfg.lr, det, grads);
+        log(&DetectorLog {
+            step,
+            class: values.0,
+            colour: values.1,
+            cells: values.2,
+        })?;
+    }
+    Ok(encoder.with_detector(det.no_grad()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use forefly_model::{PixelDetectorConfig, VisualEncoderConfig};
+
+    #[test]
+    fn labels_name_landmark_pixels_and_their_colours() {
+        let sem = [
+            SemanticClass::Street as u8,
+            SemanticClass::Car as u8,
+            SemanticClass::Kiosk as u8,
+        ];
+        let mut rgb = vec![90u8; 9];
+        rgb[3..6].copy_from_slice(&PALETTE[2].rgb);
+        rgb[6..9].copy_from_slice(&PALETTE[5].rgb);
+        assert_eq!(
+            pixel_labels(&sem, &rgb),
+            vec![(0, None), (1, Some(2)), (6, Some(5))]
+        );
+    }
+
+    /// A down view of street with one red car: a few steps bring the car's
+    /// (class, colour) pair score in its cell above every other cell's.
+    #[test]
+    fn a_trained_detector_finds_the_car_in_its_cell() {
+        let device = Device::flex();
+        device.seed(5);
+        let size = 16;
+        let mut enc_cfg = VisualEncoderConfig::new(size, 4, 8, 1, 2, 8);
+        enc_cfg.channels = 4;
+        enc_cfg.detector = Some(PixelDetectorConfig::new(
+            4,
+            SemanticClass::COUNT - LANDMARK_FROM,
+            PALETTE.len(),
+        ));
+        let train = Device::flex().autodiff();
+        let encoder = enc_cfg.init(&train).expect("valid");
+        let n = size * size;
+        let steps = 2;
+        let mut rgb = vec![0u8; steps * VIEWS.len() * n * 3];
+        let mut sem = vec![SemanticClass::Street as u8; steps * VIEWS.len() * n];
+        let mut depth = vec![80u8; steps * VIEWS.len() * n];
+        for p in &mut rgb.chunks_exact_mut(3) {
+            p.copy_from_slice(&[100, 100, 100]);
+        }
+        for t in 0..steps {
+            let k = t * VIEWS.len() + DOWN_VIEW;
+            // A 2x3 red car at rows 5-6, columns 9-11 (cell row 1, col 2).
+            for y in 5..7 {
+                for x in 9..12 {
+                    let p = k * n + y * size + x;
+                    sem[p] = SemanticClass::Car as u8;
+                    depth[p] = 75;
+                    rgb[3 * p..3 * p + 3].copy_from_slice(&PALETTE[0].rgb);
+                }
+            }
+        }
+        let frames = Frames {
+            steps,
+            height: size,
+            width: size,
+            rgb,
+            depth: Some(depth),
+            semantic: Some(sem),
+        };
+        let cfg = DetectorConfig {
+            steps: 60,
+            batch: 2,
+            ..DetectorConfig::default()
+        };
+        let mut last = None;
+        let trained = pretrain_detector(encoder, &[&frames], &cfg, &train, |l| {
+            last = Some(*l);
+            Ok(())
+        })
+        .expect("trains");
+        let last = last.expect("logged");
+        assert!(last.class < 0.2 && last.colour < 0.2, "{last:?}");
+        let k = DOWN_VIEW;
+        let pixels = image_pixels(
+            4,
+            &frames.rgb[k * 3 * n..(k + 1) * 3 * n],
+            frames.depth.as_deref().map(|d| &d[k * n..(k + 1) * n]),
+            1,
+            n,
+        )
+        .expect("pixels");
+        let z = trained
+            .valid()
+            .detector_pairs(Tensor::<4>::from_data(
+                TensorData::new(pixels, [1, 4, size, size]),
+                &device,
+            ))
+            .expect("a detector");
+        let z: Vec<f32> = z.into_data().convert::<f32>().try_to_vec().expect("f32");
+        let pairs = (SemanticClass::COUNT - LANDMARK_FROM) * PALETTE.len();
+        // Pair (car, red) = 0; cell 1 * 4 + 2 = 6 is token 7.
+        let best = (1..17)
+            .max_by(|a, b| z[a * pairs].total_cmp(&z[b * pairs]))
+            .expect("cells");
+        assert_eq!(best, 7);
+        assert!(z[7 * pairs] > 0.5f32.ln(), "{}", z[7 * pairs]);
+    }
+}
