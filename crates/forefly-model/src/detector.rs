@@ -12,6 +12,20 @@
 //! z_{j,(c,k)} = max_{p ∈ cell j} ℓ^cls_{p,1+c} + ℓ^col_{p,k}      j = global, 16 cells
 //! ```
 //!
+//! or, with `mean_pool` (the run's default since history 31), each cell's
+//! landmark presence times its landmark pixels' mean pair probability,
+//! `w_p = 1 − p(none)_p`:
+//!
+//! ```text
+//! z_{j,(c,k)} = log( max_{p ∈ j} w_p · Σ_{p ∈ j} p(1+c)_p p(k)_p / Σ_{p ∈ j} w_p )
+//! ```
+//!
+//! so the object's pixels vote: with the best pixel, one end of a bus
+//! called "car" was enough to call the cell a car (history 30's false calls
+//! were mostly another class of the right colour). With `ray_fov_deg` the
+//! depth channel (distance along each pixel's ray) is first turned into the
+//! depth along the optical axis, and `coordinates` adds the pixel's place.
+//!
 //! Why not the ViT's tokens: a car is about 4 x 2 pixels of the 48-pixel
 //! down view at the 30 m cruise, and a 12-pixel patch embedded into a
 //! 32-wide token does not keep its class and colour apart from the cell's
@@ -25,7 +39,7 @@ use burn::config::Config;
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::{log_softmax, relu};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// Relative depths are clipped to this many metres (a landmark stands at
 /// most a few metres above its ground; a building's 100 m would swamp the
@@ -63,6 +77,28 @@ pub struct PixelDetectorConfig {
     /// not of 0.02.
     #[config(default = 100.0)]
     pub depth_range_m: f64,
+    /// The camera's full field of view (degrees), when the depth channel is
+    /// the distance along each pixel's ray (the built-in world's, and
+    /// AirSim's `DepthPerspective`): the detector then reads the depth along
+    /// the optical axis, `d cos θ_p`, so the ground of a down view is at the
+    /// same depth in its corners as under the camera (at 45 degrees off the
+    /// axis a ray's ground is 1.4 times further) and an object's relative
+    /// depth is its height above its ground anywhere in the view. `None`:
+    /// the depth as given (a planar depth camera).
+    #[config(default = "None")]
+    pub ray_fov_deg: Option<f64>,
+    /// Whether each pixel's place in the view (`u`, `v` in `[-1, 1]`, the
+    /// centre 0) enters too: towards the view's edges the cameras see the
+    /// sides of what stands up, and a car looks longer there.
+    #[config(default = false)]
+    pub coordinates: bool,
+    /// How a cell's pair score is pooled: `false`, its best pixel's; `true`,
+    /// the cell's landmark presence (its most likely landmark pixel's
+    /// `1 - p(none)`) times the mean pair probability of its landmark
+    /// pixels (each weighted by its `1 - p(none)`), so one wrongly called
+    /// pixel at an object's end does not name the whole object.
+    #[config(default = false)]
+    pub mean_pool: bool,
 }
 
 impl PixelDetectorConfig {
@@ -72,7 +108,8 @@ impl PixelDetectorConfig {
         let dilations: Vec<usize> = self.dilations.iter().map(|&d| d.max(1)).collect();
         let samples = side * side * dilations.len().max(1);
         let relative = if self.channels >= 4 { samples } else { 0 };
-        let inputs = self.channels * (samples + 1) + relative;
+        let places = if self.coordinates { 2 } else { 0 };
+        let inputs = self.channels * (samples + 1) + relative + places;
         PixelDetector {
             first: LinearConfig::new(inputs, self.hidden).init(device),
             second: LinearConfig::new(self.hidden, self.hidden).init(device),
@@ -86,6 +123,11 @@ impl PixelDetectorConfig {
             },
             channels: self.channels,
             depth_range_m: self.depth_range_m,
+            ray_tan: self
+                .ray_fov_deg
+                .map_or(0.0, |f| (f.to_radians() / 2.0).tan()),
+            places,
+            mean_pool: usize::from(self.mean_pool),
         }
     }
 }
@@ -101,6 +143,26 @@ pub struct PixelDetector {
     dilations: Vec<usize>,
     channels: usize,
     depth_range_m: f64,
+    /// `tan` of half the field of view when the depth is along rays, else 0.
+    ray_tan: f64,
+    /// 2 when the pixel's coordinates enter, else 0.
+    places: usize,
+    /// 1 for the landmark-weighted mean pooling, 0 for the best pixel.
+    mean_pool: usize,
+}
+
+/// Each pixel's `(u, v)` in `[-1, 1]` (its centre's place on the image
+/// plane over the half width: column, then row) for an `h x w` view.
+fn pixel_places(h: usize, w: usize) -> Vec<[f64; 2]> {
+    (0..h * w)
+        .map(|k| {
+            let (i, j) = (k / w, k % w);
+            [
+                2.0 * (j as f64 + 0.5) / w as f64 - 1.0,
+                2.0 * (i as f64 + 0.5) / h as f64 - 1.0,
+            ]
+        })
+        .collect()
 }
 
 /// Every pixel's log-probabilities.
@@ -131,17 +193,41 @@ impl PixelDetector {
     /// Each pixel's neighbourhoods (one per dilation `δ`: the `(2r+1)²`
     /// pixels at offsets `δ (i − r, j − r)`) of every channel and the view's
     /// channel means, zero outside the image; with four channels, then each
-    /// depth neighbourhood minus the pixel's depth, in metres.
+    /// depth neighbourhood minus the pixel's depth, in metres (the depth
+    /// along the optical axis where the config gives a ray camera's field of
+    /// view); then, where configured, the pixel's `(u, v)`.
     ///
     /// # Shapes
     /// - images: `[B, C, H, W]` -> `[B, H * W, N]`, `N = C (2r+1)² D + C`
-    ///   (`+ (2r+1)² D` with four channels; `D` dilations)
+    ///   (`+ (2r+1)² D` with four channels; `D` dilations; `+ 2` with the
+    ///   coordinates)
     pub fn neighbourhoods(&self, images: Tensor<4>) -> Tensor<3> {
         let [b, c, h, w] = images.dims();
+        let device = images.device();
+        let places = pixel_places(h, w);
+        let images = if c >= 4 && self.ray_tan > 0.0 {
+            // cos θ_p of each pixel's ray (square pixels on the image plane).
+            let t = self.ray_tan;
+            let aspect = h as f64 / w as f64;
+            let cos: Vec<f32> = places
+                .iter()
+                .map(|&[u, v]| {
+                    (1.0 / (1.0 + (u * t).powi(2) + (v * t * aspect).powi(2)).sqrt()) as f32
+                })
+                .collect();
+            let cos = Tensor::<4>::from_data(TensorData::new(cos, [1, 1, h, w]), &device);
+            let depth = images.clone().narrow(1, 3, 1) * cos;
+            let mut parts = vec![images.clone().narrow(1, 0, 3), depth];
+            if c > 4 {
+                parts.push(images.narrow(1, 4, c - 4));
+            }
+            Tensor::cat(parts, 1)
+        } else {
+            images
+        };
         let r = self.radius;
         let side = 2 * r + 1;
         let pad = r * self.dilations.iter().copied().max().unwrap_or(1);
-        let device = images.device();
         let means = images
             .clone()
             .reshape([b, c, h * w])
@@ -181,6 +267,15 @@ impl PixelDetector {
         } else {
             parts.push(means);
         }
+        if self.places > 0 {
+            let uv: Vec<f32> = (0..2)
+                .flat_map(|a| places.iter().map(move |p| p[a] as f32))
+                .collect();
+            parts.push(
+                Tensor::<3>::from_data(TensorData::new(uv, [1, 2, h * w]), &device)
+                    .repeat_dim(0, b),
+            );
+        }
         Tensor::cat(parts, 1).swap_dims(1, 2)
     }
 
@@ -215,6 +310,9 @@ impl PixelDetector {
     pub fn pool(&self, out: PixelLogits, [b, h, w]: [usize; 3]) -> Tensor<3> {
         let (l, k) = (self.classes(), self.colours());
         let p = l * k;
+        if self.mean_pool > 0 {
+            return self.mean_pooled(out, [b, h, w]);
+        }
         let cls = out.class.narrow(2, 1, l).reshape([b, h * w, l, 1]);
         let col = out.colour.reshape([b, h * w, 1, k]);
         let joint = (cls + col).reshape([b, h * w, p]);
@@ -231,12 +329,47 @@ impl PixelDetector {
         debug_assert_eq!(z.dims()[1], 1 + GRID * GRID);
         z
     }
+
+    /// The landmark-weighted mean pooling (`mean_pool`): per cell `j`,
+    /// `log( max_p w_p · Σ_p p(c)_p p(k)_p / Σ_p w_p )`, `w_p = 1 − p(none)_p`;
+    /// the view's score is its best cell's.
+    ///
+    /// # Shapes
+    /// - out: `[B, H * W, ·]` -> `[B, 17, L * K]`
+    fn mean_pooled(&self, out: PixelLogits, [b, h, w]: [usize; 3]) -> Tensor<3> {
+        let (l, k) = (self.classes(), self.colours());
+        let p = l * k;
+        let (sy, sx) = (h / GRID, w / GRID);
+        let cls = out.class.clone().narrow(2, 1, l).reshape([b, h * w, l, 1]);
+        let col = out.colour.reshape([b, h * w, 1, k]);
+        let joint = (cls + col).reshape([b, h * w, p]).exp();
+        let weight = out
+            .class
+            .narrow(2, 0, 1)
+            .exp()
+            .neg()
+            .add_scalar(1.0)
+            .clamp_min(1e-6);
+        // [B, H, W, Q] -> each cell's rows, then its columns.
+        let cells = |t: Tensor<3>, q: usize, max: bool| {
+            let t = t.reshape([b * GRID, sy, w * q]);
+            let t = if max { t.max_dim(1) } else { t.sum_dim(1) };
+            let t = t.reshape([b * GRID * GRID, sx, q]);
+            let t = if max { t.max_dim(1) } else { t.sum_dim(1) };
+            t.reshape([b, GRID * GRID, q])
+        };
+        let presence = cells(weight.clone(), 1, true);
+        let mass = cells(weight, 1, false);
+        let sums = cells(joint, p, false);
+        let z = (sums * presence / mass).clamp(1e-12, 1.0).log();
+        let global = z.clone().max_dim(1);
+        Tensor::cat(vec![global, z], 1)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::tensor::TensorData;
 
     fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         t.into_data().convert::<f32>().try_to_vec().expect("f32")
@@ -305,5 +438,80 @@ mod tests {
                 assert_eq!(z[b * 17 * 6 + q], best);
             }
         }
+    }
+
+    /// With a ray camera's field of view the depth is taken along the
+    /// optical axis (`d cos θ`, here `θ` of the pixel centres of a 2x2 view
+    /// at 90 degrees: `cos θ = 1 / √1.5`), and the coordinates come last.
+    #[test]
+    fn ray_depth_is_read_along_the_axis_and_the_coordinates_come_last() {
+        let device = Device::flex();
+        let det = PixelDetectorConfig::new(4, 2, 3)
+            .with_radius(0)
+            .with_dilations(vec![1])
+            .with_ray_fov_deg(Some(90.0))
+            .with_coordinates(true)
+            .init(&device);
+        // RGB 0.1, 0.2, 0.3 and depth 0.5 (50 m along each ray) everywhere.
+        let v: Vec<f32> = [0.1f32, 0.2, 0.3, 0.5]
+            .iter()
+            .flat_map(|&c| [c; 4])
+            .collect();
+        let x = Tensor::<4>::from_data(TensorData::new(v, [1, 4, 2, 2]), &device);
+        let n = det.neighbourhoods(x);
+        // 4 samples, 4 means, 1 relative depth, u and v.
+        assert_eq!(n.dims(), [1, 4, 11]);
+        let n = values(n);
+        let d = 0.5 / 1.5f32.sqrt();
+        for (k, (u, v)) in [(-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5)]
+            .into_iter()
+            .enumerate()
+        {
+            let want = [0.1, 0.2, 0.3, d, 0.1, 0.2, 0.3, d, 0.0, u, v];
+            for (got, want) in n[11 * k..11 * (k + 1)].iter().zip(want) {
+                assert!((got - want).abs() < 1e-6, "pixel {k}: {got} against {want}");
+            }
+        }
+    }
+
+    /// The mean pooling against a hand loop: per cell, the best landmark
+    /// presence times the presence-weighted mean pair probability.
+    #[test]
+    fn mean_pooled_scores_weigh_each_cells_landmark_pixels() {
+        let device = Device::flex();
+        device.seed(3);
+        let det = PixelDetectorConfig::new(4, 2, 3)
+            .with_mean_pool(true)
+            .init(&device);
+        let v: Vec<f32> = (0..4 * 8 * 8)
+            .map(|i| ((i * 53) % 97) as f32 / 97.0)
+            .collect();
+        let x = Tensor::<4>::from_data(TensorData::new(v, [1, 4, 8, 8]), &device);
+        let out = det.forward(x.clone());
+        let z = values(det.pair_scores(x));
+        let (cls, col) = (values(out.class), values(out.colour));
+        let mut best_cell = [f32::NEG_INFINITY; 6];
+        for j in 0..16 {
+            let (cy, cx) = (j / 4, j % 4);
+            let pixels: Vec<usize> = (2 * cy..2 * cy + 2)
+                .flat_map(|y| (2 * cx..2 * cx + 2).map(move |x| y * 8 + x))
+                .collect();
+            let w = |p: usize| (1.0 - cls[p * 3].exp()).max(1e-6);
+            let presence = pixels.iter().map(|&p| w(p)).fold(0.0, f32::max);
+            let mass: f32 = pixels.iter().map(|&p| w(p)).sum();
+            for c in 0..2 {
+                for k in 0..3 {
+                    let sum: f32 = pixels
+                        .iter()
+                        .map(|&p| (cls[p * 3 + 1 + c] + col[p * 3 + k]).exp())
+                        .sum();
+                    let want = (sum * presence / mass).clamp(1e-12, 1.0).ln();
+                    let got = z[(1 + j) * 6 + c * 3 + k];
+                    assert!((got - want).abs() < 1e-4, "{j} {c} {k}: {got} {want}");
+                    best_cell[c * 3 + k] = best_cell[c * 3 + k].max(got);
+                }
+            }
+        }
+        assert_eq!(&z[..6], &best_cell);
     }
 }

@@ -235,11 +235,17 @@ impl RunConfig {
         config.grounding = self.grounding_weight > 0.0;
         config.target_probe = self.target_probe_weight > 0.0 && !config.grounding;
         if config.grounding && self.detector {
-            config.visual.detector = Some(PixelDetectorConfig::new(
-                config.visual.channels,
-                crate::data::phrase::PAIR_LABELS / config.grounding_colours.max(1),
-                config.grounding_colours,
-            ));
+            config.visual.detector = Some(
+                PixelDetectorConfig::new(
+                    config.visual.channels,
+                    crate::data::phrase::PAIR_LABELS / config.grounding_colours.max(1),
+                    config.grounding_colours,
+                )
+                // The built-in cameras' depth is along each ray (history 31).
+                .with_ray_fov_deg(Some(forefly_sim::CameraConfig::default().fov_deg))
+                .with_coordinates(true)
+                .with_mean_pool(true),
+            );
         } else if config.grounding {
             config.visual.pair_labels = crate::data::phrase::PAIR_LABELS;
         }
@@ -366,6 +372,12 @@ mod tests {
         assert!(c.validate().is_ok());
         assert_eq!(c.default_out(), std::path::Path::new("runs/train-tiny-s0"));
         assert_eq!(c.model_config().guidance_dims, LandingNotice::None.dims());
+        // The detector of history 31: axis depth, pixel places, mean pooling.
+        let det = c.model_config().visual.detector.expect("a detector");
+        assert_eq!(
+            (det.ray_fov_deg, det.coordinates, det.mean_pool),
+            (Some(90.0), true, true)
+        );
         let json = serde_json::to_string(&c).expect("json");
         assert_eq!(serde_json::from_str::<RunConfig>(&json).expect("back"), c);
         // Fields left out take their defaults; misspelt ones are refused.
