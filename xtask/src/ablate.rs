@@ -148,7 +148,7 @@ fn run_seed(
         dagger_rounds: if args.dagger { t.dagger_rounds } else { 0 },
         ..t.config()?
     };
-    let base = config.model_config();
+    let base = config.model_config()?;
     let dev = t.devices()?;
     let out = t
         .out
@@ -191,6 +191,7 @@ fn run_seed(
             &model.valid(),
             &prep.tokenizer,
             &specs,
+            config.reflex,
             &dev.plain,
             &bars,
             key,

@@ -61,7 +61,7 @@ fn measure(args: &Args) -> Result<()> {
         }
         None => {
             device.seed(args.seed);
-            let m = RunConfig::default().model_config().init(&device)?;
+            let m = RunConfig::default().model_config()?.init(&device)?;
             (m, "default tiny, fresh weights".to_owned())
         }
     };
@@ -73,6 +73,7 @@ fn measure(args: &Args) -> Result<()> {
     .specs()?;
     let config = FlightConfig {
         lockstep: 1,
+        reflex: RunConfig::default().reflex,
         ..FlightConfig::for_model(&model)?
     };
     fly_timed(&model, &tokenizer, &specs[..1], &config, &device, |_| {})?;

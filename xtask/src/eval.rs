@@ -42,6 +42,11 @@ pub(crate) struct Args {
     /// place (and in the memories built from them): does the model see?
     #[arg(long, default_value = "rendered")]
     views: Views,
+    /// With --checkpoint: `depth` guards the model's actions with the depth
+    /// reflex (its own depth views; the default of `cargo xtask train`), or
+    /// `none`.
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().reflex)]
+    reflex: forefly_train::Reflex,
     /// Device for --checkpoint: flex, ndarray or wgpu.
     #[arg(long, default_value = "flex")]
     device: String,
@@ -151,7 +156,14 @@ pub(crate) fn run(args: &Args) -> Result<()> {
                 views: args.views,
             };
             evaluate_model_with(
-                &model, &tokenizer, &specs, inputs, &device, &bars, "forefly",
+                &model,
+                &tokenizer,
+                &specs,
+                inputs,
+                args.reflex,
+                &device,
+                &bars,
+                "forefly",
             )?
         }
         None if args.instructions != Instructions::True || args.views != Views::Rendered => {

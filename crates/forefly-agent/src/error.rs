@@ -72,6 +72,12 @@ pub enum AgentError {
         /// The name given.
         name: String,
     },
+    /// A reflex that does not exist.
+    #[error("unknown reflex `{name}` (expected none or depth)")]
+    UnknownReflex {
+        /// The name given.
+        name: String,
+    },
     /// An input ablation that does not exist.
     #[error("unknown {what} `{name}` (expected {expected})")]
     UnknownInput {

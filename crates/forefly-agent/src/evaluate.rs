@@ -3,6 +3,7 @@
 //! the episode files a report is computed from.
 
 use std::path::Path;
+use std::sync::mpsc;
 
 use burn::tensor::Device;
 use forefly_metrics::{
@@ -15,6 +16,7 @@ use crate::baseline::Baseline;
 use crate::error::{AgentError, Result, io};
 use crate::flight::{FlightConfig, fly};
 use crate::inputs::Inputs;
+use crate::reflex::Reflex;
 
 /// The evaluation episodes: the first `per_split` of each split's held-out
 /// stream (never a training demonstration: see `forefly_sim::episode_slot`).
@@ -67,23 +69,34 @@ pub fn evaluate_model(
     device: &Device,
     on_done: impl FnMut(&Episode),
 ) -> Result<Vec<Episode>> {
-    evaluate_model_with(model, tokenizer, specs, Inputs::TRUE, device, on_done)
+    evaluate_model_with(
+        model,
+        tokenizer,
+        specs,
+        Inputs::TRUE,
+        Reflex::None,
+        device,
+        on_done,
+    )
 }
 
 /// [`evaluate_model`] with `inputs` in place of the true instruction and
-/// views (an input ablation, [`Inputs`]); the records keep each episode's
-/// target and route, and the instruction it was flown with.
+/// views (an input ablation, [`Inputs`]) and the actions guarded by
+/// `reflex`; the records keep each episode's target and route, and the
+/// instruction it was flown with.
 pub fn evaluate_model_with(
     model: &ForeFly,
     tokenizer: &InstructionTokenizer,
     specs: &[EpisodeSpec],
     inputs: Inputs,
+    reflex: Reflex,
     device: &Device,
     mut on_done: impl FnMut(&Episode),
 ) -> Result<Vec<Episode>> {
     let flown = inputs.specs(specs);
     let config = FlightConfig {
         views: inputs.views,
+        reflex,
         ..FlightConfig::for_model(model)?
     };
     let rollouts = fly(model, tokenizer, &flown, &config, device, |r| {
@@ -93,7 +106,10 @@ pub fn evaluate_model_with(
 }
 
 /// The episodes of a baseline on `specs` (`seed` drives the random one);
-/// `on_done` is called after each episode.
+/// `on_done` is called after each episode. The deterministic baselines fly
+/// contiguous parts of `specs` on up to [`BASELINE_THREADS`] threads (the
+/// same episodes as one thread: each episode starts afresh); the random one
+/// flies them in order on one, its draws running on across episodes.
 pub fn evaluate_baseline(
     baseline: Baseline,
     specs: &[EpisodeSpec],
@@ -101,22 +117,67 @@ pub fn evaluate_baseline(
     mut on_done: impl FnMut(&Episode),
 ) -> Result<Vec<Episode>> {
     let mut config = EnvConfig::default();
-    let mut policy = baseline.policy(seed, &config);
-    config.render = policy.needs_views();
-    let mut env = SimEnv::new(config)?;
-    let mut out = Vec::with_capacity(specs.len());
-    for spec in specs {
-        let episode = forefly_sim::rollout(&mut env, policy.as_mut(), spec).map_err(|source| {
-            AgentError::Episode {
-                episode: spec.id.clone(),
-                source,
+    config.render = baseline.policy(seed, &config).needs_views();
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+    let threads = match baseline {
+        Baseline::Random => 1,
+        _ => cores.clamp(1, BASELINE_THREADS),
+    };
+    let per = specs.len().div_ceil(threads).max(1);
+    let fly_part =
+        |first: usize, part: &[EpisodeSpec], tx: &mpsc::Sender<Result<(usize, Episode)>>| {
+            let run = || -> Result<()> {
+                let mut policy = baseline.policy(seed, &config);
+                let mut env = SimEnv::new(config)?;
+                for (k, spec) in part.iter().enumerate() {
+                    let episode = forefly_sim::rollout(&mut env, policy.as_mut(), spec).map_err(
+                        |source| AgentError::Episode {
+                            episode: spec.id.clone(),
+                            source,
+                        },
+                    )?;
+                    if tx.send(Ok((first + k, episode))).is_err() {
+                        break;
+                    }
+                }
+                Ok(())
+            };
+            if let Err(e) = run() {
+                // The receiver outlives every part; a send fails only once it
+                // has stopped listening after an error.
+                let _ = tx.send(Err(e));
             }
-        })?;
-        on_done(&episode);
-        out.push(episode);
+        };
+    let mut out: Vec<Option<Episode>> = vec![None; specs.len()];
+    let mut failed = None;
+    std::thread::scope(|scope| {
+        let (tx, rx) = mpsc::channel();
+        for (p, part) in specs.chunks(per).enumerate() {
+            let tx = tx.clone();
+            let fly_part = &fly_part;
+            scope.spawn(move || fly_part(p * per, part, &tx));
+        }
+        drop(tx);
+        for message in rx {
+            match message {
+                Ok((i, episode)) => {
+                    on_done(&episode);
+                    out[i] = Some(episode);
+                }
+                Err(e) => {
+                    failed.get_or_insert(e);
+                }
+            }
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
     }
-    Ok(out)
+    Ok(out.into_iter().flatten().collect())
 }
+
+/// Threads the deterministic baselines fly on at most.
+pub const BASELINE_THREADS: usize = 2;
 
 /// The report of `episodes` under `protocol`.
 pub fn report(episodes: &[Episode], protocol: Protocol) -> Result<Report> {
@@ -166,4 +227,29 @@ pub fn write_policy_episodes(
         metrics: eval.report(),
         outcomes: ends.report(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_deterministic_baseline_flies_the_same_episodes_on_threads_as_in_order() {
+        let specs = EvalSet::all(2).specs().expect("specs");
+        let mut done = 0;
+        let parts = evaluate_baseline(Baseline::Bearing, &specs, 0, |_| done += 1).expect("fly");
+        assert_eq!((parts.len(), done), (specs.len(), specs.len()));
+        let config = EnvConfig {
+            render: false,
+            ..EnvConfig::default()
+        };
+        let mut policy = Baseline::Bearing.policy(0, &config);
+        let mut env = SimEnv::new(config).expect("env");
+        for (spec, got) in specs.iter().zip(&parts) {
+            let want = forefly_sim::rollout(&mut env, policy.as_mut(), spec).expect("fly");
+            assert_eq!(got.id, spec.id);
+            assert_eq!(got.path, want.path, "{}", spec.id);
+            assert_eq!((got.stopped, got.collided), (want.stopped, want.collided));
+        }
+    }
 }

@@ -8,8 +8,8 @@
 use std::time::Instant;
 
 use burn::tensor::Device;
-use forefly_data::{ActionLabel, PoseRecord, Sample, SampleConfig};
-use forefly_memory::{DualMemory, FrameTokens};
+use forefly_data::{PoseRecord, Sample, SampleConfig};
+use forefly_memory::DualMemory;
 use forefly_metrics::Episode;
 use forefly_model::{ForeFly, InstructionTokenizer};
 use forefly_sim::{Action, Env, EnvConfig, EpisodeSpec, SimEnv};
@@ -17,10 +17,12 @@ use nalgebra::Vector3;
 
 use crate::batch::{BatchShape, EpisodeView, make_batch};
 use crate::encode::encode_views;
-use crate::error::{AgentError, Result, host};
+use crate::error::{Result, host};
 use crate::features::EpisodeFeatures;
 use crate::inputs::Views;
 use crate::pools::{scoped_parts, thread_pools};
+use crate::reflex::{DepthReflex, Reflex, ReflexConfig};
+use crate::running::{Running, memory_error, missing_features};
 
 /// One closed-loop episode of the model.
 #[derive(Debug, Clone)]
@@ -36,26 +38,6 @@ pub struct Rollout {
     pub poses: Vec<PoseRecord>,
     /// `ψ` of the views of each of those states.
     pub features: EpisodeFeatures,
-}
-
-struct Running {
-    index: usize,
-    env: SimEnv,
-    spec: EpisodeSpec,
-    tokens: Vec<u32>,
-    memory: DualMemory<usize>,
-    positions: Vec<[f64; 3]>,
-    yaws: Vec<f64>,
-    features: Option<EpisodeFeatures>,
-    views: Vec<u8>,
-    depth: Vec<u8>,
-}
-
-fn memory_error(episode: &str, e: forefly_memory::MemoryError) -> AgentError {
-    AgentError::Data(forefly_data::DataError::Memory {
-        episode: episode.to_owned(),
-        source: e,
-    })
 }
 
 /// How closed-loop flights run.
@@ -80,6 +62,9 @@ pub struct FlightConfig {
     pub threads: usize,
     /// The views the model is given ([`Views::Blank`]: an input ablation).
     pub views: Views,
+    /// Whether the depth reflex guards the model's actions ([`Reflex`]; off
+    /// with blank views, which carry no depth).
+    pub reflex: Reflex,
 }
 
 impl FlightConfig {
@@ -94,6 +79,7 @@ impl FlightConfig {
             lockstep: 32,
             threads: 2,
             views: Views::Rendered,
+            reflex: Reflex::None,
         })
     }
 }
@@ -153,11 +139,17 @@ pub fn fly_timed(
         lockstep,
         threads,
         views: seen,
+        reflex,
     } = *config;
+    let reflex = (reflex == Reflex::Depth && seen == Views::Rendered)
+        .then(|| DepthReflex::new(ReflexConfig::default(), &env.camera, env.uav));
+    // Blank views need no rendering, and their `ψ` is one frame's, encoded
+    // once for the whole flight.
     let env = EnvConfig {
-        render: true,
+        render: seen == Views::Rendered,
         ..env
     };
+    let mut blank: Option<(Vec<f32>, Vec<f32>)> = None;
     let (w, h) = (env.camera.width, env.camera.height);
     let memory = forefly_memory::MemoryConfig {
         local_tokens: 0,
@@ -190,6 +182,7 @@ pub fn fly_timed(
                 features: None,
                 views: Vec::new(),
                 depth: Vec::new(),
+                depth_m: Vec::new(),
             };
             r.observe(&obs, seen)?;
             times.world_s += clock.elapsed().as_secs_f64();
@@ -201,19 +194,30 @@ pub fn fly_timed(
         // One forward of ψ over the current views of every running episode.
         let clock = Instant::now();
         let n = running.len();
-        let bytes: Vec<u8> = running
-            .iter()
-            .flat_map(|r| r.views.iter().copied())
-            .collect();
-        let depth: Vec<u8> = running
-            .iter()
-            .flat_map(|r| r.depth.iter().copied())
-            .collect();
-        let (values, pairs) = encode_views(&model.visual, &bytes, Some(&depth), [n, h, w], device)?;
-        let per = values.len() / n;
-        let per_pairs = pairs.len() / n;
-        for (j, (r, f)) in running.iter_mut().zip(values.chunks_exact(per)).enumerate() {
-            r.push_features(f, &pairs[j * per_pairs..(j + 1) * per_pairs])?;
+        if seen == Views::Blank {
+            let (values, pairs) = match &blank {
+                Some(b) => b,
+                None => blank.insert(blank_features(model, [h, w], device)?),
+            };
+            for r in running.iter_mut() {
+                r.push_features(values, pairs)?;
+            }
+        } else {
+            let bytes: Vec<u8> = running
+                .iter()
+                .flat_map(|r| r.views.iter().copied())
+                .collect();
+            let depth: Vec<u8> = running
+                .iter()
+                .flat_map(|r| r.depth.iter().copied())
+                .collect();
+            let (values, pairs) =
+                encode_views(&model.visual, &bytes, Some(&depth), [n, h, w], device)?;
+            let per = values.len() / n;
+            let per_pairs = pairs.len() / n;
+            for (j, (r, f)) in running.iter_mut().zip(values.chunks_exact(per)).enumerate() {
+                r.push_features(f, &pairs[j * per_pairs..(j + 1) * per_pairs])?;
+            }
         }
         times.encode_s += clock.elapsed().as_secs_f64();
         let clock = Instant::now();
@@ -241,9 +245,16 @@ pub fn fly_timed(
         let actions: Vec<Action> = body
             .iter()
             .zip(&mag)
-            .map(|(&d, &m)| Action {
-                direction: Vector3::from(d),
-                magnitude_m: f64::from(m),
+            .zip(&running)
+            .map(|((&d, &m), r)| {
+                let action = Action {
+                    direction: Vector3::from(d),
+                    magnitude_m: f64::from(m),
+                };
+                match &reflex {
+                    Some(guard) => guard.guard(&r.depth_m, action),
+                    None => action,
+                }
             })
             .collect();
         let ended = step_worlds(&mut running, &actions, threads, seen)?;
@@ -276,13 +287,17 @@ pub fn fly_timed(
     Ok((out.into_iter().flatten().collect(), times))
 }
 
-fn missing_features(id: &str) -> AgentError {
-    AgentError::Mismatch {
-        episode: id.to_owned(),
-        what: "encoded frames",
-        expected: 1,
-        got: 0,
-    }
+/// `ψ` of one observation of five blank views (black, depth 0) and its
+/// detector scores: what [`Views::Blank`] gives every state.
+fn blank_features(
+    model: &ForeFly,
+    [h, w]: [usize; 2],
+    device: &Device,
+) -> Result<(Vec<f32>, Vec<f32>)> {
+    let views = forefly_data::VIEWS.len();
+    let rgb = vec![0u8; views * h * w * 3];
+    let depth = vec![0u8; views * h * w];
+    encode_views(&model.visual, &rgb, Some(&depth), [1, h, w], device)
 }
 
 /// The model's actions for `items`: directions (`3` values per item, in
@@ -360,78 +375,6 @@ fn step_worlds(
         ended.extend(p);
     }
     Ok(ended)
-}
-
-impl Running {
-    fn observe(&mut self, obs: &forefly_sim::Observation, seen: Views) -> Result<()> {
-        let views = obs.views.as_ref().ok_or_else(|| AgentError::Mismatch {
-            episode: self.spec.id.clone(),
-            what: "rendered views",
-            expected: 5,
-            got: 0,
-        })?;
-        self.views.clear();
-        self.depth.clear();
-        for v in views {
-            match seen {
-                Views::Rendered => {
-                    self.views.extend_from_slice(&v.rgb);
-                    self.depth
-                        .extend(v.depth_m.iter().map(|&d| forefly_data::depth_byte(d)));
-                }
-                Views::Blank => {
-                    self.views.resize(self.views.len() + v.rgb.len(), 0);
-                    self.depth.resize(self.depth.len() + v.depth_m.len(), 0);
-                }
-            }
-        }
-        let p = obs.pose.position;
-        self.positions.push(point(p));
-        self.yaws.push(obs.pose.yaw_rad);
-        let t = self.positions.len() - 1;
-        self.memory
-            .push(p, FrameTokens::new(t, Vec::new()))
-            .map_err(|e| memory_error(&self.spec.id, e))
-    }
-
-    fn push_features(&mut self, frame: &[f32], pairs: &[f32]) -> Result<()> {
-        match &mut self.features {
-            Some(f) => f.push(frame, pairs),
-            None => self.features = Some(EpisodeFeatures::first(frame, pairs)?),
-        }
-        Ok(())
-    }
-
-    /// The sample of the current state: memories only (no label, no target).
-    fn sample(&self) -> Sample {
-        Sample {
-            t: self.positions.len() - 1,
-            recent: self.memory.recent().map(|(i, _)| i).collect(),
-            route: self.memory.route().map(|(i, _)| i).collect(),
-            proximal_target: None,
-            route_target: None,
-            kappa: None,
-            action: ActionLabel::STOP,
-        }
-    }
-
-    fn view(&self) -> Result<EpisodeView<'_>> {
-        Ok(EpisodeView {
-            tokens: &self.tokens,
-            positions: &self.positions,
-            yaws: &self.yaws,
-            target: point(self.spec.target.position),
-            features: self
-                .features
-                .as_ref()
-                .ok_or_else(|| missing_features(&self.spec.id))?,
-            phrase: None,
-        })
-    }
-}
-
-fn point(p: nalgebra::Point3<f64>) -> [f64; 3] {
-    [p.x, p.y, p.z]
 }
 
 /// The pose records of a flight's states: `positions[k]` (metres) with

@@ -51,6 +51,8 @@ mod flight;
 mod guidance;
 mod inputs;
 mod pools;
+mod reflex;
+mod running;
 
 pub use baseline::Baseline;
 pub use batch::{BatchShape, EpisodeView, TargetPhrase, TrainBatch, make_batch};
@@ -58,8 +60,8 @@ pub use bearing::BearingPolicy;
 pub use encode::image_pixels;
 pub use error::{AgentError, Result};
 pub use evaluate::{
-    EvalSet, PolicyReport, evaluate_baseline, evaluate_model, evaluate_model_with, report,
-    write_policy_episodes,
+    BASELINE_THREADS, EvalSet, PolicyReport, evaluate_baseline, evaluate_model,
+    evaluate_model_with, report, write_policy_episodes,
 };
 pub use features::{EpisodeFeatures, FEATURES_KEY};
 pub use flight::{FlightConfig, FlightTimes, Rollout, fly, fly_timed, pose_records};
@@ -69,6 +71,7 @@ pub use guidance::{
 };
 pub use inputs::{Inputs, Instructions, SHUFFLE_SEED, Views, shuffle_instructions};
 pub use pools::{scoped_parts, thread_pools};
+pub use reflex::{DepthReflex, FLOOR_M, Reflex, ReflexConfig};
 
 /// The example of `README.md`, compiled as a doctest.
 #[cfg(doctest)]

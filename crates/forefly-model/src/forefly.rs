@@ -82,6 +82,15 @@ pub struct ForeFlyConfig {
     /// world's palette has 8).
     #[config(default = 8)]
     pub grounding_colours: usize,
+    /// The token id of each class's word, in the presence head's class
+    /// order: the grounding head then reads the class with a
+    /// [`crate::WordPointer`] (an open vocabulary). Empty: its linear head,
+    /// as before (checkpoints of either kind load).
+    #[config(default = "Vec::new()")]
+    pub grounding_class_words: Vec<u32>,
+    /// The same for the colours, in the palette's order.
+    #[config(default = "Vec::new()")]
+    pub grounding_colour_words: Vec<u32>,
 }
 
 impl ForeFlyConfig {
@@ -217,6 +226,26 @@ impl ForeFlyConfig {
                 ),
             });
         }
+        let words = [
+            (
+                "grounding_class_words",
+                self.grounding_class_words.len(),
+                pairs / colours.max(1),
+            ),
+            (
+                "grounding_colour_words",
+                self.grounding_colour_words.len(),
+                colours,
+            ),
+        ];
+        for (field, given, want) in words {
+            if self.grounding && given != 0 && given != want {
+                return Err(crate::ModelError::InvalidConfig {
+                    field: field.into(),
+                    reason: format!("{given} words for {want} answers"),
+                });
+            }
+        }
         Ok(ForeFly {
             llm: self.llm.init(device)?,
             visual: self.visual.init(device)?.frozen(),
@@ -237,7 +266,10 @@ impl ForeFlyConfig {
                 .target_probe
                 .then(|| LinearConfig::new(d, 1).init(device)),
             grounding: self.grounding.then(|| {
-                TargetGroundingConfig::new(d, pairs / colours.max(1), colours).init(device)
+                TargetGroundingConfig::new(d, pairs / colours.max(1), colours)
+                    .with_class_words(self.grounding_class_words.clone())
+                    .with_colour_words(self.grounding_colour_words.clone())
+                    .init(device)
             }),
             proximal: self.proximal,
             route_critical: self.route_critical,
@@ -367,6 +399,7 @@ impl ForeFly {
         let (np, nc) = (qp.dims()[1], qc.dims()[1]);
         let qa = self.action_queries.val().unsqueeze::<3>().repeat_dim(0, b);
         let na = qa.dims()[1];
+        let ids = x.instruction.clone();
         let mut parts = vec![
             self.llm.embed(x.instruction),
             self.trajectory
@@ -428,7 +461,7 @@ impl ForeFly {
                     self.visual.pair_logits(down, Some(DOWN_VIEW))?
                 }
             };
-            let out = g.forward(h.clone().narrow(1, 0, l_i), instruction_pad, pairs);
+            let out = g.forward(h.clone().narrow(1, 0, l_i), ids, instruction_pad, pairs);
             h_a = h_a.clone() + g.embed(out.logit.clone());
             Some(out)
         });

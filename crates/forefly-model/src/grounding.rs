@@ -11,6 +11,9 @@
 //! s_p = Σ_{c,k} π^cls_c π^col_k z_{p,(c,k)}  each of the down view's 17 tokens
 //! logit = a · logsumexp_p s_p + b            "the named object is in the down view"
 //! ```
+//! With the config's class and colour words, `π^cls` and `π^col` are read
+//! by [`WordPointer`]s instead (the word after the context that names the
+//! target, answered by the word itself: an open vocabulary).
 //! `z` is the frozen encoder's presence head ([`crate::VisualEncoder::pair_logits`]:
 //! which (class, colour) pairs a token's cell holds, pretrained on the
 //! world's free labels), so the head learns to read the words, not to see
@@ -25,7 +28,9 @@ use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::tensor::activation::{sigmoid, softmax};
-use burn::tensor::{Bool, Device, Tensor};
+use burn::tensor::{Bool, Device, Int, Tensor};
+
+use crate::word_pointer::{WordPointer, WordPointerConfig};
 
 /// Index of the down camera among the five views (front, rear, left,
 /// right, down).
@@ -41,6 +46,15 @@ pub struct TargetGroundingConfig {
     /// Colours of the presence head's pairs (pair `(c, k)` is label
     /// `c * colours + k`).
     pub colours: usize,
+    /// The token id of each class's word: when given (`classes` of them),
+    /// the class is read by a [`WordPointer`] in place of `W_cls` (an open
+    /// vocabulary: a class never a target in training is read too). Empty:
+    /// `W_cls`, as before.
+    #[config(default = "Vec::new()")]
+    pub class_words: Vec<u32>,
+    /// The same for the colours (`colours` of them) and `W_col`.
+    #[config(default = "Vec::new()")]
+    pub colour_words: Vec<u32>,
 }
 
 impl TargetGroundingConfig {
@@ -59,6 +73,10 @@ impl TargetGroundingConfig {
             scale: Initializer::Ones.init([1], device),
             bias: Initializer::Zeros.init([1], device),
             found: crate::zero::zero_linear(1, d, device),
+            class_words: (!self.class_words.is_empty())
+                .then(|| WordPointerConfig::new(d, self.class_words.clone()).init(device)),
+            colour_words: (!self.colour_words.is_empty())
+                .then(|| WordPointerConfig::new(d, self.colour_words.clone()).init(device)),
         }
     }
 }
@@ -68,9 +86,10 @@ impl TargetGroundingConfig {
 pub struct TargetGrounding {
     /// `q`, `[d]`: which instruction states name the target.
     pub query: Param<Tensor<1>>,
-    /// `W_cls`.
+    /// `W_cls` (unused beside [`TargetGrounding::class_words`], kept so
+    /// that checkpoints of either kind load).
     pub class: Linear,
-    /// `W_col`.
+    /// `W_col` (the same beside [`TargetGrounding::colour_words`]).
     pub colour: Linear,
     /// `a`, `[1]`.
     pub scale: Param<Tensor<1>>,
@@ -78,6 +97,10 @@ pub struct TargetGrounding {
     pub bias: Param<Tensor<1>>,
     /// Embeds `σ(logit)` for the action queries' states.
     pub found: Linear,
+    /// The class's word pointer, when the config names the class words.
+    pub class_words: Option<WordPointer>,
+    /// The colour's word pointer, when the config names the colour words.
+    pub colour_words: Option<WordPointer>,
 }
 
 /// What the head says of a batch.
@@ -96,12 +119,13 @@ impl TargetGrounding {
     ///
     /// # Shapes
     /// - instruction: the LLM's states at the instruction, `[B, L_i, d]`;
-    ///   pad `[B, L_i]` (`true` = padded)
+    ///   its token ids `[B, L_i]`; pad `[B, L_i]` (`true` = padded)
     /// - pairs: the presence logits of the down view's tokens,
     ///   `[B, 17, classes * colours]`
     pub fn forward(
         &self,
         instruction: Tensor<3>,
+        ids: Tensor<2, Int>,
         pad: Tensor<2, Bool>,
         pairs: Tensor<3>,
     ) -> Grounding {
@@ -109,13 +133,17 @@ impl TargetGrounding {
         let q = self.query.val().reshape([1, d, 1]).repeat_dim(0, b);
         let scores = instruction.clone().matmul(q).reshape([b, l]) / (d as f64).sqrt();
         // A fully padded row weighs its positions equally (no NaN).
-        let alpha = softmax(scores.mask_fill(pad, -1e9), 1);
+        let alpha = softmax(scores.mask_fill(pad.clone(), -1e9), 1);
         let phrase = alpha
             .unsqueeze_dim::<3>(1)
-            .matmul(instruction)
+            .matmul(instruction.clone())
             .reshape([b, d]);
-        let class_logits = self.class.forward(phrase.clone());
-        let colour_logits = self.colour.forward(phrase);
+        let read = |pointer: &Option<WordPointer>, linear: &Linear| match pointer {
+            Some(p) => p.forward(instruction.clone(), ids.clone(), pad.clone()),
+            None => linear.forward(phrase.clone()),
+        };
+        let class_logits = read(&self.class_words, &self.class);
+        let colour_logits = read(&self.colour_words, &self.colour);
         let (c, k) = (class_logits.dims()[1], colour_logits.dims()[1]);
         let pi = softmax(class_logits.clone(), 1).reshape([b, c, 1])
             * softmax(colour_logits.clone(), 1).reshape([b, 1, k]);
@@ -185,8 +213,11 @@ mod tests {
         let mut pairs = vec![-6f32; b * 2 * 6];
         pairs[6 + 5] = 6.0;
         pairs[12 + 6 + 5] = 6.0;
+        let ids =
+            Tensor::<2, Int>::from_data(TensorData::new(vec![1i64, 2, 3, 4], [b, 2]), &device);
         let out = g.forward(
             t3(instr, [b, 2, d], &device),
+            ids,
             pad,
             t3(pairs, [b, 2, 6], &device),
         );
@@ -204,5 +235,37 @@ mod tests {
             e.into_data().try_to_vec::<f32>().expect("f32"),
             vec![0.0; b * d]
         );
+    }
+
+    #[test]
+    fn with_word_pointers_the_named_words_are_read_and_the_linear_heads_are_not() {
+        let device = Device::flex();
+        device.seed(5);
+        let cfg = TargetGroundingConfig::new(2, 2, 2)
+            .with_class_words(vec![10, 11])
+            .with_colour_words(vec![20, 21]);
+        let g = cfg.init(&device);
+        // "20 11 <pad>": colour word 20 and class word 11, each alone in its
+        // kind, so each pointer's softmax has one candidate.
+        let ids = Tensor::<2, Int>::from_data(TensorData::new(vec![20i64, 11, 0], [1, 3]), &device);
+        let pad = crate::mask(&[false, false, true], [1, 3], &device);
+        let out = g.forward(
+            t3(vec![0.3; 6], [1, 3, 2], &device),
+            ids,
+            pad,
+            t3(vec![0.0; 4], [1, 1, 4], &device),
+        );
+        let class = out
+            .class_logits
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32");
+        let colour = out
+            .colour_logits
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32");
+        assert_eq!(class, vec![0.0, 10.0]);
+        assert_eq!(colour, vec![10.0, 0.0]);
     }
 }

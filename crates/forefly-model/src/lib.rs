@@ -32,6 +32,7 @@ mod stem;
 mod tokenizer;
 mod trajectory;
 mod visual;
+mod word_pointer;
 mod zero;
 
 pub use checkpoint::{
@@ -56,3 +57,4 @@ pub use stem::{ConvStem, ConvStemConfig};
 pub use tokenizer::{InstructionTokenizer, PAD_TOKEN};
 pub use trajectory::{TrajectoryEncoder, TrajectoryEncoderConfig, body_frame_history};
 pub use visual::{TOKENS_PER_VIEW, VisualEncoder, VisualEncoderConfig};
+pub use word_pointer::{WordPointer, WordPointerConfig};

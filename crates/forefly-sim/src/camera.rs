@@ -131,21 +131,45 @@ pub struct Renderer {
 
 const LIGHT: Vector3<f64> = Vector3::new(0.35, 0.25, 0.9);
 
+/// Each pixel's `(x, y)` offset on the image plane at unit distance
+/// (right, up), row-major.
+fn plane_offsets(config: &CameraConfig) -> Vec<(f64, f64)> {
+    let tan = (config.fov_deg.to_radians() / 2.0).tan();
+    let aspect = config.height as f64 / config.width as f64;
+    let mut plane = Vec::with_capacity(config.width * config.height);
+    for i in 0..config.height {
+        for j in 0..config.width {
+            let x = (2.0 * (j as f64 + 0.5) / config.width as f64 - 1.0) * tan;
+            let y = (1.0 - 2.0 * (i as f64 + 0.5) / config.height as f64) * tan * aspect;
+            plane.push((x, y));
+        }
+    }
+    plane
+}
+
+impl CameraConfig {
+    /// The unit ray of every pixel of `view` in the body frame (`x`
+    /// forward, `y` left, `z` up), row-major: the directions the renderer
+    /// casts, along which each pixel's depth is measured (metres along the
+    /// ray), so `ray * depth` is the surface point a pixel sees.
+    pub fn body_rays(&self, view: View) -> Vec<Vector3<f64>> {
+        let (fwd, up) = view.basis(0.0);
+        let right = fwd.cross(&up);
+        plane_offsets(self)
+            .into_iter()
+            .map(|(x, y)| (fwd + right * x + up * y).normalize())
+            .collect()
+    }
+}
+
 impl Renderer {
     /// A renderer with validated camera parameters.
     pub fn new(config: CameraConfig) -> Result<Self> {
         config.validate()?;
-        let tan = (config.fov_deg.to_radians() / 2.0).tan();
-        let aspect = config.height as f64 / config.width as f64;
-        let mut plane = Vec::with_capacity(config.width * config.height);
-        for i in 0..config.height {
-            for j in 0..config.width {
-                let x = (2.0 * (j as f64 + 0.5) / config.width as f64 - 1.0) * tan;
-                let y = (1.0 - 2.0 * (i as f64 + 0.5) / config.height as f64) * tan * aspect;
-                plane.push((x, y));
-            }
-        }
-        Ok(Self { config, plane })
+        Ok(Self {
+            plane: plane_offsets(&config),
+            config,
+        })
     }
 
     /// Its camera parameters.
@@ -198,5 +222,32 @@ impl Renderer {
     /// Renders the five views, in [`View::ALL`] order.
     pub fn render_all(&self, city: &City, scene: &Scene, pose: &Pose) -> [ViewImage; 5] {
         View::ALL.map(|v| self.render(city, scene, pose, v))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn body_rays_are_the_pixels_directions_in_the_body_frame() {
+        let cfg = CameraConfig {
+            width: 4,
+            height: 2,
+            ..CameraConfig::default()
+        };
+        let front = cfg.body_rays(View::Front);
+        assert_eq!(front.len(), 8);
+        assert!(front.iter().all(|r| (r.norm() - 1.0).abs() < 1e-12));
+        // Row 0, column 0: forward, to the left (negative right = +y) and
+        // up; at 90 degrees the plane offsets are x = -0.75, y = 0.25.
+        let want = Vector3::new(1.0, 0.75, 0.25).normalize();
+        assert!((front[0] - want).norm() < 1e-12, "{:?}", front[0]);
+        // The down view looks at -z with its image top forward.
+        let down = cfg.body_rays(View::Down);
+        assert!(down.iter().all(|r| r.z < -0.5));
+        assert!(down[0].x > 0.0 && down[7].x < 0.0);
+        // The left view looks at +y.
+        assert!(cfg.body_rays(View::Left).iter().all(|r| r.y > 0.5));
     }
 }

@@ -181,6 +181,15 @@ pub enum TrainError {
         /// What it must satisfy.
         reason: &'static str,
     },
+    /// A word the grounding head reads as one answer is not one token of
+    /// the instruction tokenizer.
+    #[error("the grounding head reads `{word}` as one token, but the tokenizer gives {tokens}")]
+    AnswerWord {
+        /// The word, with its leading space.
+        word: String,
+        /// Tokens it encodes to.
+        tokens: usize,
+    },
     /// One episode failed in the simulator.
     #[error("episode {episode}: {source}")]
     Episode {
@@ -214,6 +223,12 @@ pub enum TrainError {
     /// A landing-notice level that does not exist.
     #[error("unknown landing notice `{name}` (expected none or ideal)")]
     UnknownLandingNotice {
+        /// The name given.
+        name: String,
+    },
+    /// A reflex that does not exist.
+    #[error("unknown reflex `{name}` (expected none or depth)")]
+    UnknownReflex {
         /// The name given.
         name: String,
     },
@@ -299,6 +314,7 @@ impl From<AgentError> for TrainError {
             AgentError::Episode { episode, source } => Self::Episode { episode, source },
             AgentError::UnknownPolicy { name } => Self::UnknownPolicy { name },
             AgentError::UnknownLandingNotice { name } => Self::UnknownLandingNotice { name },
+            AgentError::UnknownReflex { name } => Self::UnknownReflex { name },
             AgentError::UnknownInput {
                 what,
                 name,

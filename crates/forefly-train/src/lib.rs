@@ -64,8 +64,8 @@ pub use fit::stage::{Stage, StageConfig, StepLog, TrainSet, run_stage};
 pub use forefly_agent::{
     Baseline, BatchShape, BearingPolicy, EpisodeFeatures, EpisodeView, EvalSet, FEATURES_KEY,
     FlightConfig, FlightTimes, GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig,
-    Inputs, Instructions, LandingNotice, PolicyReport, Rollout, TrainBatch, Views, fly, fly_timed,
-    guidance, make_batch, report, start_bearing, thread_pools, write_policy_episodes,
+    Inputs, Instructions, LandingNotice, PolicyReport, Reflex, Rollout, TrainBatch, Views, fly,
+    fly_timed, guidance, make_batch, report, start_bearing, thread_pools, write_policy_episodes,
 };
 pub use observer::{Flow, Observer, Silent};
 pub use phase::{Phase, Progress, UnknownPhase};

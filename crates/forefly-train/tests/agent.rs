@@ -54,6 +54,7 @@ fn a_tiny_model_flies_episodes_in_lockstep() {
         lockstep: 2,
         threads,
         views: forefly_agent::Views::Rendered,
+        reflex: forefly_agent::Reflex::None,
     };
     let mut seen = 0;
     let (out, times) = fly_timed(&model, &tokenizer, &specs, &flights(2), &device, |_| {

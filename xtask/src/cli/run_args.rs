@@ -90,6 +90,18 @@ pub(crate) struct RunArgs {
     /// `--grounding-weight` above 0; on by default); `--detector true|false`.
     #[arg(long, default_value_t = forefly_train::RunConfig::default().detector, action = clap::ArgAction::Set)]
     pub(crate) detector: bool,
+    /// Optimizer steps of the pixel detector's training (3,000 by default).
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().detector_steps.unwrap_or(3000))]
+    pub(crate) detector_steps: usize,
+    /// The grounding head reads the target's class and colour with word
+    /// pointers (an open vocabulary: a class never a target in training is
+    /// read too; on by default); `--word-pointers true|false`.
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().word_pointers, action = clap::ArgAction::Set)]
+    pub(crate) word_pointers: bool,
+    /// `depth`: the depth reflex guards the model's actions in every flight
+    /// of the run (its own depth views; off with blank views); `none`.
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().reflex)]
+    pub(crate) reflex: forefly_train::Reflex,
     /// Weight of the target probe's term: the network also predicts from its
     /// action queries whether the target is below it (a training signal
     /// only; 1 by default; 0: no probe).
@@ -253,6 +265,9 @@ impl RunArgs {
             colour_weight: self.colour_weight,
             stem_channels: self.stem_channels,
             detector: self.detector,
+            detector_steps: Some(self.detector_steps),
+            word_pointers: self.word_pointers,
+            reflex: self.reflex,
             target_probe_weight: self.target_probe_weight,
             grounding_weight: self.grounding_weight,
             dagger_rounds: self.dagger_rounds,

@@ -4,15 +4,16 @@
 //! stop is what fails.
 
 use burn::tensor::Device;
-use forefly_agent::{BatchShape, make_batch};
+use forefly_agent::{BatchShape, EpisodeView, TargetPhrase, make_batch};
 use forefly_data::{Dataset, SampleConfig};
 use forefly_losses::Objective;
 use forefly_metrics::Split;
 use forefly_model::{ForeFly, InstructionTokenizer};
-use forefly_sim::UavConfig;
+use forefly_sim::{HELD_OUT_TARGETS, SemanticClass, UavConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::data::demo::Demo;
+use crate::data::phrase::answer_words;
 use crate::data::rare::{angle_deg, turn_states};
 use crate::data::recorded::recorded_demo;
 use crate::error::{Result, TrainError};
@@ -63,6 +64,13 @@ pub struct OpenLoop {
     /// likely class and colour; 0 without the head).
     #[serde(default)]
     pub phrase_accuracy: f64,
+    /// The same class reading on the demonstrations' instructions with the
+    /// target's class word (its last one: the target's phrase) swapped for
+    /// each class never a target in training ([`forefly_sim::HELD_OUT_TARGETS`]):
+    /// the share read as the swapped-in class. The unseen_object split's
+    /// reading, measured without its episodes (0 without the head).
+    #[serde(default)]
+    pub unseen_class_accuracy: f64,
 }
 
 /// Row `i`'s most likely entry of `[_, width]` row-major `values`.
@@ -202,6 +210,74 @@ pub fn open_loop(
         target_precision: if has_logit { ratio(found, called) } else { 0.0 },
         target_recall: if has_logit { ratio(found, below) } else { 0.0 },
         phrase_accuracy: if has_head { ratio(read, known) } else { 0.0 },
+        unseen_class_accuracy: if has_head {
+            unseen_class_reading(model, demos, shape, device)?
+        } else {
+            0.0
+        },
+    })
+}
+
+/// [`OpenLoop::unseen_class_accuracy`]: one state of each demonstration
+/// whose target's class is known, its instruction's target class word
+/// swapped for each held-out class's.
+fn unseen_class_reading(
+    model: &ForeFly,
+    demos: &[Demo],
+    shape: BatchShape,
+    device: &Device,
+) -> Result<f64> {
+    let (words, _) = answer_words(&InstructionTokenizer::builtin()?)?;
+    let unseen: Vec<usize> = HELD_OUT_TARGETS
+        .iter()
+        .filter_map(|c| SemanticClass::LANDMARKS.iter().position(|l| l == c))
+        .collect();
+    let mut swapped: Vec<(Vec<u32>, TargetPhrase, usize)> = Vec::new();
+    for (d, demo) in demos.iter().enumerate() {
+        let Some(phrase) = demo.phrase else { continue };
+        let Some(at) = demo
+            .tokens
+            .iter()
+            .rposition(|&t| Some(&t) == words.get(phrase.class))
+        else {
+            continue;
+        };
+        for &class in &unseen {
+            let mut tokens = demo.tokens.clone();
+            tokens[at] = words[class];
+            swapped.push((tokens, TargetPhrase { class, ..phrase }, d));
+        }
+    }
+    let mut read = 0usize;
+    for part in swapped.chunks(64) {
+        let items: Vec<_> = part
+            .iter()
+            .filter_map(|(tokens, phrase, d)| {
+                let demo = &demos[*d];
+                let view = EpisodeView {
+                    tokens,
+                    phrase: Some(*phrase),
+                    ..demo.view()
+                };
+                demo.samples.first().map(|s| (view, s))
+            })
+            .collect();
+        let outputs = make_batch(&items, &model.trajectory, shape, device).forward(model);
+        let Some(zc) = &outputs.class_logits else {
+            return Ok(0.0);
+        };
+        let width = zc.dims()[1];
+        let zc = host(zc.clone())?;
+        read += items
+            .iter()
+            .enumerate()
+            .filter(|(i, (view, _))| argmax_row(&zc, width, *i) == view.phrase.map(|p| p.class))
+            .count();
+    }
+    Ok(if swapped.is_empty() {
+        1.0
+    } else {
+        read as f64 / swapped.len() as f64
     })
 }
 

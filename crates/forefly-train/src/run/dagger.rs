@@ -76,7 +76,10 @@ pub(crate) fn dagger_round(
         &valid,
         &prep.tokenizer,
         &specs,
-        &FlightConfig::for_model(&valid)?,
+        &FlightConfig {
+            reflex: run.config.reflex,
+            ..FlightConfig::for_model(&valid)?
+        },
         &run.devices.plain,
         |_| obs.advance(None),
     )?;

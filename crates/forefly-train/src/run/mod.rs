@@ -1,6 +1,6 @@
 //! The pipeline: [`base::Run`] alone in its file, each phase file adding
 //! methods to it and importing only the files before it (`run_config`,
-//! `run_log`, `base`, `cache`, `prepare`, `dagger`, `train_model`,
+//! `validate`, `run_log`, `base`, `cache`, `prepare`, `dagger`, `train_model`,
 //! `evaluate`, `train`).
 
 pub(crate) mod base;
@@ -13,3 +13,4 @@ pub(crate) mod run_config;
 pub(crate) mod run_log;
 pub(crate) mod train;
 pub(crate) mod train_model;
+pub(crate) mod validate;

@@ -1,11 +1,11 @@
 //! The configuration of a whole run: what `cargo xtask train` takes as
 //! flags, as a plain serde value a library user fills in.
 
-use forefly_agent::LandingNotice;
+use forefly_agent::{LandingNotice, Reflex};
 use forefly_model::{ForeFlyConfig, PixelDetectorConfig, Preset};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Result, TrainError};
+use crate::error::Result;
 
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
@@ -102,6 +102,26 @@ pub struct RunConfig {
     /// default (docs/history/30-pixel-detector.md); `false`: the presence
     /// head on the encoder's tokens.
     pub detector: bool,
+    /// Optimizer steps of the pixel detector's training (`None`: as many as
+    /// [`RunConfig::pretrain_steps`]). 3,000 by default: held-out training
+    /// SR 70 against 52 % with 1,200 (seed 0; target-below precision /
+    /// recall 0.77 / 0.92 against 0.69 / 0.86), about 150 s more
+    /// (docs/history/32-word-pointers-and-reflex.md).
+    pub detector_steps: Option<usize>,
+    /// The grounding head reads the target's class and colour with word
+    /// pointers ([`forefly_model::WordPointer`]: where the target's words
+    /// stand, answered by the words themselves), so a class never a target
+    /// in training (unseen_object's statues and kiosks) is read too; `true`
+    /// by default (docs/history/32-word-pointers-and-reflex.md). `false`: linear heads
+    /// on the read phrase, which answer the training targets' classes only.
+    pub word_pointers: bool,
+    /// Whether the depth reflex guards the model's actions in every
+    /// closed-loop flight of the run ([`forefly_agent::DepthReflex`]: its
+    /// own depth views, no map; off with blank views). `depth` by default:
+    /// on 200 training-split episodes no run trains on, one checkpoint
+    /// collided in 0.5 % against 26 % and flew SR 54 against 48 %
+    /// (docs/history/32-word-pointers-and-reflex.md).
+    pub reflex: Reflex,
     /// DAgger rounds after the two stages.
     pub dagger_rounds: usize,
     /// Training episodes flown per DAgger round.
@@ -200,6 +220,9 @@ impl Default for RunConfig {
             colour_weight: 1.0,
             stem_channels: 0,
             detector: true,
+            detector_steps: Some(3000),
+            word_pointers: true,
+            reflex: Reflex::Depth,
             dagger_rounds: 0,
             dagger_episodes: 60,
             dagger_max_deviation_m: 25.0,
@@ -223,8 +246,9 @@ impl Default for RunConfig {
 
 impl RunConfig {
     /// The network this run trains: the preset, with the guidance token
-    /// when [`RunConfig::guidance`] is on.
-    pub fn model_config(&self) -> ForeFlyConfig {
+    /// when [`RunConfig::guidance`] is on; the word pointers' words are the
+    /// built-in tokenizer's (the one every run reads its instructions with).
+    pub fn model_config(&self) -> Result<ForeFlyConfig> {
         let mut config = self.preset.config().with_guidance_dims(if self.guidance {
             self.landing_notice.dims()
         } else {
@@ -249,7 +273,13 @@ impl RunConfig {
         } else if config.grounding {
             config.visual.pair_labels = crate::data::phrase::PAIR_LABELS;
         }
-        config
+        if config.grounding && self.word_pointers {
+            let tokenizer = forefly_model::InstructionTokenizer::builtin()?;
+            let (classes, colours) = crate::data::phrase::answer_words(&tokenizer)?;
+            config.grounding_class_words = classes;
+            config.grounding_colour_words = colours;
+        }
+        Ok(config)
     }
 
     /// The DAgger rounds' peak learning rate.
@@ -260,105 +290,6 @@ impl RunConfig {
     /// The default folder of this run: `runs/train-<preset>-s<seed>`.
     pub fn default_out(&self) -> std::path::PathBuf {
         std::path::PathBuf::from("runs").join(format!("train-{}-s{}", self.preset, self.seed))
-    }
-
-    /// Checks every field against its domain.
-    pub fn validate(&self) -> Result<()> {
-        let bad = |field: &'static str, value: String, reason: &'static str| {
-            Err(TrainError::InvalidRun {
-                field,
-                value,
-                reason,
-            })
-        };
-        if self.episodes == 0 {
-            return bad("episodes", "0".into(), "at least one demonstration");
-        }
-        if !(1..=16).contains(&self.replicas) {
-            return bad(
-                "replicas",
-                self.replicas.to_string(),
-                "1 to 16 replicas of a training step",
-            );
-        }
-        if self.batch == 0 {
-            return bad("batch", "0".into(), "at least one sample per step");
-        }
-        for (field, v) in [
-            ("epochs", self.epochs),
-            ("dagger_epochs", self.dagger_epochs),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(field, v.to_string(), "a finite number > 0");
-            }
-        }
-        for (field, v) in [("lr", Some(self.lr)), ("dagger_lr", self.dagger_lr)] {
-            if let Some(v) = v
-                && !(v.is_finite() && v > 0.0)
-            {
-                return bad(field, v.to_string(), "a finite learning rate > 0");
-            }
-        }
-        if !(self.dagger_max_deviation_m.is_finite() && self.dagger_max_deviation_m > 0.0) {
-            return bad(
-                "dagger_max_deviation_m",
-                self.dagger_max_deviation_m.to_string(),
-                "a finite distance > 0",
-            );
-        }
-        if !(self.direction_weight.is_finite() && self.direction_weight >= 0.0) {
-            return bad(
-                "direction_weight",
-                self.direction_weight.to_string(),
-                "a finite weight >= 0",
-            );
-        }
-        if !(self.target_probe_weight.is_finite() && self.target_probe_weight >= 0.0) {
-            return bad(
-                "target_probe_weight",
-                self.target_probe_weight.to_string(),
-                "a finite weight >= 0",
-            );
-        }
-        if !(self.grounding_weight.is_finite() && self.grounding_weight >= 0.0) {
-            return bad(
-                "grounding_weight",
-                self.grounding_weight.to_string(),
-                "a finite weight >= 0",
-            );
-        }
-        if self.detector && self.grounding_weight <= 0.0 {
-            return bad(
-                "detector",
-                "true".into(),
-                "the detector feeds the grounding head: set grounding_weight above 0",
-            );
-        }
-        if !(self.colour_weight.is_finite() && self.colour_weight >= 0.0) {
-            return bad(
-                "colour_weight",
-                self.colour_weight.to_string(),
-                "a finite weight >= 0",
-            );
-        }
-        if !(self.perturb_deg.is_finite() && self.perturb_deg >= 0.0) {
-            return bad(
-                "perturb_deg",
-                self.perturb_deg.to_string(),
-                "a finite angle >= 0",
-            );
-        }
-        if !(self.ema_decay.is_finite() && (0.0..1.0).contains(&self.ema_decay)) {
-            return bad(
-                "ema_decay",
-                self.ema_decay.to_string(),
-                "a decay in [0, 1) (0: no average)",
-            );
-        }
-        if self.checkpoint_every == 0 {
-            return bad("checkpoint_every", "0".into(), "at least 1 step");
-        }
-        Ok(())
     }
 }
 
@@ -371,12 +302,34 @@ mod tests {
         let c = RunConfig::default();
         assert!(c.validate().is_ok());
         assert_eq!(c.default_out(), std::path::Path::new("runs/train-tiny-s0"));
-        assert_eq!(c.model_config().guidance_dims, LandingNotice::None.dims());
+        assert_eq!(
+            c.model_config().expect("config").guidance_dims,
+            LandingNotice::None.dims()
+        );
         // The detector of history 31: axis depth, pixel places, mean pooling.
-        let det = c.model_config().visual.detector.expect("a detector");
+        let det = c
+            .model_config()
+            .expect("config")
+            .visual
+            .detector
+            .expect("a detector");
         assert_eq!(
             (det.ray_fov_deg, det.coordinates, det.mean_pool),
             (Some(90.0), true, true)
+        );
+        // The word pointers read the built-in tokenizer's answer words.
+        let m = c.model_config().expect("config");
+        assert_eq!(m.grounding_class_words.len(), 6);
+        assert_eq!(m.grounding_colour_words.len(), 8);
+        let off = RunConfig {
+            word_pointers: false,
+            ..RunConfig::default()
+        };
+        assert!(
+            off.model_config()
+                .expect("config")
+                .grounding_class_words
+                .is_empty()
         );
         let json = serde_json::to_string(&c).expect("json");
         assert_eq!(serde_json::from_str::<RunConfig>(&json).expect("back"), c);

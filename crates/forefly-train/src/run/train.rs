@@ -74,7 +74,7 @@ pub fn train_and_evaluate(
             reason: "the paper's dimensions need a GPU (device wgpu)",
         });
     }
-    let model_cfg = config.model_config();
+    let model_cfg = config.model_config()?;
     // One writer per folder, held to the end of the run (a second `train`,
     // `--resume` or not, on a live run's folder is refused here).
     let _lock = RunLock::acquire(out)?;
@@ -137,6 +137,7 @@ pub fn train_and_evaluate(
         &model.valid(),
         &prep.tokenizer,
         &specs,
+        config.reflex,
         &devices.plain,
         observer,
         "eval forefly",
@@ -154,6 +155,7 @@ pub fn train_and_evaluate(
             &prep.tokenizer,
             &specs,
             inputs,
+            config.reflex,
             &devices.plain,
             observer,
             &format!("eval {name}"),
@@ -185,6 +187,7 @@ pub fn train_and_evaluate(
             m,
             &prep.tokenizer,
             &specs,
+            config.reflex,
             &devices.plain,
             observer,
             &format!("eval {name}"),
@@ -215,6 +218,7 @@ pub fn train_and_evaluate(
                 m,
                 &prep.tokenizer,
                 &prep.holdout_specs,
+                config.reflex,
                 &devices.plain,
                 observer,
                 &format!("held-out {name}"),
@@ -323,6 +327,8 @@ fn results_json(
             "epochs": config.epochs, "batch": config.batch, "lr": config.lr,
             "pretrain_steps": config.pretrain_steps, "colour_weight": config.colour_weight,
             "stem_channels": config.stem_channels, "detector": config.detector,
+            "detector_steps": config.detector_steps,
+            "word_pointers": config.word_pointers, "reflex": config.reflex,
             "stop_repeat": config.stop_repeat,
             "turn_repeat": config.turn_repeat, "detour_repeat": config.detour_repeat, "direction_weight": config.direction_weight,
             "target_probe_weight": config.target_probe_weight,

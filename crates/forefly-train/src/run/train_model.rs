@@ -300,7 +300,7 @@ impl Run<'_> {
                     entry[key] = json!(ol);
                     log.write(&entry)?;
                     obs.note(&format!(
-                        "{phase}{which} on {} held-out samples: direction {:.1} deg ({:.1} at {} turns), magnitude {:.2} m, stop precision {:.2} recall {:.2} (predicted {:.2} m there), target-below precision {:.2} recall {:.2}, phrase read {:.2}",
+                        "{phase}{which} on {} held-out samples: direction {:.1} deg ({:.1} at {} turns), magnitude {:.2} m, stop precision {:.2} recall {:.2} (predicted {:.2} m there), target-below precision {:.2} recall {:.2}, phrase read {:.2} (held-out classes swapped in {:.2})",
                         ol.samples,
                         ol.direction_error_deg,
                         ol.turn_direction_error_deg,
@@ -311,7 +311,8 @@ impl Run<'_> {
                         ol.stop_magnitude_m,
                         ol.target_precision,
                         ol.target_recall,
-                        ol.phrase_accuracy
+                        ol.phrase_accuracy,
+                        ol.unseen_class_accuracy
                     ));
                 }
             }
