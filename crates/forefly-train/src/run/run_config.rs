@@ -10,7 +10,7 @@ use crate::error::Result;
 /// Everything a run of [`crate::train_and_evaluate`] depends on but the
 /// device and the folder. [`Default`] is the README's `cargo xtask train`:
 /// the tiny preset on 200 demonstrations and their 200 perturbed flights,
-/// three epochs, about 23 minutes on 2 CPU cores (docs/results.md
+/// three epochs, about 24 minutes on 2 CPU cores (docs/results.md
 /// gives today's measured time).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
