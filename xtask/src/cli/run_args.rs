@@ -90,9 +90,10 @@ pub(crate) struct RunArgs {
     /// `--grounding-weight` above 0; on by default); `--detector true|false`.
     #[arg(long, default_value_t = forefly_train::RunConfig::default().detector, action = clap::ArgAction::Set)]
     pub(crate) detector: bool,
-    /// Optimizer steps of the pixel detector's training (3,000 by default).
-    #[arg(long, default_value_t = forefly_train::RunConfig::default().detector_steps.unwrap_or(3000))]
-    pub(crate) detector_steps: usize,
+    /// Optimizer steps of the pixel detector's training (default: 5/2 of
+    /// --pretrain-steps, 3,000 at its default).
+    #[arg(long)]
+    pub(crate) detector_steps: Option<usize>,
     /// The grounding head reads the target's class and colour with word
     /// pointers (an open vocabulary: a class never a target in training is
     /// read too; on by default); `--word-pointers true|false`.
@@ -265,7 +266,7 @@ impl RunArgs {
             colour_weight: self.colour_weight,
             stem_channels: self.stem_channels,
             detector: self.detector,
-            detector_steps: Some(self.detector_steps),
+            detector_steps: self.detector_steps,
             word_pointers: self.word_pointers,
             reflex: self.reflex,
             target_probe_weight: self.target_probe_weight,

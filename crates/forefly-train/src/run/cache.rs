@@ -143,10 +143,10 @@ impl Run<'_> {
         })?;
         obs.task_done();
         let encoder = if model.visual.detector.is_some() {
-            // As many steps as ψ's pretraining (1,200 by default) unless
-            // the run says.
+            // 5/2 of ψ's pretraining steps (3,000 by default) unless the
+            // run says.
             let det = DetectorConfig {
-                steps: config.detector_steps.unwrap_or(config.pretrain_steps),
+                steps: config.detector_training_steps(),
                 seed: config.seed,
                 ..DetectorConfig::default()
             };

@@ -102,11 +102,12 @@ pub struct RunConfig {
     /// default (docs/history/30-pixel-detector.md); `false`: the presence
     /// head on the encoder's tokens.
     pub detector: bool,
-    /// Optimizer steps of the pixel detector's training (`None`: as many as
-    /// [`RunConfig::pretrain_steps`]). 3,000 by default: held-out training
-    /// SR 70 against 52 % with 1,200 (seed 0; target-below precision /
-    /// recall 0.77 / 0.92 against 0.69 / 0.86), about 150 s more
-    /// (docs/history/32-word-pointers-and-reflex.md).
+    /// Optimizer steps of the pixel detector's training (`None`, the
+    /// default: [`RunConfig::detector_training_steps`], 5/2 of
+    /// [`RunConfig::pretrain_steps`], 3,000 at its default 1,200: held-out
+    /// training SR 70 against 52 % with 1,200 steps, seed 0; target-below
+    /// precision / recall 0.77 / 0.92 against 0.69 / 0.86; about 150 s
+    /// more, docs/history/32-word-pointers-and-reflex.md).
     pub detector_steps: Option<usize>,
     /// The grounding head reads the target's class and colour with word
     /// pointers ([`forefly_model::WordPointer`]: where the target's words
@@ -220,7 +221,7 @@ impl Default for RunConfig {
             colour_weight: 1.0,
             stem_channels: 0,
             detector: true,
-            detector_steps: Some(3000),
+            detector_steps: None,
             word_pointers: true,
             reflex: Reflex::Depth,
             dagger_rounds: 0,
@@ -282,6 +283,13 @@ impl RunConfig {
         Ok(config)
     }
 
+    /// The pixel detector's training steps: [`RunConfig::detector_steps`]
+    /// where given, else 5/2 of the encoder's pretraining steps.
+    pub fn detector_training_steps(&self) -> usize {
+        self.detector_steps
+            .unwrap_or(self.pretrain_steps.saturating_mul(5) / 2)
+    }
+
     /// The DAgger rounds' peak learning rate.
     pub fn dagger_peak_lr(&self) -> f64 {
         self.dagger_lr.unwrap_or(self.lr)
@@ -317,6 +325,13 @@ mod tests {
             (det.ray_fov_deg, det.coordinates, det.mean_pool),
             (Some(90.0), true, true)
         );
+        // 3,000 detector steps at the default (history 32), 5/2 of ψ's.
+        assert_eq!(c.detector_training_steps(), 3000);
+        let short = RunConfig {
+            pretrain_steps: 2,
+            ..RunConfig::default()
+        };
+        assert_eq!(short.detector_training_steps(), 5);
         // The word pointers read the built-in tokenizer's answer words.
         let m = c.model_config().expect("config");
         assert_eq!(m.grounding_class_words.len(), 6);

@@ -327,7 +327,7 @@ fn results_json(
             "epochs": config.epochs, "batch": config.batch, "lr": config.lr,
             "pretrain_steps": config.pretrain_steps, "colour_weight": config.colour_weight,
             "stem_channels": config.stem_channels, "detector": config.detector,
-            "detector_steps": config.detector_steps,
+            "detector_steps": config.detector_training_steps(),
             "word_pointers": config.word_pointers, "reflex": config.reflex,
             "stop_repeat": config.stop_repeat,
             "turn_repeat": config.turn_repeat, "detour_repeat": config.detour_repeat, "direction_weight": config.direction_weight,
