@@ -74,7 +74,8 @@ fn a_run_with_the_grounding_head_trains_and_reports_it() {
 }
 
 /// The default (the grounding head on the pixel detector) end to end: the
-/// detector trains one step per pretraining step on its three terms, is
+/// detector trains `RunConfig::detector_training_steps` steps (5/2 of the
+/// pretraining steps) on its three terms, is
 /// scored on held-out down views, and its pair scores of every frame's down
 /// view are cached beside the features, `[T, 17, 48]`.
 #[test]
@@ -89,7 +90,12 @@ fn the_default_trains_the_pixel_detector_and_caches_its_pair_scores() {
         .iter()
         .filter(|v| v.get("detector_step").is_some())
         .collect();
-    assert_eq!(steps.len(), config.pretrain_steps, "one line per step");
+    assert_eq!(
+        steps.len(),
+        config.detector_training_steps(),
+        "one line per detector step"
+    );
+    assert_eq!(steps.len(), config.pretrain_steps * 5 / 2);
     for s in &steps {
         for k in ["class", "colour", "cells"] {
             let x = s[k].as_f64().expect("nats");

@@ -133,6 +133,7 @@ pub fn train_and_evaluate(
     }
     let clock = Instant::now();
     let specs = EvalSet::all(config.eval_episodes).specs()?;
+    let mut lap = Lap::new();
     let episodes = evaluate_model(
         &model.valid(),
         &prep.tokenizer,
@@ -143,6 +144,7 @@ pub fn train_and_evaluate(
         "eval forefly",
     )?;
     let mut reports: Vec<(String, PolicyReport)> = Vec::new();
+    lap.record(&mut timings, "eval_forefly");
     reports.push((
         "forefly".into(),
         write_policy_episodes(out, "forefly", &episodes)?,
@@ -160,6 +162,7 @@ pub fn train_and_evaluate(
             observer,
             &format!("eval {name}"),
         )?;
+        lap.record(&mut timings, &format!("eval_{name}"));
         reports.push((name.clone(), write_policy_episodes(out, &name, &episodes)?));
     }
     // The other networks the run saved: before DAgger (flown on the
@@ -183,6 +186,7 @@ pub fn train_and_evaluate(
         }
     }
     for (name, m, _) in others.iter().filter(|o| o.2) {
+        lap.restart();
         let episodes = evaluate_model(
             m,
             &prep.tokenizer,
@@ -192,6 +196,7 @@ pub fn train_and_evaluate(
             observer,
             &format!("eval {name}"),
         )?;
+        lap.record(&mut timings, &format!("eval_{name}"));
         reports.push(((*name).into(), write_policy_episodes(out, name, &episodes)?));
     }
     for baseline in [
@@ -200,7 +205,9 @@ pub fn train_and_evaluate(
         Baseline::Bearing,
         Baseline::BearingAvoid,
     ] {
+        lap.restart();
         let episodes = evaluate_baseline(baseline, &specs, config.seed, observer)?;
+        lap.record(&mut timings, &format!("eval_{baseline}"));
         reports.push((
             baseline.to_string(),
             write_policy_episodes(out, baseline.as_str(), &episodes)?,
@@ -214,6 +221,7 @@ pub fn train_and_evaluate(
         let models = std::iter::once(("forefly", &trained))
             .chain(others.iter().map(|(name, m, _)| (*name, m)));
         for (name, m) in models {
+            lap.restart();
             let episodes = evaluate_model(
                 m,
                 &prep.tokenizer,
@@ -223,17 +231,20 @@ pub fn train_and_evaluate(
                 observer,
                 &format!("held-out {name}"),
             )?;
+            lap.record(&mut timings, &format!("held_out_{name}"));
             holdout.push((
                 name.into(),
                 write_policy_episodes(out, &format!("holdout-{name}"), &episodes)?,
             ));
         }
+        lap.restart();
         let episodes = evaluate_baseline(
             Baseline::Bearing,
             &prep.holdout_specs,
             config.seed,
             observer,
         )?;
+        lap.record(&mut timings, "held_out_bearing");
         holdout.push((
             "bearing".into(),
             write_policy_episodes(out, "holdout-bearing", &episodes)?,
@@ -346,4 +357,25 @@ fn results_json(
         }),
     );
     Value::Object(results)
+}
+
+/// Seconds of each evaluation task, for `results.json`'s `timings_s`
+/// (`eval_<policy>`, `held_out_<policy>`), beside the whole `eval`.
+struct Lap(Instant);
+
+impl Lap {
+    fn new() -> Self {
+        Self(Instant::now())
+    }
+
+    /// Starts the next task's clock now.
+    fn restart(&mut self) {
+        self.0 = Instant::now();
+    }
+
+    /// Records the seconds since the last mark as `key`, and marks now.
+    fn record(&mut self, timings: &mut Vec<(String, f64)>, key: &str) {
+        timings.push((key.into(), self.0.elapsed().as_secs_f64()));
+        self.restart();
+    }
 }
