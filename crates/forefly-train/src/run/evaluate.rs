@@ -7,7 +7,7 @@ use forefly_metrics::Episode;
 use forefly_model::{ForeFly, InstructionTokenizer};
 use forefly_sim::EpisodeSpec;
 
-use crate::error::Result;
+use crate::error::{Result, TrainError};
 use crate::observer::Observer;
 
 /// [`forefly_agent::evaluate_model`]: flies `model` (on the plain `device`)
@@ -80,4 +80,186 @@ pub fn evaluate_baseline(
     })?;
     observer.task_done();
     Ok(episodes)
+}
+
+/// A flight's episodes and seconds.
+type Flown = (Vec<Episode>, f64);
+
+/// Evaluation flights the run flies two at a time ([`fly_together`]).
+pub(crate) const CONCURRENT_FLIGHTS: usize = 2;
+
+/// What one flight of a run's evaluation flies.
+#[derive(Clone, Copy)]
+pub(crate) enum Pilot<'a> {
+    /// A network with these inputs, guarded by the run's reflex.
+    Model(&'a ForeFly, Inputs),
+    /// A baseline policy (the run's seed drives the random one).
+    Baseline(Baseline),
+}
+
+/// One flight of a run's evaluation: who flies which episodes, and the
+/// policy's name in the reports.
+#[derive(Clone, Copy)]
+pub(crate) struct Flight<'a> {
+    /// The policy's name (`forefly-shuffled`, `bearing`).
+    pub name: &'a str,
+    /// Who flies.
+    pub pilot: Pilot<'a>,
+    /// The episodes.
+    pub specs: &'a [EpisodeSpec],
+}
+
+impl<'a> Flight<'a> {
+    /// `pilot` on `specs`, reported as `name`.
+    pub(crate) fn new(name: &'a str, pilot: Pilot<'a>, specs: &'a [EpisodeSpec]) -> Self {
+        Self { name, pilot, specs }
+    }
+
+    /// Its rank in the order flights start, longest first: the shuffled
+    /// instructions time out most, views are rendered for the networks and
+    /// for `bearing-avoid`, blank views and the other baselines are quick.
+    fn rank(&self) -> (u8, std::cmp::Reverse<usize>) {
+        let kind = match self.pilot {
+            Pilot::Model(_, i) if i == Inputs::SHUFFLED => 0,
+            Pilot::Model(_, i) if i.views == forefly_agent::Views::Blank => 2,
+            Pilot::Model(..) | Pilot::Baseline(Baseline::BearingAvoid) => 1,
+            Pilot::Baseline(_) => 3,
+        };
+        (kind, std::cmp::Reverse(self.specs.len()))
+    }
+}
+
+/// Flies every flight, [`CONCURRENT_FLIGHTS`] at a time (the longest first,
+/// the next one starting where one ends), and returns each one's episodes
+/// and seconds in list order, or the first error in list order once all
+/// have ended. Each flight's episodes are those it
+/// flies alone, bit for bit: a flight keeps its own lockstep batches and
+/// their two-part split, whatever flies beside it (one flight keeps about
+/// 1.4 of the two cores busy; two keep both). The observer's task is
+/// `task`, one unit per episode of all flights.
+// The run's networks and baselines, the agent's settings, the observer's task.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn fly_together(
+    flights: &[Flight<'_>],
+    tokenizer: &InstructionTokenizer,
+    reflex: Reflex,
+    device: &Device,
+    seed: u64,
+    observer: &dyn Observer,
+    task: &str,
+) -> Result<Vec<Flown>> {
+    let total = flights.iter().map(|f| f.specs.len()).sum();
+    observer.task(task, total, 0);
+    let mut order: Vec<usize> = (0..flights.len()).collect();
+    order.sort_by_key(|&k| flights[k].rank());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let fly_one = |flight: &Flight<'_>| -> Result<Flown> {
+        let clock = std::time::Instant::now();
+        let advance = |_: &Episode| observer.advance(None);
+        let episodes = match flight.pilot {
+            Pilot::Model(model, inputs) => forefly_agent::evaluate_model_with(
+                model,
+                tokenizer,
+                flight.specs,
+                inputs,
+                reflex,
+                device,
+                advance,
+            )?,
+            Pilot::Baseline(baseline) => {
+                forefly_agent::evaluate_baseline(baseline, flight.specs, seed, advance)?
+            }
+        };
+        Ok((episodes, clock.elapsed().as_secs_f64()))
+    };
+    let worker = || -> Vec<(usize, Result<Flown>)> {
+        let mut done = Vec::new();
+        loop {
+            let n = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(&k) = order.get(n) else {
+                return done;
+            };
+            done.push((k, fly_one(&flights[k])));
+        }
+    };
+    let mut slots: Vec<Option<Result<Flown>>> = (0..flights.len()).map(|_| None).collect();
+    std::thread::scope(|scope| -> Result<()> {
+        let handles: Vec<_> = (0..CONCURRENT_FLIGHTS.min(flights.len()))
+            .map(|_| scope.spawn(worker))
+            .collect();
+        let mut panicked = false;
+        for h in handles {
+            match h.join() {
+                Ok(done) => done.into_iter().for_each(|(k, r)| slots[k] = Some(r)),
+                Err(_) => panicked = true,
+            }
+        }
+        if panicked {
+            return Err(TrainError::WorkerPanicked {
+                what: "an evaluation flight",
+            });
+        }
+        Ok(())
+    })?;
+    observer.task_done();
+    slots
+        .into_iter()
+        .map(|s| {
+            s.unwrap_or(Err(TrainError::WorkerPanicked {
+                what: "an evaluation flight",
+            }))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observer::Silent;
+    use forefly_agent::EvalSet;
+    use forefly_model::{DeviceChoice, ForeFlyConfig};
+
+    /// Two at a time, in an order of their own, every flight gives the
+    /// episodes it gives flown alone, bit for bit, in list order.
+    #[test]
+    fn flights_flown_together_are_the_flights_flown_alone() {
+        let device = crate::Devices::new(DeviceChoice::Flex).expect("flex").plain;
+        let model = ForeFlyConfig::tiny().init(&device).expect("tiny");
+        let tokenizer = InstructionTokenizer::builtin().expect("tokenizer");
+        let specs = EvalSet::all(2).specs().expect("specs");
+        let flights = [
+            Flight::new("fixed", Pilot::Baseline(Baseline::Fixed), &specs),
+            Flight::new("true", Pilot::Model(&model, Inputs::TRUE), &specs),
+            Flight::new("blank", Pilot::Model(&model, Inputs::BLANK), &specs[..3]),
+            Flight::new("shuffled", Pilot::Model(&model, Inputs::SHUFFLED), &specs),
+        ];
+        let flown = fly_together(
+            &flights,
+            &tokenizer,
+            Reflex::Depth,
+            &device,
+            0,
+            &Silent,
+            "test",
+        )
+        .expect("flown");
+        assert_eq!(flown.len(), flights.len());
+        for (flight, (episodes, secs)) in flights.iter().zip(&flown) {
+            let alone = match flight.pilot {
+                Pilot::Model(m, inputs) => forefly_agent::evaluate_model_with(
+                    m,
+                    &tokenizer,
+                    flight.specs,
+                    inputs,
+                    Reflex::Depth,
+                    &device,
+                    |_| {},
+                ),
+                Pilot::Baseline(b) => forefly_agent::evaluate_baseline(b, flight.specs, 0, |_| {}),
+            }
+            .expect("alone");
+            assert_eq!(episodes, &alone, "{}", flight.name);
+            assert!(secs.is_finite() && *secs > 0.0);
+        }
+    }
 }

@@ -30,7 +30,7 @@ use crate::observer::Observer;
 use crate::phase::Phase;
 use crate::run::base::{CHECKPOINTS_DIR, LAST_DIR, NO_DAGGER_DIR, Run};
 use crate::run::cache::ENCODER_FILE;
-use crate::run::evaluate::{evaluate_baseline, evaluate_model, evaluate_model_with};
+use crate::run::evaluate::{Flight, Pilot, fly_together};
 use crate::run::lock::RunLock;
 use crate::run::run_config::RunConfig;
 use crate::run::run_log::RunLog;
@@ -133,38 +133,6 @@ pub fn train_and_evaluate(
     }
     let clock = Instant::now();
     let specs = EvalSet::all(config.eval_episodes).specs()?;
-    let mut lap = Lap::new();
-    let episodes = evaluate_model(
-        &model.valid(),
-        &prep.tokenizer,
-        &specs,
-        config.reflex,
-        &devices.plain,
-        observer,
-        "eval forefly",
-    )?;
-    let mut reports: Vec<(String, PolicyReport)> = Vec::new();
-    lap.record(&mut timings, "eval_forefly");
-    reports.push((
-        "forefly".into(),
-        write_policy_episodes(out, "forefly", &episodes)?,
-    ));
-    // The input ablations: another episode's instruction, blank views.
-    for inputs in [Inputs::SHUFFLED, Inputs::BLANK] {
-        let name = format!("forefly{}", inputs.suffix());
-        let episodes = evaluate_model_with(
-            &model.valid(),
-            &prep.tokenizer,
-            &specs,
-            inputs,
-            config.reflex,
-            &devices.plain,
-            observer,
-            &format!("eval {name}"),
-        )?;
-        lap.record(&mut timings, &format!("eval_{name}"));
-        reports.push((name.clone(), write_policy_episodes(out, &name, &episodes)?));
-    }
     // The other networks the run saved: before DAgger (flown on the
     // evaluation episodes too), and the last step's weights beside a weight
     // average (on the held-out training episodes alone: what the average
@@ -185,19 +153,20 @@ pub fn train_and_evaluate(
             others.push((name, m, on_eval));
         }
     }
+    let trained = model.valid();
+    let held_out = !prep.holdout_specs.is_empty() && prep.in_world();
+    // The evaluation's flights (the input ablations: another episode's
+    // instruction, blank views), then the held-out training episodes: the
+    // numbers to tune on (the evaluation episodes are for the final
+    // tables). Flown two at a time; reported in this order.
+    let on_eval = |name: &'static str, pilot| Flight::new(name, pilot, &specs);
+    let mut flights = vec![
+        on_eval("forefly", Pilot::Model(&trained, Inputs::TRUE)),
+        on_eval("forefly-shuffled", Pilot::Model(&trained, Inputs::SHUFFLED)),
+        on_eval("forefly-blank", Pilot::Model(&trained, Inputs::BLANK)),
+    ];
     for (name, m, _) in others.iter().filter(|o| o.2) {
-        lap.restart();
-        let episodes = evaluate_model(
-            m,
-            &prep.tokenizer,
-            &specs,
-            config.reflex,
-            &devices.plain,
-            observer,
-            &format!("eval {name}"),
-        )?;
-        lap.record(&mut timings, &format!("eval_{name}"));
-        reports.push(((*name).into(), write_policy_episodes(out, name, &episodes)?));
+        flights.push(on_eval(name, Pilot::Model(m, Inputs::TRUE)));
     }
     for baseline in [
         Baseline::Random,
@@ -205,50 +174,43 @@ pub fn train_and_evaluate(
         Baseline::Bearing,
         Baseline::BearingAvoid,
     ] {
-        lap.restart();
-        let episodes = evaluate_baseline(baseline, &specs, config.seed, observer)?;
-        lap.record(&mut timings, &format!("eval_{baseline}"));
-        reports.push((
-            baseline.to_string(),
-            write_policy_episodes(out, baseline.as_str(), &episodes)?,
-        ));
+        flights.push(on_eval(baseline.as_str(), Pilot::Baseline(baseline)));
     }
-    // The held-out training episodes, closed loop: the numbers to tune on
-    // (the evaluation episodes above are for the final tables).
-    let mut holdout: Vec<(String, PolicyReport)> = Vec::new();
-    if !prep.holdout_specs.is_empty() && prep.in_world() {
-        let trained = model.valid();
+    let evaluated = flights.len();
+    if held_out {
         let models = std::iter::once(("forefly", &trained))
             .chain(others.iter().map(|(name, m, _)| (*name, m)));
         for (name, m) in models {
-            lap.restart();
-            let episodes = evaluate_model(
-                m,
-                &prep.tokenizer,
-                &prep.holdout_specs,
-                config.reflex,
-                &devices.plain,
-                observer,
-                &format!("held-out {name}"),
-            )?;
-            lap.record(&mut timings, &format!("held_out_{name}"));
-            holdout.push((
-                name.into(),
-                write_policy_episodes(out, &format!("holdout-{name}"), &episodes)?,
-            ));
+            let pilot = Pilot::Model(m, Inputs::TRUE);
+            flights.push(Flight::new(name, pilot, &prep.holdout_specs));
         }
-        lap.restart();
-        let episodes = evaluate_baseline(
-            Baseline::Bearing,
-            &prep.holdout_specs,
-            config.seed,
-            observer,
-        )?;
-        lap.record(&mut timings, "held_out_bearing");
-        holdout.push((
-            "bearing".into(),
-            write_policy_episodes(out, "holdout-bearing", &episodes)?,
-        ));
+        let pilot = Pilot::Baseline(Baseline::Bearing);
+        flights.push(Flight::new("bearing", pilot, &prep.holdout_specs));
+    }
+    let flown = fly_together(
+        &flights,
+        &prep.tokenizer,
+        config.reflex,
+        &devices.plain,
+        config.seed,
+        observer,
+        "eval",
+    )?;
+    let mut reports: Vec<(String, PolicyReport)> = Vec::new();
+    let mut holdout: Vec<(String, PolicyReport)> = Vec::new();
+    for (k, (flight, (episodes, secs))) in flights.iter().zip(flown).enumerate() {
+        if k < evaluated {
+            let report = write_policy_episodes(out, flight.name, &episodes)?;
+            timings.push((format!("eval_{}", flight.name), secs));
+            reports.push((flight.name.to_owned(), report));
+        } else {
+            let file = format!("holdout-{}", flight.name);
+            let report = write_policy_episodes(out, &file, &episodes)?;
+            timings.push((format!("held_out_{}", flight.name), secs));
+            holdout.push((flight.name.to_owned(), report));
+        }
+    }
+    if held_out {
         let sr = |r: &PolicyReport| {
             r.metrics
                 .value(
@@ -357,25 +319,4 @@ fn results_json(
         }),
     );
     Value::Object(results)
-}
-
-/// Seconds of each evaluation task, for `results.json`'s `timings_s`
-/// (`eval_<policy>`, `held_out_<policy>`), beside the whole `eval`.
-struct Lap(Instant);
-
-impl Lap {
-    fn new() -> Self {
-        Self(Instant::now())
-    }
-
-    /// Starts the next task's clock now.
-    fn restart(&mut self) {
-        self.0 = Instant::now();
-    }
-
-    /// Records the seconds since the last mark as `key`, and marks now.
-    fn record(&mut self, timings: &mut Vec<(String, f64)>, key: &str) {
-        timings.push((key.into(), self.0.elapsed().as_secs_f64()));
-        self.restart();
-    }
 }
