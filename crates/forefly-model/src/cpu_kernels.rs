@@ -33,7 +33,7 @@ fn pieces(buf: &mut [f32], piece: usize, f: impl Fn(&mut [f32]) + Sync + Send) {
 }
 
 /// Whether `device` (or the device an autodiff device wraps) is a CPU backend.
-fn on_cpu(device: &Device) -> bool {
+pub(crate) fn on_cpu(device: &Device) -> bool {
     let plain = device.clone().without_autodiff();
     plain == Device::flex() || is_ndarray(&plain)
 }
@@ -91,7 +91,11 @@ fn exp(x: f32) -> f32 {
 
 /// Runs `f` compiled for the widest vector instructions this CPU has
 /// (pulp's run-time dispatch: AVX2 and FMA where present, else the
-/// baseline), so that the loops in it vectorise 8 lanes wide.
+/// baseline), so that the loops in it vectorise 8 lanes wide. Only code
+/// inlined into the dispatched function gets them: `f` (a closure marked
+/// `#[inline(always)]`) and every function it calls must be inlined, or
+/// they run on the baseline's 4-lane SSE2 (as the softmax and SiLU did,
+/// unnoticed, before 2026-12-23).
 #[inline(always)]
 fn vectorized(f: impl FnOnce()) {
     pulp::Arch::new().dispatch(f);
@@ -134,25 +138,31 @@ pub(crate) fn silu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     if !x.is_tracked() {
         let mut y = host(x);
         pieces(&mut y, CHUNK, |chunk| {
-            vectorized(|| {
-                for v in chunk {
-                    *v *= sigmoid(*v);
-                }
-            })
+            vectorized(
+                #[inline(always)]
+                || {
+                    for v in chunk {
+                        *v *= sigmoid(*v);
+                    }
+                },
+            )
         });
         return tensor(y, shape, &device);
     }
     let mut y = host(x.clone().inner());
     let mut c = vec![0.0f32; y.len()];
     let pass = |(ys, cs): (&mut [f32], &mut [f32])| {
-        vectorized(|| {
-            for (v, d) in ys.iter_mut().zip(cs) {
-                let s = sigmoid(*v);
-                let out = *v * s;
-                *d = s + out * (1.0 - s);
-                *v = out;
-            }
-        })
+        vectorized(
+            #[inline(always)]
+            || {
+                for (v, d) in ys.iter_mut().zip(cs) {
+                    let s = sigmoid(*v);
+                    let out = *v * s;
+                    *d = s + out * (1.0 - s);
+                    *v = out;
+                }
+            },
+        )
     };
     if y.len() <= CHUNK {
         pass((&mut y, &mut c));
@@ -185,11 +195,14 @@ pub(crate) fn masked_softmax_untracked(scores: Tensor<4>, masked: Tensor<4, Bool
     let row = shape[3].max(1);
     let rows_per_task = (CHUNK / row).max(1);
     pieces(&mut p, rows_per_task * row, |rows| {
-        vectorized(|| {
-            for block in rows.chunks_mut(ROWS * row) {
-                softmax_rows(block, row);
-            }
-        })
+        vectorized(
+            #[inline(always)]
+            || {
+                for block in rows.chunks_mut(ROWS * row) {
+                    softmax_rows(block, row);
+                }
+            },
+        )
     });
     tensor(p, shape, &device)
 }
@@ -207,6 +220,7 @@ const ROWS: usize = 8;
 /// same (what `Llama`'s padding promises; lanes along a row would regroup the
 /// terms when padding shifts them); the rows' sums advance together, one
 /// independent chain per row, instead of one chain at a time.
+#[inline(always)]
 fn softmax_rows(block: &mut [f32], len: usize) {
     let n = block.len() / len;
     let mut ends = [0usize; ROWS];
@@ -238,6 +252,7 @@ fn softmax_rows(block: &mut [f32], len: usize) {
 }
 
 /// The length of `row` without its trailing `-inf` entries (0 when all are).
+#[inline(always)]
 fn live_len(row: &[f32]) -> usize {
     let masked = |v: &f32| *v == f32::NEG_INFINITY;
     let mut end = row.len();

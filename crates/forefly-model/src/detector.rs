@@ -39,7 +39,16 @@ use burn::config::Config;
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::{log_softmax, relu};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{DType, Device, Tensor, TensorData};
+
+use crate::cpu_kernels::on_cpu;
+use crate::neighbourhood;
+
+/// Whether `t` is an untracked `f32` tensor of a CPU backend (its values in
+/// host memory).
+fn host_f32<const D: usize>(t: &Tensor<D>) -> bool {
+    !t.is_tracked() && t.dtype() == DType::F32 && on_cpu(&t.device())
+}
 
 /// Relative depths are clipped to this many metres (a landmark stands at
 /// most a few metres above its ground; a building's 100 m would swamp the
@@ -202,19 +211,36 @@ impl PixelDetector {
     ///   (`+ (2r+1)² D` with four channels; `D` dilations; `+ 2` with the
     ///   coordinates)
     pub fn neighbourhoods(&self, images: Tensor<4>) -> Tensor<3> {
-        let [b, c, h, w] = images.dims();
-        let device = images.device();
+        let [_, c, h, w] = images.dims();
         let places = pixel_places(h, w);
-        let images = if c >= 4 && self.ray_tan > 0.0 {
-            // cos θ_p of each pixel's ray (square pixels on the image plane).
+        // cos θ_p of each pixel's ray (square pixels on the image plane).
+        let cos = (c >= 4 && self.ray_tan > 0.0).then(|| {
             let t = self.ray_tan;
             let aspect = h as f64 / w as f64;
-            let cos: Vec<f32> = places
+            places
                 .iter()
                 .map(|&[u, v]| {
                     (1.0 / (1.0 + (u * t).powi(2) + (v * t * aspect).powi(2)).sqrt()) as f32
                 })
-                .collect();
+                .collect::<Vec<f32>>()
+        });
+        if host_f32(&images) {
+            self.host_neighbourhoods(images, cos, places)
+        } else {
+            self.tensor_neighbourhoods(images, cos, places)
+        }
+    }
+
+    /// [`neighbourhoods`](Self::neighbourhoods) by tensor ops (any device).
+    fn tensor_neighbourhoods(
+        &self,
+        images: Tensor<4>,
+        cos: Option<Vec<f32>>,
+        places: Vec<[f64; 2]>,
+    ) -> Tensor<3> {
+        let [b, c, h, w] = images.dims();
+        let device = images.device();
+        let images = if let Some(cos) = cos {
             let cos = Tensor::<4>::from_data(TensorData::new(cos, [1, 1, h, w]), &device);
             let depth = images.clone().narrow(1, 3, 1) * cos;
             let mut parts = vec![images.clone().narrow(1, 0, 3), depth];
@@ -277,6 +303,44 @@ impl PixelDetector {
             );
         }
         Tensor::cat(parts, 1).swap_dims(1, 2)
+    }
+
+    /// [`neighbourhoods`](Self::neighbourhoods) gathered in host memory
+    /// ([`crate::neighbourhood`]): the same values, one pass.
+    fn host_neighbourhoods(
+        &self,
+        images: Tensor<4>,
+        cos: Option<Vec<f32>>,
+        places: Vec<[f64; 2]>,
+    ) -> Tensor<3> {
+        let [b, c, h, w] = images.dims();
+        let device = images.device();
+        let mut values = images
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("an f32 tensor of a CPU backend has its f32 values in host memory");
+        if let Some(cos) = &cos {
+            for view in values.chunks_exact_mut(c * h * w) {
+                for (d, k) in view[3 * h * w..4 * h * w].iter_mut().zip(cos) {
+                    *d *= k;
+                }
+            }
+        }
+        // The channel means as the tensor path computes them (burn's
+        // `mean_dim`), so they agree bit for bit.
+        let means = Tensor::<3>::from_data(TensorData::new(values.clone(), [b, c, h * w]), &device)
+            .mean_dim(2)
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("f32 means");
+        let layout = neighbourhood::Layout {
+            radius: self.radius,
+            dilations: &self.dilations,
+            depth_range_m: self.depth_range_m as f32,
+            relative_m: RELATIVE_DEPTH_M as f32,
+            places: (self.places > 0).then_some(places),
+        };
+        neighbourhood::rows(&values, &means, [b, c, h, w], &layout, &device)
     }
 
     /// # Shapes
@@ -398,6 +462,46 @@ mod tests {
             &n[..10],
             &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 10.0, 11.0, 16.5]
         );
+    }
+
+    #[test]
+    fn host_neighbourhoods_are_the_tensor_ops_bit_for_bit() {
+        let device = Device::flex();
+        for (c, ray, places, dilations) in [
+            (4, Some(90.0), true, vec![1, 3]),
+            (4, None, false, vec![2]),
+            (3, Some(90.0), true, vec![1, 3]),
+            (5, Some(60.0), false, vec![1]),
+        ] {
+            let det = PixelDetectorConfig::new(c, 2, 3)
+                .with_dilations(dilations)
+                .with_ray_fov_deg(ray)
+                .with_coordinates(places)
+                .init(&device);
+            let (b, h, w) = (2, 8, 12);
+            let v: Vec<f32> = (0..b * c * h * w)
+                .map(|i| ((i * 7919) % 1009) as f32 / 1009.0)
+                .collect();
+            let x = Tensor::<4>::from_data(TensorData::new(v, [b, c, h, w]), &device);
+            let pl = pixel_places(h, w);
+            let cos = (c >= 4 && ray.is_some()).then(|| {
+                let t = det.ray_tan;
+                let aspect = h as f64 / w as f64;
+                pl.iter()
+                    .map(|&[u, v]| {
+                        (1.0 / (1.0 + (u * t).powi(2) + (v * t * aspect).powi(2)).sqrt()) as f32
+                    })
+                    .collect::<Vec<f32>>()
+            });
+            let host = det.neighbourhoods(x.clone());
+            let ops = det.tensor_neighbourhoods(x, cos, pl);
+            assert_eq!(host.dims(), ops.dims());
+            let (a, o) = (values(host), values(ops));
+            assert!(
+                a.iter().zip(&o).all(|(p, q)| p.to_bits() == q.to_bits()),
+                "{c} channels"
+            );
+        }
     }
 
     #[test]

@@ -24,6 +24,7 @@ mod llama;
 mod llama_config;
 mod lora;
 mod mask;
+mod neighbourhood;
 mod preset;
 mod priming;
 mod rope;

@@ -19,6 +19,8 @@ mod instruction;
 mod kinematics;
 mod planner;
 mod policy;
+mod ray;
+mod ray_tree;
 mod rng;
 mod scene;
 mod semantic;
