@@ -199,8 +199,7 @@ impl Renderer {
                         }
                     };
                     let lambert = 0.55 + 0.45 * hit.normal.dot(&light).max(0.0);
-                    let f = hit.distance_m / vis;
-                    let haze = f * f.sqrt() * 0.85; // f^1.5
+                    let haze = (hit.distance_m / vis).powf(1.5) * 0.85;
                     let rgb = [0, 1, 2].map(|c| {
                         let lit = f64::from(base[c]) * lambert;
                         (lit * (1.0 - haze) + sky[c] * haze).clamp(0.0, 255.0) as u8

@@ -19,8 +19,6 @@ mod instruction;
 mod kinematics;
 mod planner;
 mod policy;
-mod ray;
-mod ray_tree;
 mod rng;
 mod scene;
 mod semantic;

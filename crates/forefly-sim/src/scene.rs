@@ -1,15 +1,13 @@
 //! The city's geometry in a bounding-volume hierarchy (parry's `Bvh`): ray
-//! casts for the cameras (closed-form per solid, [`crate::ray`]) and
-//! swept-sphere tests for collisions (parry's shapes).
+//! casts for the cameras and swept-sphere tests for collisions.
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy};
-use parry3d_f64::query;
+use parry3d_f64::query::{self, Ray, RayCast};
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Shape};
 
 use crate::city::{City, Solid};
-use crate::ray_tree::RayTree;
 
 /// A shape in parry form with its pose.
 #[derive(Debug, Clone)]
@@ -44,8 +42,6 @@ pub struct Hit {
 /// The geometry of a city, ready for queries.
 #[derive(Debug, Clone)]
 pub struct Scene {
-    /// The objects' solids for ray casts.
-    rays: RayTree,
     prims: Vec<(Prim, Isometry3<f64>)>,
     aabbs: Vec<Aabb>,
     bvh: Bvh,
@@ -86,28 +82,42 @@ impl Scene {
             .map(|(p, iso)| p.shape().compute_aabb(iso))
             .collect();
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
-        let rays = RayTree::new(city.objects.iter().map(|o| (o.solid, o.centre)).collect());
-        Self {
-            rays,
-            prims,
-            aabbs,
-            bvh,
-        }
+        Self { prims, aabbs, bvh }
     }
 
     /// The nearest hit along the unit direction `dir` from `origin` within
     /// `max_m` metres, objects and ground plane together.
     pub fn cast_ray(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
+        let ray = Ray::new(*origin, *dir);
         let ground = (dir.z < -1e-9)
             .then(|| -origin.z / dir.z)
             .filter(|&t| t >= 0.0 && t <= max_m);
         let limit = ground.unwrap_or(max_m);
-        match self.rays.cast(origin, dir, limit) {
-            Some((object, t, normal)) if ground.is_none_or(|g| t < g) => Some(Hit {
-                object: Some(object),
-                distance_m: t,
-                normal,
-            }),
+        let best = if self.prims.is_empty() {
+            None
+        } else {
+            self.bvh.cast_ray(&ray, limit, |leaf, best| {
+                let (p, iso) = &self.prims[leaf as usize];
+                match p {
+                    Prim::Cuboid(s) => s.cast_ray(iso, &ray, best, true),
+                    Prim::Cylinder(s) => s.cast_ray(iso, &ray, best, true),
+                    Prim::Ball(s) => s.cast_ray(iso, &ray, best, true),
+                }
+            })
+        };
+        match best {
+            Some((leaf, t)) if ground.is_none_or(|g| t < g) => {
+                let (p, iso) = &self.prims[leaf as usize];
+                let normal = p
+                    .shape()
+                    .cast_ray_and_get_normal(iso, &ray, t + 1e-6, true)
+                    .map_or(-*dir, |i| i.normal);
+                Some(Hit {
+                    object: Some(leaf as usize),
+                    distance_m: t,
+                    normal,
+                })
+            }
             _ => ground.map(|t| Hit {
                 object: None,
                 distance_m: t,
