@@ -109,7 +109,7 @@ fn sigmoid(x: f32) -> f32 {
 
 /// The host buffer of an `f32` tensor on a CPU backend: moved out without a
 /// copy when the buffer is unshared and contiguous.
-fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+pub(crate) fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
         .try_into_vec::<f32>()
         .expect("an f32 tensor of a CPU backend has its f32 values in host memory")

@@ -41,7 +41,7 @@ use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::{log_softmax, relu};
 use burn::tensor::{DType, Device, Tensor, TensorData};
 
-use crate::cpu_kernels::on_cpu;
+use crate::cpu_kernels::{host, on_cpu};
 use crate::neighbourhood;
 
 /// Whether `t` is an untracked `f32` tensor of a CPU backend (its values in
@@ -213,8 +213,18 @@ impl PixelDetector {
     pub fn neighbourhoods(&self, images: Tensor<4>) -> Tensor<3> {
         let [_, c, h, w] = images.dims();
         let places = pixel_places(h, w);
-        // cos θ_p of each pixel's ray (square pixels on the image plane).
-        let cos = (c >= 4 && self.ray_tan > 0.0).then(|| {
+        let cos = self.ray_cosines(c, [h, w], &places);
+        if host_f32(&images) {
+            self.host_neighbourhoods(images, cos, places)
+        } else {
+            self.tensor_neighbourhoods(images, cos, places)
+        }
+    }
+
+    /// `cos θ_p` of each pixel's ray (square pixels on the image plane),
+    /// when the depth channel (of `c >= 4`) is along rays.
+    fn ray_cosines(&self, c: usize, [h, w]: [usize; 2], places: &[[f64; 2]]) -> Option<Vec<f32>> {
+        (c >= 4 && self.ray_tan > 0.0).then(|| {
             let t = self.ray_tan;
             let aspect = h as f64 / w as f64;
             places
@@ -222,13 +232,8 @@ impl PixelDetector {
                 .map(|&[u, v]| {
                     (1.0 / (1.0 + (u * t).powi(2) + (v * t * aspect).powi(2)).sqrt()) as f32
                 })
-                .collect::<Vec<f32>>()
-        });
-        if host_f32(&images) {
-            self.host_neighbourhoods(images, cos, places)
-        } else {
-            self.tensor_neighbourhoods(images, cos, places)
-        }
+                .collect()
+        })
     }
 
     /// [`neighbourhoods`](Self::neighbourhoods) by tensor ops (any device).
@@ -315,10 +320,7 @@ impl PixelDetector {
     ) -> Tensor<3> {
         let [b, c, h, w] = images.dims();
         let device = images.device();
-        let mut values = images
-            .into_data()
-            .try_into_vec::<f32>()
-            .expect("an f32 tensor of a CPU backend has its f32 values in host memory");
+        let mut values = host(images);
         if let Some(cos) = &cos {
             for view in values.chunks_exact_mut(c * h * w) {
                 for (d, k) in view[3 * h * w..4 * h * w].iter_mut().zip(cos) {
@@ -328,11 +330,10 @@ impl PixelDetector {
         }
         // The channel means as the tensor path computes them (burn's
         // `mean_dim`), so they agree bit for bit.
-        let means = Tensor::<3>::from_data(TensorData::new(values.clone(), [b, c, h * w]), &device)
-            .mean_dim(2)
-            .into_data()
-            .try_into_vec::<f32>()
-            .expect("f32 means");
+        let means = host(
+            Tensor::<3>::from_data(TensorData::new(values.clone(), [b, c, h * w]), &device)
+                .mean_dim(2),
+        );
         let layout = neighbourhood::Layout {
             radius: self.radius,
             dilations: &self.dilations,
@@ -484,15 +485,7 @@ mod tests {
                 .collect();
             let x = Tensor::<4>::from_data(TensorData::new(v, [b, c, h, w]), &device);
             let pl = pixel_places(h, w);
-            let cos = (c >= 4 && ray.is_some()).then(|| {
-                let t = det.ray_tan;
-                let aspect = h as f64 / w as f64;
-                pl.iter()
-                    .map(|&[u, v]| {
-                        (1.0 / (1.0 + (u * t).powi(2) + (v * t * aspect).powi(2)).sqrt()) as f32
-                    })
-                    .collect::<Vec<f32>>()
-            });
+            let cos = det.ray_cosines(c, [h, w], &pl);
             let host = det.neighbourhoods(x.clone());
             let ops = det.tensor_neighbourhoods(x, cos, pl);
             assert_eq!(host.dims(), ops.dims());
