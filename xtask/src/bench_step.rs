@@ -29,9 +29,15 @@ pub(crate) struct Args {
     /// one warm-up episode that is not counted).
     #[arg(long, default_value_t = 3)]
     episodes: usize,
-    /// Threads of the pool the step runs on (burn's CPU kernels use it).
+    /// Threads of the pool the step runs on (burn's CPU kernels use it),
+    /// and the parts the flight splits its world steps and forward into.
     #[arg(long, default_value_t = 1)]
     threads: usize,
+    /// Episodes flown in lockstep, one batched forward per step (1: an
+    /// agent alone; 32: the evaluation's batches, with `--threads 2` the
+    /// evaluation's split of the world steps and of the forward).
+    #[arg(long, default_value_t = 1)]
+    lockstep: usize,
     /// Device: flex or ndarray.
     #[arg(long, default_value = "flex")]
     device: String,
@@ -41,8 +47,8 @@ pub(crate) struct Args {
 }
 
 pub(crate) fn run(args: &Args) -> Result<()> {
-    if args.episodes == 0 || args.threads == 0 {
-        bail!("--episodes and --threads must be at least 1");
+    if args.episodes == 0 || args.threads == 0 || args.lockstep == 0 {
+        bail!("--episodes, --threads and --lockstep must be at least 1");
     }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
@@ -72,7 +78,8 @@ fn measure(args: &Args) -> Result<()> {
     }
     .specs()?;
     let config = FlightConfig {
-        lockstep: 1,
+        lockstep: args.lockstep,
+        threads: args.threads,
         reflex: RunConfig::default().reflex,
         ..FlightConfig::for_model(&model)?
     };
@@ -91,6 +98,20 @@ fn measure(args: &Args) -> Result<()> {
     let ms = |s: f64| 1e3 * s / t.steps as f64;
     let step_ms = ms(t.total_s());
     println!("{}", table(&what, args, rollouts.len(), &t, cores));
+    if args.lockstep > 1 {
+        // Each episode's states, its first observation and every step's.
+        let states: usize = rollouts.iter().map(|r| r.poses.len()).sum();
+        let per = |s: f64| 1e3 * s / states as f64;
+        println!(
+            "\n{states} episode states in {} lockstep steps of up to {}: per state world {:.2} ms, ψ {:.2}, policy {:.2}, all {:.2}",
+            t.steps,
+            args.lockstep,
+            per(t.world_s),
+            per(t.encode_s),
+            per(t.policy_s),
+            per(t.total_s())
+        );
+    }
     println!(
         "\n{:.2} ms a step against the target of {TARGET_MS} ms on one core: {}",
         step_ms,

@@ -1,6 +1,8 @@
 //! The city's geometry in a bounding-volume hierarchy (parry's `Bvh`): ray
 //! casts for the cameras and swept-sphere tests for collisions.
 
+use std::cell::Cell;
+
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy};
@@ -44,7 +46,68 @@ pub struct Hit {
 pub struct Scene {
     prims: Vec<(Prim, Isometry3<f64>)>,
     aabbs: Vec<Aabb>,
+    /// Each cylinder grown by [`UPRIGHT_MARGIN_M`] (a default for the
+    /// other solids, never read).
+    uprights: Vec<Upright>,
     bvh: Bvh,
+}
+
+/// How much a cylinder is grown for [`Upright::may_hit`], metres: far above
+/// the closed form's rounding near a grazing ray (about 1e-12 m here) and
+/// GJK's convergence (about 1e-13 m).
+const UPRIGHT_MARGIN_M: f64 = 1e-6;
+
+/// An upright (z-axis) solid cylinder, for a closed-form test that a ray
+/// surely misses it: parry's GJK cast, which gives the rendered distance
+/// and normal, then runs only where the ray may hit.
+#[derive(Debug, Clone, Copy, Default)]
+struct Upright {
+    centre: Point3<f64>,
+    radius_m: f64,
+    half_height_m: f64,
+}
+
+impl Upright {
+    /// False only when the ray from `o` along the unit `d` misses this
+    /// (grown) cylinder, or enters it beyond `max_m` + the margin: then
+    /// the cylinder itself is missed within `max_m` and GJK would say so.
+    fn may_hit(&self, o: &Point3<f64>, d: &Vector3<f64>, max_m: f64) -> bool {
+        let reach = max_m + UPRIGHT_MARGIN_M;
+        let (x, y, z) = (
+            o.x - self.centre.x,
+            o.y - self.centre.y,
+            o.z - self.centre.z,
+        );
+        let (r, hh) = (self.radius_m, self.half_height_m);
+        // The side: where the ray's horizontal track is within the radius.
+        let a = d.x * d.x + d.y * d.y;
+        let (mut t0, mut t1) = if a < 1e-9 {
+            // Nearly vertical: the track moves at most sqrt(a) per metre.
+            if (x * x + y * y).sqrt() > r + a.sqrt() * reach {
+                return false;
+            }
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            let b = x * d.x + y * d.y;
+            let disc = b * b - a * (x * x + y * y - r * r);
+            if disc < 0.0 {
+                return false;
+            }
+            let s = disc.sqrt();
+            ((-b - s) / a, (-b + s) / a)
+        };
+        // The caps: where it is within the height.
+        if d.z.abs() < 1e-12 {
+            if z.abs() > hh {
+                return false;
+            }
+        } else {
+            let (za, zb) = ((-hh - z) / d.z, (hh - z) / d.z);
+            t0 = t0.max(za.min(zb));
+            t1 = t1.min(za.max(zb));
+        }
+        t0 <= t1 && t1 >= 0.0 && t0 <= reach
+    }
 }
 
 impl Scene {
@@ -82,7 +145,27 @@ impl Scene {
             .map(|(p, iso)| p.shape().compute_aabb(iso))
             .collect();
         let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
-        Self { prims, aabbs, bvh }
+        let uprights = city
+            .objects
+            .iter()
+            .map(|o| match o.solid {
+                Solid::Cylinder {
+                    radius,
+                    half_height,
+                } => Upright {
+                    centre: o.centre,
+                    radius_m: radius + UPRIGHT_MARGIN_M,
+                    half_height_m: half_height + UPRIGHT_MARGIN_M,
+                },
+                _ => Upright::default(),
+            })
+            .collect();
+        Self {
+            prims,
+            aabbs,
+            uprights,
+            bvh,
+        }
     }
 
     /// The nearest hit along the unit direction `dir` from `origin` within
@@ -93,6 +176,10 @@ impl Scene {
             .then(|| -origin.z / dir.z)
             .filter(|&t| t >= 0.0 && t <= max_m);
         let limit = ground.unwrap_or(max_m);
+        // A cylinder's GJK cast gives its normal with its distance: kept
+        // for the nearest one, so the hit's normal needs no second cast
+        // (the same call's, bit for bit).
+        let cylinder_hit: Cell<Option<(u32, f64, Vector3<f64>)>> = Cell::new(None);
         let best = if self.prims.is_empty() {
             None
         } else {
@@ -100,7 +187,17 @@ impl Scene {
                 let (p, iso) = &self.prims[leaf as usize];
                 match p {
                     Prim::Cuboid(s) => s.cast_ray(iso, &ray, best, true),
-                    Prim::Cylinder(s) => s.cast_ray(iso, &ray, best, true),
+                    Prim::Cylinder(s) => {
+                        if !self.uprights[leaf as usize].may_hit(origin, dir, best) {
+                            return None;
+                        }
+                        let hit = s.cast_ray_and_get_normal(iso, &ray, best, true)?;
+                        let t = hit.time_of_impact;
+                        if cylinder_hit.get().is_none_or(|(_, kept, _)| t < kept) {
+                            cylinder_hit.set(Some((leaf, t, hit.normal)));
+                        }
+                        Some(t)
+                    }
                     Prim::Ball(s) => s.cast_ray(iso, &ray, best, true),
                 }
             })
@@ -108,10 +205,13 @@ impl Scene {
         match best {
             Some((leaf, t)) if ground.is_none_or(|g| t < g) => {
                 let (p, iso) = &self.prims[leaf as usize];
-                let normal = p
-                    .shape()
-                    .cast_ray_and_get_normal(iso, &ray, t + 1e-6, true)
-                    .map_or(-*dir, |i| i.normal);
+                let normal = match cylinder_hit.get() {
+                    Some((l, kept, n)) if l == leaf && kept == t => n,
+                    _ => p
+                        .shape()
+                        .cast_ray_and_get_normal(iso, &ray, t + 1e-6, true)
+                        .map_or(-*dir, |i| i.normal),
+                };
                 Some(Hit {
                     object: Some(leaf as usize),
                     distance_m: t,
@@ -198,6 +298,67 @@ mod tests {
         assert_eq!(h.object, None);
         assert!((h.distance_m - 5.0).abs() < 1e-12);
         assert!(s.cast_ray(&o, &Vector3::z(), 200.0).is_none());
+    }
+
+    fn upright(centre: Point3<f64>, radius: f64, half: f64) -> (Cylinder, Isometry3<f64>, Upright) {
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+        (
+            Cylinder::new(half, radius),
+            Isometry3::from_parts(centre.coords.into(), turn),
+            Upright {
+                centre,
+                radius_m: radius + UPRIGHT_MARGIN_M,
+                half_height_m: half + UPRIGHT_MARGIN_M,
+            },
+        )
+    }
+
+    #[test]
+    fn the_cylinder_pretest_rules_out_clear_misses_only() {
+        let (_, _, u) = upright(Point3::new(10.0, 0.0, 5.0), 2.0, 5.0);
+        let o = Point3::origin();
+        // Straight at it, past it, above it, behind the origin, beyond reach.
+        assert!(u.may_hit(&o, &Vector3::x(), 100.0));
+        assert!(!u.may_hit(&o, &Vector3::y(), 100.0));
+        assert!(!u.may_hit(&Point3::new(0.0, 0.0, 10.5), &Vector3::x(), 100.0));
+        assert!(!u.may_hit(&Point3::new(20.0, 0.0, 5.0), &Vector3::x(), 100.0));
+        assert!(!u.may_hit(&o, &Vector3::x(), 7.9));
+        assert!(u.may_hit(&o, &Vector3::x(), 8.0));
+        // Inside it: the solid cast's distance is 0.
+        assert!(u.may_hit(&Point3::new(10.0, 0.0, 5.0), &Vector3::y(), 1.0));
+        // Straight down onto its cap, and down beside it.
+        assert!(u.may_hit(&Point3::new(11.0, 0.5, 30.0), &-Vector3::z(), 100.0));
+        assert!(!u.may_hit(&Point3::new(12.5, 0.0, 30.0), &-Vector3::z(), 100.0));
+    }
+
+    proptest::proptest! {
+        /// Wherever parry's GJK cast finds a cylinder within reach, the
+        /// closed-form pretest lets it through (so skipping the cast where
+        /// the pretest says no changes no rendered pixel).
+        #[test]
+        fn the_cylinder_pretest_never_drops_a_gjk_hit(
+            c in (-20.0..20.0f64, -20.0..20.0f64, 0.0..30.0f64),
+            r in 0.2..6.0f64,
+            half in 0.5..20.0f64,
+            o in (-40.0..40.0f64, -40.0..40.0f64, 0.0..60.0f64),
+            d in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+            aim in 0.0..1.0f64,
+            max in 1.0..200.0f64,
+        ) {
+            let centre = Point3::new(c.0, c.1, c.2);
+            let (shape, iso, u) = upright(centre, r, half);
+            let origin = Point3::new(o.0, o.1, o.2);
+            // Half the rays are aimed near the cylinder, so hits and grazes are common.
+            let random = Vector3::new(d.0, d.1, d.2);
+            let towards = centre - origin + Vector3::new(d.0 * r, d.1 * r, d.2 * half) * 1.2;
+            let dir = if aim < 0.5 { towards } else { random };
+            proptest::prop_assume!(dir.norm() > 1e-6);
+            let dir = dir.normalize();
+            let hit = shape.cast_ray(&iso, &Ray::new(origin, dir), max, true);
+            if hit.is_some() {
+                proptest::prop_assert!(u.may_hit(&origin, &dir, max), "{hit:?}");
+            }
+        }
     }
 
     #[test]

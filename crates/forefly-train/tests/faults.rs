@@ -17,8 +17,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use forefly_model::DeviceChoice;
 use forefly_testkit::files::Scratch;
 use forefly_train::{
-    CHECKPOINTS_DIR, Devices, FEATURES_DIR, Flow, Observer, Phase, Progress, RunConfig, RunLock,
-    Silent, TrainError, latest_checkpoint, train_and_evaluate, verify_checkpoint,
+    CHECKPOINTS_DIR, Devices, ENCODER_FILE, FEATURES_DIR, Flow, Observer, Phase, Progress,
+    RunConfig, RunLock, Silent, TrainError, latest_checkpoint, train_and_evaluate,
+    verify_checkpoint,
 };
 
 fn temp(name: &str) -> Scratch {
@@ -127,6 +128,33 @@ impl Observer for SignalAtStep3 {
     }
 }
 
+/// Asks the run to stop after the sixth unit of its pretraining (`ψ` and
+/// the pixel detector train side by side: both halves must stop).
+#[derive(Default)]
+struct StopInPretraining {
+    task: Mutex<String>,
+    units: Mutex<usize>,
+}
+
+impl Observer for StopInPretraining {
+    fn task(&self, name: &str, _len: usize, _done: usize) {
+        *self.task.lock().unwrap_or_else(|p| p.into_inner()) = name.to_owned();
+    }
+    fn advance(&self, _status: Option<&str>) {
+        if self
+            .task
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .starts_with("pretrain")
+        {
+            *self.units.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+        }
+    }
+    fn stop_requested(&self) -> bool {
+        *self.units.lock().unwrap_or_else(|p| p.into_inner()) >= 6
+    }
+}
+
 #[test]
 fn a_second_writer_on_a_live_run_folder_is_refused_naming_the_holder() {
     let devices = Devices::new(DeviceChoice::Flex).expect("flex");
@@ -206,6 +234,30 @@ fn faults_mid_run_stop_it_cleanly_and_resume_repeats_the_losses() {
     );
     train_and_evaluate(&config(), &devices, &signalled, true, &Silent).expect("resume");
     assert_eq!(losses(&signalled), want, "resumed after a stop request");
+
+    // A stop request while ψ and the detector pretrain side by side: both
+    // stop, no encoder is saved, and the resumed run pretrains again and
+    // repeats every loss.
+    let early = temp("stopped-pretraining");
+    let e = train_and_evaluate(
+        &config(),
+        &devices,
+        &early,
+        false,
+        &StopInPretraining::default(),
+    )
+    .map(|_| ())
+    .expect_err("stopped");
+    match &e {
+        TrainError::Stopped { during } => assert!(
+            during.contains("ψ") || during.contains("detector") || during.contains("pretraining"),
+            "{e}"
+        ),
+        other => panic!("expected Stopped, got {other}"),
+    }
+    assert!(!early.join(ENCODER_FILE).exists(), "no encoder saved");
+    train_and_evaluate(&config(), &devices, &early, true, &Silent).expect("resume");
+    assert_eq!(losses(&early), want, "resumed after a stop in pretraining");
 
     // A full disk in stage 1: an error naming the file and ENOSPC, the
     // step-3 checkpoint intact; with space again, --resume repeats the run.

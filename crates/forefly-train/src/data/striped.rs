@@ -48,6 +48,30 @@ where
     Ok(out.into_iter().map(|(_, t)| t).collect())
 }
 
+/// [`striped_map`] on two workers, each running its jobs inside a rayon pool
+/// of its own (half the cores: burn's CPU kernels split their work on the
+/// current pool), for jobs of the network (encoding frames): a job's result
+/// does not depend on which worker ran it.
+pub(crate) fn striped_on_pools<J, T>(
+    jobs: &[J],
+    what: &'static str,
+    f: impl Fn(&J) -> Result<T> + Sync,
+) -> Result<Vec<T>>
+where
+    J: Sync,
+    T: Send,
+{
+    let pools = forefly_agent::thread_pools(2)?;
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    striped_map(
+        jobs,
+        pools.len(),
+        what,
+        || &pools[next.fetch_add(1, std::sync::atomic::Ordering::Relaxed) % pools.len()],
+        |pool, job| pool.install(|| f(job)),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

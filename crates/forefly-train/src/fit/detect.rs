@@ -9,7 +9,7 @@ use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use forefly_agent::image_pixels;
 use forefly_data::{Frames, VIEWS};
-use forefly_model::{DOWN_VIEW, VisualEncoder};
+use forefly_model::{DOWN_VIEW, PixelDetector, VisualEncoder};
 use forefly_sim::{PALETTE, Rng, SemanticClass};
 
 use crate::error::{Result, TrainError};
@@ -86,12 +86,27 @@ pub fn pretrain_detector(
     frames: &[&Frames],
     cfg: &DetectorConfig,
     device: &Device,
-    mut log: impl FnMut(&DetectorLog) -> Result<()>,
+    log: impl FnMut(&DetectorLog) -> Result<()>,
 ) -> Result<VisualEncoder> {
     let (encoder, detector) = encoder.take_detector();
-    let Some(mut det) = detector else {
+    let Some(det) = detector else {
         return Ok(encoder);
     };
+    let size = encoder.image_size();
+    Ok(encoder.with_detector(train_detector(det, size, frames, cfg, device, log)?))
+}
+
+/// [`pretrain_detector`]'s training of `det` alone (views of `size` pixels
+/// a side), returned frozen: what a run trains side by side with `ψ`'s
+/// pretraining, which never touches it.
+pub(crate) fn train_detector(
+    mut det: PixelDetector,
+    size: usize,
+    frames: &[&Frames],
+    cfg: &DetectorConfig,
+    device: &Device,
+    mut log: impl FnMut(&DetectorLog) -> Result<()>,
+) -> Result<PixelDetector> {
     let (classes, colours) = (det.classes(), det.colours());
     if classes != SemanticClass::COUNT - LANDMARK_FROM || colours != PALETTE.len() {
         return Err(TrainError::Mismatch {
@@ -101,7 +116,6 @@ pub fn pretrain_detector(
             got: classes * colours,
         });
     }
-    let size = encoder.image_size();
     let channels = det.channels();
     let n = size * size;
     // Down views with a landmark pixel, and the others: half of every batch
@@ -209,7 +223,7 @@ pub fn pretrain_detector(
             cells: values.2,
         })?;
     }
-    Ok(encoder.with_detector(det.no_grad()))
+    Ok(det.no_grad())
 }
 
 #[cfg(test)]

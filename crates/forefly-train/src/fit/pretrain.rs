@@ -111,8 +111,24 @@ pub fn pretrain_encoder(
     frames: &[&Frames],
     cfg: &PretrainConfig,
     device: &Device,
-    mut log: impl FnMut(&PretrainLog) -> Result<()>,
+    log: impl FnMut(&PretrainLog) -> Result<()>,
 ) -> Result<VisualEncoder> {
+    pretrain_encoder_then(encoder, frames, cfg, device, log, |e| e)
+}
+
+/// [`pretrain_encoder`], `after_first` applied to the encoder once the first
+/// step is taken (burn has then drawn every parameter's initial values, the
+/// encoder's and its pixel detector's, which no step uses: a run takes the
+/// detector out there to train it beside `ψ`).
+pub(crate) fn pretrain_encoder_then(
+    encoder: VisualEncoder,
+    frames: &[&Frames],
+    cfg: &PretrainConfig,
+    device: &Device,
+    mut log: impl FnMut(&PretrainLog) -> Result<()>,
+    after_first: impl FnOnce(VisualEncoder) -> VisualEncoder,
+) -> Result<VisualEncoder> {
+    let mut after_first = Some(after_first);
     let size = encoder.image_size();
     let mut pool = Vec::new();
     for (i, f) in frames.iter().enumerate() {
@@ -311,6 +327,9 @@ pub fn pretrain_encoder(
         }
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optim.step(cfg.lr, net, grads);
+        if let Some(f) = after_first.take() {
+            net.encoder = f(net.encoder);
+        }
         log(&PretrainLog {
             step,
             semantic: values.0,
@@ -320,7 +339,10 @@ pub fn pretrain_encoder(
             pixels: values.4,
         })?;
     }
-    Ok(net.encoder)
+    Ok(match after_first {
+        Some(f) => f(net.encoder),
+        None => net.encoder,
+    })
 }
 
 #[cfg(test)]

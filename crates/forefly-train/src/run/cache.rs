@@ -4,20 +4,22 @@
 //! left them.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::Instant;
 
+use forefly_agent::thread_pools;
 use forefly_data::{EpisodeData, Frames, SampleConfig};
 use forefly_model::{
-    ForeFlyConfig, InstructionTokenizer, VisualEncoder, load_weights, save_weights,
+    ForeFlyConfig, InstructionTokenizer, PixelDetector, VisualEncoder, load_weights, save_weights,
 };
 use forefly_sim::SemanticClass;
 use serde_json::json;
 
 use crate::data::demo::Demo;
 use crate::data::recorded::recorded_demo;
-use crate::error::{Result, io};
-use crate::fit::detect::{DetectorConfig, pretrain_detector};
-use crate::fit::pretrain::{PretrainConfig, pretrain_encoder};
+use crate::error::{Result, TrainError, io};
+use crate::fit::detect::{DetectorConfig, train_detector};
+use crate::fit::pretrain::{PretrainConfig, pretrain_encoder_then};
 use crate::observer::stop_point;
 use crate::phase::Phase;
 use crate::run::base::Run;
@@ -104,20 +106,46 @@ impl Run<'_> {
     }
 
     /// `ψ` initialised from the run's seed, pretrained on `frames` (which
-    /// carry semantics and depth), frozen and saved; its id.
+    /// carry semantics and depth), frozen and saved; its id. The pixel
+    /// detector (where the encoder has one), which `ψ`'s pretraining never
+    /// trains, trains on a thread of its own beside it (on the process's
+    /// rayon pool; `ψ` on a pool of half the cores, then any
+    /// [`pretrain_beside`](Self::pretrain_beside) work): the detector's
+    /// 3,000 steps are the longer part. The weights are bit for bit those
+    /// of training one after the other (each draws its own batches; the
+    /// initial values are drawn as before, see below); the detector's log
+    /// lines follow `ψ`'s.
     pub(crate) fn pretrain(
         &self,
         model: &ForeFlyConfig,
         frames: &[&Frames],
         log: &mut RunLog,
     ) -> Result<(VisualEncoder, String)> {
+        self.pretrain_beside(model, frames, log, (0, || Ok(())))
+            .map(|(encoder, id, ())| (encoder, id))
+    }
+
+    /// [`pretrain`](Self::pretrain), and `beside.1` run on `ψ`'s thread once
+    /// `ψ` is trained, while the detector still trains (work that needs
+    /// neither: the perturbed flights); `beside.0` units of it are counted
+    /// in the task's progress (it advances them itself).
+    pub(crate) fn pretrain_beside<T: Send>(
+        &self,
+        model: &ForeFlyConfig,
+        frames: &[&Frames],
+        log: &mut RunLog,
+        beside: (usize, impl FnOnce() -> Result<T> + Send),
+    ) -> Result<(VisualEncoder, String, T)> {
         let (config, dev, obs) = (self.config, self.devices, self.observer);
+        let (beside_units, beside) = beside;
         // A cache rebuilt on resume (it was damaged) pretrains again: its
         // earlier pretraining lines go, so the log holds one pretraining.
         log.retain(|v| v["phase"] != "pretrain")?;
         let clock = Instant::now();
         dev.train.seed(config.seed ^ 0xe4c0);
         let encoder = model.visual.init(&dev.train)?;
+        let size = encoder.image_size();
+        let with_detector = model.visual.detector.is_some();
         let cfg = PretrainConfig {
             steps: config.pretrain_steps,
             batch: 64,
@@ -128,54 +156,147 @@ impl Run<'_> {
             pixel_weight: 1.0,
             seed: config.seed,
         };
-        obs.task("pretrain ψ", cfg.steps, 0);
+        // 5/2 of ψ's pretraining steps (3,000 by default) unless the run says.
+        let det_cfg = DetectorConfig {
+            steps: config.detector_training_steps(),
+            seed: config.seed,
+            ..DetectorConfig::default()
+        };
+        let det_steps = if with_detector { det_cfg.steps } else { 0 };
+        obs.task(
+            if with_detector {
+                "pretrain ψ and the pixel detector"
+            } else {
+                "pretrain ψ"
+            },
+            cfg.steps + det_steps + beside_units,
+            0,
+        );
         let phase = Phase::Pretrain.to_string();
-        let encoder = pretrain_encoder(encoder, frames, &cfg, &dev.train, |l| {
-            obs.advance(Some(&format!(
-                "pretrain ψ semantic {:.3} depth {:.4} colour {:.3} pairs {:.3} pixels {:.3}",
-                l.semantic, l.depth, l.colour, l.pairs, l.pixels
-            )));
-            log.write(&json!({
-                "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth,
-                "colour": l.colour, "pairs": l.pairs, "pixels": l.pixels
-            }))?;
-            stop_point(obs, "the pretraining of ψ")
-        })?;
+        let pools = thread_pools(2)?;
+        // Which side failed first (0: neither, 1: ψ, 2: the detector): the
+        // other stops at its next step, and the first one's error is the
+        // run's.
+        let failed = AtomicU8::new(0);
+        let sibling = |who: u8| {
+            let other = failed.load(Ordering::Relaxed);
+            if other != 0 && other != who {
+                return Err(TrainError::Stopped {
+                    during: "pretraining (the other half of it failed)".into(),
+                });
+            }
+            Ok(())
+        };
+        let fail = |who: u8| {
+            let _ = failed.compare_exchange(0, who, Ordering::Relaxed, Ordering::Relaxed);
+        };
+        // burn draws a parameter's initial values from the device's one
+        // seeded stream when the parameter is first used: the detector is
+        // taken out of the encoder after ψ's first step (which draws them
+        // all, the detector's too), so every draw comes in the order of
+        // training one after the other.
+        let (hand_over, handed) = std::sync::mpsc::channel::<PixelDetector>();
+        let mut hand_over = Some(hand_over);
+        let mut take_detector = move |e: VisualEncoder| {
+            let (e, det) = e.take_detector();
+            if let (Some(tx), Some(det)) = (hand_over.take(), det) {
+                // The receiver only goes with its thread, after this.
+                let _ = tx.send(det);
+            }
+            e
+        };
+        let (psi, det) = std::thread::scope(|scope| {
+            let det_job = with_detector.then(|| {
+                let (det_cfg, phase, sibling, fail) = (&det_cfg, &phase, &sibling, &fail);
+                scope.spawn(move || {
+                    // None: ψ failed before its first step ended.
+                    let Ok(det) = handed.recv() else {
+                        return Err(TrainError::Stopped {
+                            during: "pretraining (the other half of it failed)".into(),
+                        });
+                    };
+                    let secs = Instant::now();
+                    let mut lines = Vec::new();
+                    let r = train_detector(det, size, frames, det_cfg, &dev.train, |l| {
+                        obs.advance(Some(&format!(
+                            "pixel detector class {:.3} colour {:.3} cells {:.3}",
+                            l.class, l.colour, l.cells
+                        )));
+                        lines.push(json!({
+                            "phase": phase, "detector_step": l.step, "class": l.class,
+                            "colour": l.colour, "cells": l.cells
+                        }));
+                        sibling(2)?;
+                        stop_point(obs, "the pixel detector's training")
+                    });
+                    if r.is_err() {
+                        fail(2);
+                    }
+                    r.map(|d| (d, lines, secs.elapsed().as_secs_f64()))
+                })
+            });
+            let secs = Instant::now();
+            let psi = pools[0].install(|| {
+                pretrain_encoder_then(encoder, frames, &cfg, &dev.train, |l| {
+                    obs.advance(Some(&format!(
+                        "pretrain ψ semantic {:.3} depth {:.4} colour {:.3} pairs {:.3} pixels {:.3}",
+                        l.semantic, l.depth, l.colour, l.pairs, l.pixels
+                    )));
+                    log.write(&json!({
+                        "phase": phase, "step": l.step, "semantic": l.semantic, "depth": l.depth,
+                        "colour": l.colour, "pairs": l.pairs, "pixels": l.pixels
+                    }))?;
+                    sibling(1)?;
+                    stop_point(obs, "the pretraining of ψ")
+                }, &mut take_detector)
+            });
+            // A failed ψ drops the sender: the detector's thread ends.
+            drop(take_detector);
+            let psi = psi.map(|e| (e, secs.elapsed().as_secs_f64()));
+            // The side job on ψ's core while the detector trains.
+            let psi = psi.and_then(|(e, s)| {
+                sibling(1)?;
+                Ok((e, s, beside()?))
+            });
+            if psi.is_err() {
+                fail(1);
+            }
+            let det = det_job.map(|h| {
+                h.join().unwrap_or(Err(TrainError::WorkerPanicked {
+                    what: "the pixel detector's training",
+                }))
+            });
+            (psi, det)
+        });
         obs.task_done();
-        let encoder = if model.visual.detector.is_some() {
-            // 5/2 of ψ's pretraining steps (3,000 by default) unless the
-            // run says.
-            let det = DetectorConfig {
-                steps: config.detector_training_steps(),
-                seed: config.seed,
-                ..DetectorConfig::default()
-            };
-            obs.task("pretrain the pixel detector", det.steps, 0);
-            let encoder = pretrain_detector(encoder, frames, &det, &dev.train, |l| {
-                obs.advance(Some(&format!(
-                    "pixel detector class {:.3} colour {:.3} cells {:.3}",
-                    l.class, l.colour, l.cells
-                )));
-                log.write(&json!({
-                    "phase": phase, "detector_step": l.step, "class": l.class, "colour": l.colour,
-                    "cells": l.cells
-                }))?;
-                stop_point(obs, "the pixel detector's training")
-            })?;
-            obs.task_done();
-            encoder
-        } else {
-            encoder
+        let (encoder, psi_s, side, det) = match (psi, det, failed.load(Ordering::Relaxed)) {
+            (_, Some(Err(e)), 2) | (Err(e), _, _) => return Err(e),
+            (_, Some(Err(e)), _) => return Err(e),
+            (Ok((encoder, s, side)), det, _) => (encoder, s, side, det.transpose()?),
+        };
+        let (encoder, timing) = match det {
+            Some((det, lines, det_s)) => {
+                for line in &lines {
+                    log.write(line)?;
+                }
+                (
+                    encoder.with_detector(det),
+                    format!(
+                        "ψ {} steps in {psi_s:.1} s, the pixel detector {} steps in {det_s:.1} s, side by side",
+                        cfg.steps, det_cfg.steps
+                    ),
+                )
+            }
+            None => (encoder, format!("{} steps", cfg.steps)),
         };
         let encoder = encoder.frozen();
         let enc_path = self.out.join(ENCODER_FILE);
         save_weights(&encoder, &enc_path)?;
         obs.note(&format!(
-            "ψ pretrained in {:.1} s ({} steps)",
-            clock.elapsed().as_secs_f64(),
-            cfg.steps
+            "ψ pretrained in {:.1} s ({timing})",
+            clock.elapsed().as_secs_f64()
         ));
-        Ok((encoder, encoder_id(&enc_path)?))
+        Ok((encoder, encoder_id(&enc_path)?, side))
     }
 
     /// Encodes `ep` with `encoder` (plain device) into a demonstration,

@@ -9,21 +9,21 @@ use std::path::Path;
 use std::time::Instant;
 
 use burn::module::Module;
-use forefly_data::{Dataset, EpisodeData, Frames, SampleConfig};
+use forefly_data::{Dataset, EpisodeData, Frames};
 use forefly_model::{ForeFlyConfig, InstructionTokenizer, VisualEncoder};
 use forefly_sim::{EpisodeSpec, PlannerConfig, Purpose, WorldCache};
 
 use crate::data::demo::Demo;
 use crate::data::demonstrations::{DemonstrationSet, render_demonstrations};
-use crate::data::perturbed::{PERTURB_CORRELATION, PerturbConfig, perturbed_flight, perturbed_id};
+use crate::data::perturbed::PerturbedFlight;
 use crate::data::recorded::{
     DataPlan, DataRecord, PRETRAIN_MAX_EPISODES, matches_world, world_specs,
 };
+use crate::data::striped::striped_on_pools;
 use crate::error::{Result, TrainError};
 use crate::fit::presence::held_out_scores;
 use crate::observer::stop_point;
 use crate::run::base::Run;
-use crate::run::cache::FEATURES_DIR;
 use crate::run::run_log::RunLog;
 
 /// Demonstrations with cached features and the frozen pretrained encoder.
@@ -80,12 +80,12 @@ impl Run<'_> {
     /// network shaped as `model`, read from the run folder where an earlier
     /// (interrupted) run left them. Pretraining steps go to `log`.
     pub fn prepare(&self, model: &ForeFlyConfig, log: &mut RunLog) -> Result<Prepared> {
-        let mut prep = match &self.config.data {
+        let (mut prep, flown) = match &self.config.data {
             None => self.prepare_world(model, log)?,
-            Some(dir) => self.prepare_recorded(model, log, dir)?,
+            Some(dir) => (self.prepare_recorded(model, log, dir)?, None),
         };
         let clock = Instant::now();
-        prep.perturbed = self.perturbed(model, &prep)?;
+        prep.perturbed = self.perturbed(model, &prep, flown)?;
         if !prep.perturbed.is_empty() {
             prep.timings
                 .push(("perturbed".into(), clock.elapsed().as_secs_f64()));
@@ -93,92 +93,24 @@ impl Run<'_> {
         Ok(prep)
     }
 
-    /// The perturbed demonstrations of the first
-    /// [`crate::RunConfig::perturbed_episodes`] training episodes (none for
-    /// data the built-in world cannot fly), read from the feature cache
-    /// where an earlier run left them.
-    fn perturbed(&self, model: &ForeFlyConfig, prep: &Prepared) -> Result<Vec<Demo>> {
-        let (config, obs) = (self.config, self.observer);
-        let n = config.perturbed_episodes.min(prep.specs.len());
-        if n == 0 || !prep.in_world() {
-            return Ok(Vec::new());
-        }
-        let specs = &prep.specs[..n];
-        let feat_dir = self.out.join(FEATURES_DIR);
-        let ids: Vec<String> = specs.iter().map(perturbed_id).collect();
-        let cached: Vec<&String> = ids
-            .iter()
-            .filter(|id| feat_dir.join(format!("{id}.json")).is_file())
-            .collect();
-        let d = model.llm.d_model;
-        if cached.len() == ids.len() {
-            let read: Result<Vec<Demo>> = ids
-                .iter()
-                .map(|id| {
-                    Demo::load(
-                        &feat_dir.join(id),
-                        &prep.encoder_id,
-                        d,
-                        &SampleConfig::default(),
-                    )
-                })
-                .collect();
-            match read {
-                Ok(demos) => return Ok(demos),
-                // Never reused damaged: flown and encoded again below.
-                Err(e) => obs.note(&format!(
-                    "the perturbed flights' cache is damaged ({e}): rebuilding it"
-                )),
-            }
-        }
-        let cfg = PerturbConfig {
-            sigma_deg: config.perturb_deg,
-            correlation: PERTURB_CORRELATION,
-            max_deviation_m: config.dagger_max_deviation_m,
-            seed: config.seed,
-        };
-        let size = model.visual.image_size;
-        obs.task("perturbed flights", n, 0);
-        let flights = crate::data::striped::striped_map(
-            specs,
-            config.threads,
-            "perturbed flights",
-            || (),
-            |(), spec| {
-                let flight = perturbed_flight(spec, size, &cfg)?;
-                obs.advance(None);
-                Ok(flight)
-            },
-        );
-        obs.task_done();
-        let flights = flights?;
-        let plain = prep.encoder.valid();
-        let mut demos = Vec::with_capacity(n);
-        for flight in flights.into_iter().flatten() {
-            let demo = flight.demo(&prep.tokenizer, &plain, &self.devices.plain)?;
-            demo.save(&feat_dir.join(&demo.id), &prep.encoder_id)?;
-            demos.push(demo);
-        }
-        obs.note(&format!(
-            "{} perturbed demonstrations ({} states, yaw noise {} deg)",
-            demos.len(),
-            demos.iter().map(|d| d.samples.len()).sum::<usize>(),
-            config.perturb_deg
-        ));
-        Ok(demos)
-    }
-
-    fn prepare_world(&self, model: &ForeFlyConfig, log: &mut RunLog) -> Result<Prepared> {
+    /// The demonstrations, pretrained encoder and features of the built-in
+    /// world, and the perturbed flights where they were flown beside the
+    /// detector's training (`None`: the cache was read, or none are asked).
+    fn prepare_world(
+        &self,
+        model: &ForeFlyConfig,
+        log: &mut RunLog,
+    ) -> Result<(Prepared, Option<Vec<Option<PerturbedFlight>>>)> {
         let (config, obs) = (self.config, self.observer);
         let mut timings = Vec::new();
         let tokenizer = InstructionTokenizer::builtin()?;
         let clock = Instant::now();
         let mut specs = self.training_specs()?;
         let ids: Vec<&str> = specs.iter().map(|s| s.id.as_str()).collect();
-        let (encoder, encoder_id, mut demos) = match self.cached(model, &ids)? {
+        let (encoder, encoder_id, mut demos, flown) = match self.cached(model, &ids)? {
             Some(c) => {
                 timings.push(("cache".into(), clock.elapsed().as_secs_f64()));
-                (c.encoder, c.encoder_id, c.demos)
+                (c.encoder, c.encoder_id, c.demos, None)
             }
             None => {
                 let size = model.visual.image_size;
@@ -199,7 +131,20 @@ impl Run<'_> {
                     .take(PRETRAIN_MAX_EPISODES)
                     .map(|e| &e.frames)
                     .collect();
-                let (encoder, encoder_id) = self.pretrain(model, &frames, log)?;
+                // The perturbed flights need no network: flown on ψ's core
+                // once ψ is trained, beside the detector's training.
+                let n_perturbed = config.perturbed_episodes.min(config.episodes);
+                let perturb_specs = &specs[..n_perturbed];
+                let (encoder, encoder_id, flown) = self.pretrain_beside(
+                    model,
+                    &frames,
+                    log,
+                    (n_perturbed, || {
+                        (n_perturbed > 0)
+                            .then(|| self.fly_perturbed(perturb_specs, size, 1))
+                            .transpose()
+                    }),
+                )?;
                 timings.push(("pretrain".into(), clock.elapsed().as_secs_f64()));
                 let clock = Instant::now();
                 obs.task("encode ψ", episodes.len(), 0);
@@ -210,8 +155,10 @@ impl Run<'_> {
                     .map(|e| &e.frames)
                     .collect();
                 self.score_held_out(&plain, &held, log)?;
-                let mut demos = Vec::with_capacity(episodes.len());
-                for (ep, spec) in episodes.iter().zip(&specs) {
+                // Two workers, each on a rayon pool of its own (a demonstration's
+                // features do not depend on which encodes it).
+                let jobs: Vec<(&EpisodeData, &EpisodeSpec)> = episodes.iter().zip(&specs).collect();
+                let demos = striped_on_pools(&jobs, "the feature cache", |&(ep, spec)| {
                     let demo = self.encode_demo(ep, (&plain, &tokenizer, &encoder_id))?;
                     if demo.id != spec.id {
                         return Err(TrainError::DemoOrder {
@@ -219,22 +166,23 @@ impl Run<'_> {
                             episode: spec.id.clone(),
                         });
                     }
-                    demos.push(demo);
                     obs.advance(None);
                     stop_point(obs, "the feature cache")?;
-                }
+                    Ok(demo)
+                });
                 obs.task_done();
+                let demos = demos?;
                 timings.push(("features".into(), clock.elapsed().as_secs_f64()));
                 obs.note(&format!(
                     "features cached in {:.1} s",
                     clock.elapsed().as_secs_f64()
                 ));
-                (encoder, encoder_id, demos)
+                (encoder, encoder_id, demos, flown)
             }
         };
         let holdout = demos.split_off(config.episodes);
         let holdout_specs = specs.split_off(config.episodes);
-        Ok(Prepared {
+        let prepared = Prepared {
             tokenizer,
             encoder,
             encoder_id,
@@ -245,7 +193,8 @@ impl Run<'_> {
             perturbed: Vec::new(),
             recorded: None,
             timings,
-        })
+        };
+        Ok((prepared, flown))
     }
 
     /// The encoder's presence head and pixel detector (where it has them)
