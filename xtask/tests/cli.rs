@@ -414,6 +414,24 @@ fn bench_step_times_a_closed_loop_step() {
         "{out}"
     );
     refused(&["bench-step", "--threads", "0"], &["--threads"]);
+    // The evaluation's batched step: also per episode state.
+    let o = xtask(&[
+        "bench-step",
+        "--episodes",
+        "2",
+        "--lockstep",
+        "2",
+        "--threads",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("| default tiny, fresh weights | flex | 2 | 2 |")
+            && out.contains("lockstep steps of up to 2: per state world"),
+        "{out}"
+    );
+    refused(&["bench-step", "--lockstep", "0"], &["--lockstep"]);
 }
 
 #[test]
