@@ -269,11 +269,12 @@ impl Run<'_> {
             (psi, det)
         });
         obs.task_done();
-        let (encoder, psi_s, side, det) = match (psi, det, failed.load(Ordering::Relaxed)) {
-            (_, Some(Err(e)), 2) | (Err(e), _, _) => return Err(e),
-            (_, Some(Err(e)), _) => return Err(e),
-            (Ok((encoder, s, side)), det, _) => (encoder, s, side, det.transpose()?),
-        };
+        // The half that failed first gives the error.
+        let (encoder, psi_s, side, det) =
+            match (psi, det.transpose(), failed.load(Ordering::Relaxed)) {
+                (_, Err(e), 2) | (Err(e), _, _) => return Err(e),
+                (Ok((encoder, s, side)), det, _) => (encoder, s, side, det?),
+            };
         let (encoder, timing) = match det {
             Some((det, lines, det_s)) => {
                 for line in &lines {

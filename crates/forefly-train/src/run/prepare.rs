@@ -132,16 +132,22 @@ impl Run<'_> {
                     .map(|e| &e.frames)
                     .collect();
                 // The perturbed flights need no network: flown on ψ's core
-                // once ψ is trained, beside the detector's training.
+                // once ψ is trained, beside the detector's training (on
+                // every core without a detector).
                 let n_perturbed = config.perturbed_episodes.min(config.episodes);
                 let perturb_specs = &specs[..n_perturbed];
+                let threads = if model.visual.detector.is_some() {
+                    1
+                } else {
+                    config.threads
+                };
                 let (encoder, encoder_id, flown) = self.pretrain_beside(
                     model,
                     &frames,
                     log,
                     (n_perturbed, || {
                         (n_perturbed > 0)
-                            .then(|| self.fly_perturbed(perturb_specs, size, 1))
+                            .then(|| self.fly_perturbed(perturb_specs, size, threads))
                             .transpose()
                     }),
                 )?;
