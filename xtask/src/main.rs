@@ -85,7 +85,32 @@ enum Command {
     Validate(validate::Args),
 }
 
+/// mimalloc's `mi_option_purge_delay` (its `mi_option_e`, the same index in
+/// mimalloc 2 and 3; libmimalloc-sys does not export it).
+#[cfg(not(test))]
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
+/// Keeps the memory mimalloc has taken from the kernel instead of purging
+/// unused pages after a second: a closed-loop step allocates and frees the
+/// same ~80 MB of tensors (the detector's pixel rows) every ~100 ms, and each
+/// purge made the next steps fault those pages in again and the kernel zero
+/// them (an evaluation flight of 32 episodes: 114,958 page faults, 792 with
+/// this; 3-6 % less CPU time; docs/perf.md). The process's peak memory does
+/// not change (it is the same allocations), only that it is kept until exit.
+#[cfg(not(test))]
+fn keep_allocator_pages() {
+    #[allow(unsafe_code)]
+    // SAFETY: `mi_option_set` takes an option index and a value, both plain
+    // integers; it is not thread safe, and this runs first in `main`,
+    // before any thread is started.
+    unsafe {
+        libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1);
+    }
+}
+
 fn main() -> std::process::ExitCode {
+    #[cfg(not(test))]
+    keep_allocator_pages();
     let cli = Cli::parse();
     if let Err(e) = signals::install() {
         eprintln!("warning: SIGINT / SIGTERM will end the process at once: {e}");
