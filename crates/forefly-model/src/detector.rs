@@ -364,6 +364,21 @@ impl PixelDetector {
     /// - images: `[B, C, H, W]`, `H` and `W` multiples of 4 -> `[B, 17, L * K]`
     pub fn pair_scores(&self, images: Tensor<4>) -> Tensor<3> {
         let [b, _, h, w] = images.dims();
+        if b > 1 && host_f32(&images) {
+            // Untracked on a CPU: one view at a time, so its pixel rows
+            // (2.4 MB at 48 x 48) and hidden layers stay in the caches
+            // between the gather and the matrix products (a batch of 32 down
+            // views was 75 MB of rows written, then read back from memory).
+            // A pixel row's products do not depend on how many rows are
+            // multiplied with it, so the scores are the batch's bit for bit
+            // (a test below; every episode of an evaluation flight the
+            // same); `ψ` of a closed-loop step about 10 % faster
+            // (docs/history/36).
+            let views: Vec<Tensor<3>> = (0..b)
+                .map(|k| self.pool(self.forward(images.clone().narrow(0, k, 1)), [1, h, w]))
+                .collect();
+            return Tensor::cat(views, 0);
+        }
         self.pool(self.forward(images), [b, h, w])
     }
 
@@ -438,6 +453,40 @@ mod tests {
 
     fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         t.into_data().convert::<f32>().try_to_vec().expect("f32")
+    }
+
+    /// Scored one view at a time (the untracked CPU path), a batch of down
+    /// views gets the scores of the whole batch in one pass, bit for bit, at
+    /// the default run's sizes (48 x 48 RGB-D views, 7 classes, 8 colours,
+    /// ray depth, pixel places, mean pooling) and at another.
+    #[test]
+    fn views_scored_one_at_a_time_are_the_batch_bit_for_bit() {
+        let device = Device::flex();
+        for (side, mean_pool) in [(48, true), (20, false)] {
+            let det = PixelDetectorConfig::new(4, 7, 8)
+                .with_ray_fov_deg(Some(90.0))
+                .with_coordinates(true)
+                .with_mean_pool(mean_pool)
+                .init(&device);
+            let b = 5;
+            let n = b * 4 * side * side;
+            // Blocky scenes, so some pixels look like landmarks.
+            let v: Vec<f32> = (0..n)
+                .map(|i| {
+                    let (y, x) = ((i / side) % side, i % side);
+                    (((y / 3 * 7 + x / 4 * 13 + i / (side * side) * 5) % 17) as f32) / 17.0
+                })
+                .collect();
+            let images = Tensor::<4>::from_data(TensorData::new(v, [b, 4, side, side]), &device);
+            let batch = det.pool(det.forward(images.clone()), [b, side, side]);
+            let views = det.pair_scores(images);
+            assert_eq!(views.dims(), batch.dims());
+            let (views, batch) = (values(views), values(batch));
+            assert!(
+                views.iter().zip(&batch).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "side {side}"
+            );
+        }
     }
 
     #[test]
