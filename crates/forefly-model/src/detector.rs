@@ -483,7 +483,10 @@ mod tests {
             assert_eq!(views.dims(), batch.dims());
             let (views, batch) = (values(views), values(batch));
             assert!(
-                views.iter().zip(&batch).all(|(a, b)| a.to_bits() == b.to_bits()),
+                views
+                    .iter()
+                    .zip(&batch)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
                 "side {side}"
             );
         }
