@@ -85,20 +85,19 @@ enum Command {
     Validate(validate::Args),
 }
 
-/// mimalloc's `mi_option_purge_delay` (its `mi_option_e`, the same index in
-/// mimalloc 2 and 3; libmimalloc-sys does not export it).
-#[cfg(not(test))]
-const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
-
 /// Keeps the memory mimalloc has taken from the kernel instead of purging
 /// unused pages after a second: a closed-loop step allocates and frees the
 /// same ~80 MB of tensors (the detector's pixel rows) every ~100 ms, and each
 /// purge made the next steps fault those pages in again and the kernel zero
-/// them (an evaluation flight of 32 episodes: 114,958 page faults, 792 with
-/// this; 3-6 % less CPU time; docs/perf.md). The process's peak memory does
-/// not change (it is the same allocations), only that it is kept until exit.
+/// them (an evaluation flight of 32 episodes: 114,958 page faults, 750 with
+/// this, 3-6 % less CPU time; its peak resident memory 384 -> 438 MB, the
+/// pages being kept until exit; docs/history/36). Not in the unit tests,
+/// whose allocator is not mimalloc.
 #[cfg(not(test))]
 fn keep_allocator_pages() {
+    /// mimalloc's `mi_option_purge_delay` (its `mi_option_e`, the same index
+    /// in mimalloc 2 and 3; libmimalloc-sys does not export it).
+    const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
     #[allow(unsafe_code)]
     // SAFETY: `mi_option_set` takes an option index and a value, both plain
     // integers; it is not thread safe, and this runs first in `main`,
