@@ -53,9 +53,10 @@ pub(crate) struct Args {
     /// Split: seen, unseen_map, unseen_object, or all.
     #[arg(long, default_value = "all")]
     split: String,
-    /// Episodes per split. A checkpoint's flights of one episode list are
-    /// reproducible bit for bit (`--episodes 100` repeats a training run's
-    /// own evaluation); another list gives each episode other batch
+    /// Episodes per split. A checkpoint's flights are reproducible bit for
+    /// bit, and each split flies as a lockstep flight of its own, so
+    /// `--episodes 100` repeats a training run's own evaluation, with
+    /// `--split` too; another count gives each episode other batch
     /// neighbours (32 fly in lockstep), which changes the last bits of its
     /// actions and, now and then, how a closed-loop flight ends.
     #[arg(long, default_value_t = 20)]

@@ -15,7 +15,7 @@ use forefly_sim::{EnvConfig, EpisodeSpec, PlannerConfig, Purpose, SimEnv, WorldC
 use crate::baseline::Baseline;
 use crate::error::{AgentError, Result, io};
 use crate::flight::{FlightConfig, fly};
-use crate::inputs::Inputs;
+use crate::inputs::{Inputs, Views};
 use crate::reflex::Reflex;
 
 /// The evaluation episodes: the first `per_split` of each split's held-out
@@ -83,7 +83,8 @@ pub fn evaluate_model(
 /// [`evaluate_model`] with `inputs` in place of the true instruction and
 /// views (an input ablation, [`Inputs`]) and the actions guarded by
 /// `reflex`; the records keep each episode's target and route, and the
-/// instruction it was flown with.
+/// instruction it was flown with. The episodes fly in [`flight_parts`], one
+/// after the other.
 pub fn evaluate_model_with(
     model: &ForeFly,
     tokenizer: &InstructionTokenizer,
@@ -93,13 +94,56 @@ pub fn evaluate_model_with(
     device: &Device,
     mut on_done: impl FnMut(&Episode),
 ) -> Result<Vec<Episode>> {
-    let flown = inputs.specs(specs);
+    let mut episodes = Vec::with_capacity(specs.len());
+    for part in flight_parts(specs, inputs) {
+        episodes.extend(evaluate_part(
+            model,
+            tokenizer,
+            &part,
+            inputs.views,
+            reflex,
+            device,
+            &mut on_done,
+        )?);
+    }
+    Ok(episodes)
+}
+
+/// The parts a model's flight of `specs` with `inputs` flies in, in order:
+/// the episodes as flown (the instructions paired over the whole list,
+/// [`Inputs::specs`]) cut where the split changes. Each part is a lockstep
+/// flight of its own ([`fly`]: 32 episodes at a time, a slot refilled as
+/// one ends), so the parts of one flight can fly side by side, and a
+/// split's episodes do not depend on the other splits of the list.
+pub fn flight_parts(specs: &[EpisodeSpec], inputs: Inputs) -> Vec<Vec<EpisodeSpec>> {
+    let mut parts: Vec<Vec<EpisodeSpec>> = Vec::new();
+    for spec in inputs.specs(specs) {
+        match parts.last_mut() {
+            Some(part) if part[0].split == spec.split => part.push(spec),
+            _ => parts.push(vec![spec]),
+        }
+    }
+    parts
+}
+
+/// One of [`flight_parts`] flown: `model` on `part` (the instructions as
+/// given) with `views`, guarded by `reflex`; `on_done` as in
+/// [`evaluate_model`].
+pub fn evaluate_part(
+    model: &ForeFly,
+    tokenizer: &InstructionTokenizer,
+    part: &[EpisodeSpec],
+    views: Views,
+    reflex: Reflex,
+    device: &Device,
+    mut on_done: impl FnMut(&Episode),
+) -> Result<Vec<Episode>> {
     let config = FlightConfig {
-        views: inputs.views,
+        views,
         reflex,
         ..FlightConfig::for_model(model)?
     };
-    let rollouts = fly(model, tokenizer, &flown, &config, device, |r| {
+    let rollouts = fly(model, tokenizer, part, &config, device, |r| {
         on_done(&r.episode)
     })?;
     Ok(rollouts.into_iter().map(|r| r.episode).collect())
@@ -251,5 +295,31 @@ mod tests {
             assert_eq!(got.path, want.path, "{}", spec.id);
             assert_eq!((got.stopped, got.collided), (want.stopped, want.collided));
         }
+    }
+
+    #[test]
+    fn a_flight_flies_split_by_split_with_the_whole_lists_pairing() {
+        let specs = EvalSet::all(3).specs().expect("specs");
+        for inputs in [Inputs::TRUE, Inputs::SHUFFLED, Inputs::BLANK] {
+            let parts = flight_parts(&specs, inputs);
+            let splits: Vec<Split> = parts.iter().map(|p| p[0].split).collect();
+            assert_eq!(splits, Split::ALL.to_vec());
+            assert!(
+                parts
+                    .iter()
+                    .all(|p| p.len() == 3 && p.iter().all(|s| s.split == p[0].split))
+            );
+            assert_eq!(parts.concat(), inputs.specs(&specs), "{inputs:?}");
+            // A split flown alone is paired as in the whole list.
+            assert_eq!(flight_parts(&specs[6..], inputs), parts[2..].to_vec());
+        }
+        // A list that comes back to a split starts a new part there.
+        let mixed = [specs[0].clone(), specs[3].clone(), specs[1].clone()];
+        let lens: Vec<usize> = flight_parts(&mixed, Inputs::TRUE)
+            .iter()
+            .map(Vec::len)
+            .collect();
+        assert_eq!(lens, [1, 1, 1]);
+        assert!(flight_parts(&[], Inputs::SHUFFLED).is_empty());
     }
 }

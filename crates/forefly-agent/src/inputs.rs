@@ -114,14 +114,16 @@ pub const SHUFFLE_SEED: u64 = 17;
 /// `specs` with each episode's instruction replaced by that of another
 /// episode of the same split whose target's description differs: episode
 /// `i` of a split's `n` takes that of episode `(i + k) mod n`, `k` drawn
-/// from `seed` in `1..n`, moving on to the next index while the target's
+/// from `seed` and the split in `1..n`, moving on to the next index while the target's
 /// description is the same. Deterministic; targets, starts and routes are
 /// kept. An episode whose split has no other target description keeps its
 /// own instruction (a split of one episode, say).
 pub fn shuffle_instructions(specs: &[EpisodeSpec], seed: u64) -> Vec<EpisodeSpec> {
     let mut out = specs.to_vec();
-    let mut rng = forefly_sim::Rng::derive(seed, 0x5807);
-    for split in forefly_metrics::Split::ALL {
+    for (s, split) in forefly_metrics::Split::ALL.into_iter().enumerate() {
+        // A split's own draw: its pairing does not depend on the other
+        // splits of the list.
+        let mut rng = forefly_sim::Rng::derive(seed, 0x5807 ^ ((s as u64) << 16));
         let members: Vec<usize> = (0..specs.len())
             .filter(|&i| specs[i].split == split)
             .collect();

@@ -61,7 +61,7 @@ pub use encode::image_pixels;
 pub use error::{AgentError, Result};
 pub use evaluate::{
     BASELINE_THREADS, EvalSet, PolicyReport, evaluate_baseline, evaluate_model,
-    evaluate_model_with, report, write_policy_episodes,
+    evaluate_model_with, evaluate_part, flight_parts, report, write_policy_episodes,
 };
 pub use features::{EpisodeFeatures, FEATURES_KEY};
 pub use flight::{FlightConfig, FlightTimes, Rollout, fly, fly_timed, pose_records};

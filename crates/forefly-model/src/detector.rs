@@ -420,16 +420,19 @@ impl PixelDetector {
         let (l, k) = (self.classes(), self.colours());
         let p = l * k;
         let (sy, sx) = (h / GRID, w / GRID);
-        let cls = out.class.clone().narrow(2, 1, l).reshape([b, h * w, l, 1]);
-        let col = out.colour.reshape([b, h * w, 1, k]);
-        let joint = (cls + col).reshape([b, h * w, p]).exp();
-        let weight = out
-            .class
-            .narrow(2, 0, 1)
-            .exp()
-            .neg()
-            .add_scalar(1.0)
-            .clamp_min(1e-6);
+        // Σ_{p ∈ j} p(1+c)_p p(k)_p for every pair at once: per cell, the
+        // product of its pixels' class and colour probabilities,
+        // [L, pixels] x [pixels, K] (L + K exponentials a pixel, not L K).
+        let by_cell = |t: Tensor<3>, q: usize| {
+            t.reshape([b, GRID, sy, GRID, sx * q])
+                .swap_dims(2, 3)
+                .reshape([b * GRID * GRID, sy * sx, q])
+        };
+        let probs = out.class.exp();
+        let cls = by_cell(probs.clone().narrow(2, 1, l), l);
+        let col = by_cell(out.colour.exp(), k);
+        let sums = cls.swap_dims(1, 2).matmul(col).reshape([b, GRID * GRID, p]);
+        let weight = probs.narrow(2, 0, 1).neg().add_scalar(1.0).clamp_min(1e-6);
         // [B, H, W, Q] -> each cell's rows, then its columns.
         let cells = |t: Tensor<3>, q: usize, max: bool| {
             let t = t.reshape([b * GRID, sy, w * q]);
@@ -440,7 +443,6 @@ impl PixelDetector {
         };
         let presence = cells(weight.clone(), 1, true);
         let mass = cells(weight, 1, false);
-        let sums = cells(joint, p, false);
         let z = (sums * presence / mass).clamp(1e-12, 1.0).log();
         let global = z.clone().max_dim(1);
         Tensor::cat(vec![global, z], 1)

@@ -29,6 +29,11 @@ pub struct DetectorConfig {
     pub landmark_weight: f32,
     /// Seed of the view draws.
     pub seed: u64,
+    /// Data-parallel parts of each step, each a thread with its own copy of
+    /// the detector taking an equal share of the batch (their gradients
+    /// summed: the same step up to float rounding). 1: the step in one
+    /// piece.
+    pub replicas: usize,
 }
 
 impl Default for DetectorConfig {
@@ -39,6 +44,7 @@ impl Default for DetectorConfig {
             lr: 3e-3,
             landmark_weight: 4.0,
             seed: 0,
+            replicas: 1,
         }
     }
 }
@@ -144,6 +150,10 @@ pub(crate) fn train_detector(
     }
     let mut optim: ModuleOptimizer = AdamWConfig::new().with_weight_decay(0.0).init();
     let b = cfg.batch.max(1);
+    // The batch's views in `replicas` contiguous parts.
+    let per = b.div_ceil(cfg.replicas.clamp(1, b));
+    let parts: Vec<std::ops::Range<usize>> =
+        (0..b).step_by(per).map(|j| j..(j + per).min(b)).collect();
     for step in 0..cfg.steps {
         let mut rng = Rng::derive(cfg.seed, 0x00de_7ec7 ^ step as u64);
         let mut pixels = Vec::with_capacity(b * channels * n);
@@ -178,32 +188,34 @@ pub(crate) fn train_detector(
                 }
             }
         }
-        let images =
-            Tensor::<4>::from_data(TensorData::new(pixels, [b, channels, size, size]), device);
-        let out = det.forward(images);
-        // The pooled scores are what the grounding head reads: trained on
-        // the cells' labels too, so a cell's best pixel is not a confident
-        // wrong one. p = exp(z) (z is a log-probability).
-        let z = det.pool(out.clone(), [b, size, size]).clamp_max(-1e-4);
-        let present =
-            Tensor::<3>::from_data(TensorData::new(present, [b, 17, classes * colours]), device);
-        let absent = present.clone().neg().add_scalar(1.0);
-        let cells = (present * z.clone() * PRESENT_WEIGHT
-            + absent * z.exp().neg().add_scalar(1.0).clamp_min(1e-6).log())
-        .sum_dim(2)
-        .mean()
-        .neg();
-        let target =
-            |v: Vec<f32>, k: usize| Tensor::<3>::from_data(TensorData::new(v, [b, n, k]), device);
-        let class = (out.class * target(class_t, 1 + classes)).sum().neg() / f64::from(class_w);
-        let colour =
-            (out.colour * target(colour_t, colours)).sum().neg() / f64::from(colour_w.max(1.0));
-        let loss = class.clone() + colour.clone() + cells.clone();
-        let values = (
-            f64::from(class.into_scalar::<f32>()),
-            f64::from(colour.into_scalar::<f32>()),
-            f64::from(cells.into_scalar::<f32>()),
-        );
+        let batch = Batch {
+            pixels: &pixels,
+            class_t: &class_t,
+            colour_t: &colour_t,
+            present: &present,
+            norm: [
+                f64::from(class_w),
+                f64::from(colour_w.max(1.0)),
+                (b * 17) as f64,
+            ],
+        };
+        let shape = [b, channels, size, classes, colours];
+        let done = if parts.len() == 1 {
+            vec![part_grads(&det, &batch, 0..b, shape, device)]
+        } else {
+            // Each part on its own thread with its own copy of the detector
+            // (the same parameter ids, a graph of its own).
+            forefly_agent::scoped_parts(parts.iter().cloned(), "a pixel detector replica", |r| {
+                Ok::<_, TrainError>(part_grads(&det.valid().train(), &batch, r, shape, device))
+            })?
+        };
+        // Summed in part order, whichever thread finished first.
+        let mut grads = burn::optim::GradientsAccumulator::<PixelDetector>::new();
+        let mut values = (0.0, 0.0, 0.0);
+        for (v, g) in done {
+            values = (values.0 + v.0, values.1 + v.1, values.2 + v.2);
+            grads.accumulate(&det, g);
+        }
         if !(values.0.is_finite() && values.1.is_finite() && values.2.is_finite()) {
             return Err(TrainError::NonFiniteLoss {
                 step,
@@ -214,8 +226,7 @@ pub(crate) fn train_detector(
                 ],
             });
         }
-        let grads = GradientsParams::from_grads(loss.backward(), &det);
-        det = optim.step(cfg.lr, det, grads);
+        det = optim.step(cfg.lr, det, grads.grads());
         log(&DetectorLog {
             step,
             class: values.0,
@@ -224,6 +235,67 @@ pub(crate) fn train_detector(
         })?;
     }
     Ok(det.no_grad())
+}
+
+/// One step's batch in host memory (views `j` of `[B, ...]` rows), and the
+/// loss terms' normalisers over the whole batch: the class weights', the
+/// colour pixels' (at least 1) and the cells' (`B · 17`).
+struct Batch<'a> {
+    pixels: &'a [f32],
+    class_t: &'a [f32],
+    colour_t: &'a [f32],
+    present: &'a [f32],
+    norm: [f64; 3],
+}
+
+/// The loss terms of views `range` of `batch` (each normalised over the
+/// whole batch, so the parts' terms and gradients sum to the batch's) and
+/// their gradients, for `det` (`shape`: batch, channels, side, classes,
+/// colours).
+fn part_grads(
+    det: &PixelDetector,
+    batch: &Batch<'_>,
+    range: std::ops::Range<usize>,
+    [b, channels, size, classes, colours]: [usize; 5],
+    device: &Device,
+) -> ((f64, f64, f64), GradientsParams) {
+    debug_assert!(range.end <= b);
+    let n = size * size;
+    let m = range.len();
+    let rows = |v: &[f32], per: usize| v[range.start * per..range.end * per].to_vec();
+    let images = Tensor::<4>::from_data(
+        TensorData::new(rows(batch.pixels, channels * n), [m, channels, size, size]),
+        device,
+    );
+    let out = det.forward(images);
+    // The pooled scores are what the grounding head reads: trained on the
+    // cells' labels too, so a cell's best pixel is not a confident wrong
+    // one. p = exp(z) (z is a log-probability).
+    let pairs = classes * colours;
+    let z = det.pool(out.clone(), [m, size, size]).clamp_max(-1e-4);
+    let present = Tensor::<3>::from_data(
+        TensorData::new(rows(batch.present, 17 * pairs), [m, 17, pairs]),
+        device,
+    );
+    let absent = present.clone().neg().add_scalar(1.0);
+    let [class_w, colour_w, cells_n] = batch.norm;
+    let cells = (present * z.clone() * PRESENT_WEIGHT
+        + absent * z.exp().neg().add_scalar(1.0).clamp_min(1e-6).log())
+    .sum()
+    .neg()
+        / cells_n;
+    let target = |v: &[f32], k: usize| {
+        Tensor::<3>::from_data(TensorData::new(rows(v, n * k), [m, n, k]), device)
+    };
+    let class = (out.class * target(batch.class_t, 1 + classes)).sum().neg() / class_w;
+    let colour = (out.colour * target(batch.colour_t, colours)).sum().neg() / colour_w;
+    let loss = class.clone() + colour.clone() + cells.clone();
+    let values = (
+        f64::from(class.into_scalar::<f32>()),
+        f64::from(colour.into_scalar::<f32>()),
+        f64::from(cells.into_scalar::<f32>()),
+    );
+    (values, GradientsParams::from_grads(loss.backward(), det))
 }
 
 #[cfg(test)]
@@ -247,13 +319,10 @@ mod tests {
         );
     }
 
-    /// A down view of street with one red car: a few steps bring the car's
-    /// (class, colour) pair score in its cell above every other cell's.
-    #[test]
-    fn a_trained_detector_finds_the_car_in_its_cell() {
-        let device = Device::flex();
-        device.seed(5);
-        let size = 16;
+    /// Two steps of down views of street with one 2x3 red car at rows 5-6,
+    /// columns 9-11 (cell row 1, column 2), views of `size` pixels, and an
+    /// encoder with a detector (autodiff flex).
+    fn red_car(size: usize) -> (Frames, VisualEncoder) {
         let mut enc_cfg = VisualEncoderConfig::new(size, 4, 8, 1, 2, 8);
         enc_cfg.channels = 4;
         enc_cfg.detector = Some(PixelDetectorConfig::new(
@@ -273,7 +342,6 @@ mod tests {
         }
         for t in 0..steps {
             let k = t * VIEWS.len() + DOWN_VIEW;
-            // A 2x3 red car at rows 5-6, columns 9-11 (cell row 1, col 2).
             for y in 5..7 {
                 for x in 9..12 {
                     let p = k * n + y * size + x;
@@ -291,6 +359,68 @@ mod tests {
             depth: Some(depth),
             semantic: Some(sem),
         };
+        (frames, encoder)
+    }
+
+    /// Two replicas taking half the batch each give the one-piece step's
+    /// losses and weights, up to float rounding.
+    #[test]
+    fn a_step_in_two_parts_is_the_step_in_one() {
+        let train = Device::flex().autodiff();
+        let (frames, encoder) = red_car(16);
+        let trained: Vec<(Vec<DetectorLog>, Vec<f32>)> = [1, 2]
+            .into_iter()
+            .map(|replicas| {
+                // A clone draws the parameters once: both start the same.
+                let encoder = encoder.clone();
+                let cfg = DetectorConfig {
+                    steps: 4,
+                    batch: 4,
+                    replicas,
+                    ..DetectorConfig::default()
+                };
+                let mut logs = Vec::new();
+                let e = pretrain_detector(encoder, &[&frames], &cfg, &train, |l| {
+                    logs.push(*l);
+                    Ok(())
+                })
+                .expect("trains");
+                let probe = Tensor::<4>::ones([1, 4, 16, 16], &Device::flex()) * 0.5;
+                let z = e.valid().detector_pairs(probe).expect("a detector");
+                (
+                    logs,
+                    z.into_data().convert::<f32>().try_to_vec().expect("f32"),
+                )
+            })
+            .collect();
+        let [(one, w1), (two, w2)] = &trained[..] else {
+            unreachable!("two runs")
+        };
+        assert_eq!(one.len(), 4);
+        for (a, b) in one.iter().zip(two) {
+            for (x, y) in [(a.class, b.class), (a.colour, b.colour), (a.cells, b.cells)] {
+                assert!((x - y).abs() <= 1e-5 * x.abs().max(1.0), "{a:?} {b:?}");
+            }
+        }
+        assert_eq!(w1.len(), w2.len());
+        let diff = w1
+            .iter()
+            .zip(w2)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max);
+        assert!(diff < 1e-4, "largest pair score difference {diff}");
+    }
+
+    /// A down view of street with one red car: a few steps bring the car's
+    /// (class, colour) pair score in its cell above every other cell's.
+    #[test]
+    fn a_trained_detector_finds_the_car_in_its_cell() {
+        let device = Device::flex();
+        device.seed(5);
+        let size = 16;
+        let train = Device::flex().autodiff();
+        let (frames, encoder) = red_car(size);
+        let n = size * size;
         let cfg = DetectorConfig {
             steps: 60,
             batch: 2,

@@ -160,6 +160,8 @@ impl Run<'_> {
         let det_cfg = DetectorConfig {
             steps: config.detector_training_steps(),
             seed: config.seed,
+            // The run's replicas: both cores once ψ's core is free (history 37).
+            replicas: config.replicas,
             ..DetectorConfig::default()
         };
         let det_steps = if with_detector { det_cfg.steps } else { 0 };

@@ -115,27 +115,51 @@ impl<'a> Flight<'a> {
         Self { name, pilot, specs }
     }
 
-    /// Its rank in the order flights start, longest first: the shuffled
-    /// instructions time out most, views are rendered for the networks and
-    /// for `bearing-avoid`, blank views and the other baselines are quick.
-    fn rank(&self) -> (u8, std::cmp::Reverse<usize>) {
-        let kind = match self.pilot {
+    /// Its parts ([`forefly_agent::flight_parts`] for a network, which
+    /// flies a split at a time; a baseline's flight is one part).
+    fn parts(&self) -> Vec<std::borrow::Cow<'a, [EpisodeSpec]>> {
+        match self.pilot {
+            Pilot::Model(_, inputs) => forefly_agent::flight_parts(self.specs, inputs)
+                .into_iter()
+                .map(std::borrow::Cow::Owned)
+                .collect(),
+            Pilot::Baseline(_) => vec![std::borrow::Cow::Borrowed(self.specs)],
+        }
+    }
+
+    /// The rank of its parts in the order they start, longest first: the
+    /// shuffled instructions time out most, views are rendered for the
+    /// networks and for `bearing-avoid`, blank views and the other
+    /// baselines are quick.
+    fn kind(&self) -> u8 {
+        match self.pilot {
             Pilot::Model(_, i) if i == Inputs::SHUFFLED => 0,
             Pilot::Model(_, i) if i.views == forefly_agent::Views::Blank => 2,
             Pilot::Model(..) | Pilot::Baseline(Baseline::BearingAvoid) => 1,
             Pilot::Baseline(_) => 3,
-        };
-        (kind, std::cmp::Reverse(self.specs.len()))
+        }
     }
 }
 
-/// Flies every flight, [`CONCURRENT_FLIGHTS`] at a time (the longest first,
-/// the next one starting where one ends), and returns each one's episodes
-/// and seconds in list order, or the first error in list order once all
-/// have ended. Each flight's episodes are those it
-/// flies alone, bit for bit: a flight keeps its own lockstep batches and
-/// their two-part split, whatever flies beside it (one flight keeps about
-/// 1.4 of the two cores busy; two keep both). The observer's task is
+/// One part of one flight, as [`fly_together`] schedules it.
+struct Part<'a> {
+    /// Its flight's index in the list.
+    flight: usize,
+    /// Its index among its flight's parts.
+    index: usize,
+    /// The part's episodes.
+    specs: std::borrow::Cow<'a, [EpisodeSpec]>,
+}
+
+/// Flies every flight's parts (a network's split by split, a baseline's
+/// whole), [`CONCURRENT_FLIGHTS`] at a time (the longest kind first, the
+/// next one starting where one ends), and returns each flight's episodes
+/// (its parts' in order) and seconds (its parts' summed) in list order, or
+/// the first error in list order once all have ended. Each flight's
+/// episodes are those it flies alone ([`forefly_agent::evaluate_model_with`]
+/// flies the same parts), bit for bit: a part keeps its own lockstep
+/// batches and their two-part split, whatever flies beside it (one keeps
+/// about 1.4 of the two cores busy; two keep both). The observer's task is
 /// `task`, one unit per episode of all flights.
 // The run's networks and baselines, the agent's settings, the observer's task.
 #[allow(clippy::too_many_arguments)]
@@ -150,24 +174,37 @@ pub(crate) fn fly_together(
 ) -> Result<Vec<Flown>> {
     let total = flights.iter().map(|f| f.specs.len()).sum();
     observer.task(task, total, 0);
-    let mut order: Vec<usize> = (0..flights.len()).collect();
-    order.sort_by_key(|&k| flights[k].rank());
+    let mut parts: Vec<Part<'_>> = flights
+        .iter()
+        .enumerate()
+        .flat_map(|(flight, f)| {
+            f.parts()
+                .into_iter()
+                .enumerate()
+                .map(move |(index, specs)| Part {
+                    flight,
+                    index,
+                    specs,
+                })
+        })
+        .collect();
+    parts.sort_by_key(|p| (flights[p.flight].kind(), std::cmp::Reverse(p.specs.len())));
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let fly_one = |flight: &Flight<'_>| -> Result<Flown> {
+    let fly_one = |part: &Part<'_>| -> Result<Flown> {
         let clock = std::time::Instant::now();
         let advance = |_: &Episode| observer.advance(None);
-        let episodes = match flight.pilot {
-            Pilot::Model(model, inputs) => forefly_agent::evaluate_model_with(
+        let episodes = match flights[part.flight].pilot {
+            Pilot::Model(model, inputs) => forefly_agent::evaluate_part(
                 model,
                 tokenizer,
-                flight.specs,
-                inputs,
+                &part.specs,
+                inputs.views,
                 reflex,
                 device,
                 advance,
             )?,
             Pilot::Baseline(baseline) => {
-                forefly_agent::evaluate_baseline(baseline, flight.specs, seed, advance)?
+                forefly_agent::evaluate_baseline(baseline, &part.specs, seed, advance)?
             }
         };
         Ok((episodes, clock.elapsed().as_secs_f64()))
@@ -176,21 +213,21 @@ pub(crate) fn fly_together(
         let mut done = Vec::new();
         loop {
             let n = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            let Some(&k) = order.get(n) else {
+            let Some(part) = parts.get(n) else {
                 return done;
             };
-            done.push((k, fly_one(&flights[k])));
+            done.push((n, fly_one(part)));
         }
     };
-    let mut slots: Vec<Option<Result<Flown>>> = (0..flights.len()).map(|_| None).collect();
+    let mut slots: Vec<Option<Result<Flown>>> = (0..parts.len()).map(|_| None).collect();
     std::thread::scope(|scope| -> Result<()> {
-        let handles: Vec<_> = (0..CONCURRENT_FLIGHTS.min(flights.len()))
+        let handles: Vec<_> = (0..CONCURRENT_FLIGHTS.min(parts.len()))
             .map(|_| scope.spawn(worker))
             .collect();
         let mut panicked = false;
         for h in handles {
             match h.join() {
-                Ok(done) => done.into_iter().for_each(|(k, r)| slots[k] = Some(r)),
+                Ok(done) => done.into_iter().for_each(|(n, r)| slots[n] = Some(r)),
                 Err(_) => panicked = true,
             }
         }
@@ -202,14 +239,25 @@ pub(crate) fn fly_together(
         Ok(())
     })?;
     observer.task_done();
-    slots
-        .into_iter()
-        .map(|s| {
-            s.unwrap_or(Err(TrainError::WorkerPanicked {
-                what: "an evaluation flight",
-            }))
-        })
-        .collect()
+    // Back to list order, each flight's parts in order.
+    let mut order: Vec<usize> = (0..parts.len()).collect();
+    order.sort_by_key(|&n| (parts[n].flight, parts[n].index));
+    let mut flown: Vec<Result<Flown>> = flights.iter().map(|_| Ok((Vec::new(), 0.0))).collect();
+    for n in order {
+        let part = slots[n].take().unwrap_or(Err(TrainError::WorkerPanicked {
+            what: "an evaluation flight",
+        }));
+        let into = &mut flown[parts[n].flight];
+        match (into.as_mut(), part) {
+            (Ok((episodes, secs)), Ok((more, s))) => {
+                episodes.extend(more);
+                *secs += s;
+            }
+            (Ok(_), Err(e)) => *into = Err(e),
+            (Err(_), _) => {}
+        }
+    }
+    flown.into_iter().collect()
 }
 
 #[cfg(test)]

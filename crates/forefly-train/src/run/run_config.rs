@@ -167,9 +167,10 @@ pub struct RunConfig {
     /// Data-parallel replicas of each training step (each a thread taking
     /// an equal part of the batch, replica `k` on the `k`-th of
     /// [`crate::Devices::replica_devices`], cycling; the same step up to
-    /// float rounding, see [`crate::StageConfig::replicas`]). 2: both cores
-    /// of a 2-core CPU busy. The effective batch is [`RunConfig::batch`]
-    /// whatever the count.
+    /// float rounding, see [`crate::StageConfig::replicas`]), and of the
+    /// pixel detector's steps ([`crate::DetectorConfig::replicas`]). 2: both
+    /// cores of a 2-core CPU busy. The effective batch is
+    /// [`RunConfig::batch`] whatever the count.
     pub replicas: usize,
     /// Evaluate closed loop after training.
     pub evaluate: bool,
