@@ -6,6 +6,7 @@
 pub(crate) mod average;
 pub(crate) mod checkpoint;
 pub(crate) mod detect;
+pub(crate) mod detect_step;
 pub(crate) mod devices;
 pub(crate) mod open_loop;
 pub(crate) mod parallel;
