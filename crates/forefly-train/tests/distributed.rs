@@ -233,16 +233,49 @@ fn gradients_gathered_from_another_device_are_that_devices_gradients_summed() {
         }
     }
     // The whole batch on one device: the same gradients up to the rounding
-    // of flex's and ndarray's kernels.
+    // of flex's and ndarray's kernels. That rounding depends on the host's
+    // kernels (a fixed 2e-4 of the largest gradient held here and failed on
+    // a CI host at 9e-4), so the bound is measured in the same run: `floor`
+    // is the whole batch on ndarray alone against it on flex alone, and the
+    // gathered gradients (half of the batch on each) must lie within twice
+    // that of each.
     let one = grads_of(&model, &devices[..1], &[&items[..]]);
+    let nd_one = grads_of(&there, &devices[1..], &[&items[..]]);
     let scale = one
         .iter()
         .flat_map(|(_, v)| v.iter().map(|x| x.abs()))
         .fold(0.0f32, f32::max);
     assert!(scale > 0.0);
-    for ((id, a), (_, b)) in one.iter().zip(&gathered) {
-        for (x, y) in a.iter().zip(b) {
-            assert!((x - y).abs() <= 2e-4 * scale, "{id}: {x} vs {y}");
+    let floor = worst_grad(&one, &nd_one);
+    eprintln!(
+        "flex alone vs ndarray alone: worst gradient difference {floor:.2e} (largest gradient {scale:.2e})"
+    );
+    let tol = (2.0 * floor).max(1e-5 * scale);
+    for (whole, what) in [(&one, "flex alone"), (&nd_one, "ndarray alone")] {
+        eprintln!(
+            "gathered vs {what}: worst gradient difference {:.2e}",
+            worst_grad(whole, &gathered)
+        );
+        for ((id, a), (_, b)) in whole.iter().zip(&gathered) {
+            for (x, y) in a.iter().zip(b) {
+                assert!(
+                    (x - y).abs() <= tol,
+                    "{id} ({what}): {x} vs {y}, bound {tol:.2e}"
+                );
+            }
         }
     }
+}
+
+/// The largest absolute difference between two sets of gradients (the same
+/// parameters in the same order).
+fn worst_grad(a: &[(ParamId, Vec<f32>)], b: &[(ParamId, Vec<f32>)]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .flat_map(|((id_a, x), (id_b, y))| {
+            assert_eq!(id_a, id_b);
+            x.iter().zip(y).map(|(x, y)| (x - y).abs())
+        })
+        .fold(0.0f32, f32::max)
 }
