@@ -13,7 +13,7 @@
 //! are burn's own ops: nothing here reaches a GPU's memory from the host.
 
 use burn::tensor::activation::{silu as burn_silu, softmax};
-use burn::tensor::{Bool, DType, Device, Tensor, TensorData};
+use burn::tensor::{Bool, BoolStore, DType, Device, Tensor, TensorData};
 use rayon::prelude::*;
 
 /// Elements per rayon task of an elementwise pass.
@@ -185,26 +185,114 @@ pub(crate) fn silu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 /// - scores: `[B, H, L, L]` (untracked); masked: broadcastable to it ->
 ///   `[B, H, L, L]`
 pub(crate) fn masked_softmax_untracked(scores: Tensor<4>, masked: Tensor<4, Bool>) -> Tensor<4> {
-    let filled = scores.mask_fill(masked, f32::NEG_INFINITY);
-    let device = filled.device();
-    if !on_cpu(&device) || filled.dtype() != DType::F32 {
-        return softmax(filled, 3);
+    let device = scores.device();
+    let shape = scores.dims();
+    let Some(layout) = MaskLayout::new(shape, masked.dims()) else {
+        return softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3);
+    };
+    if !on_cpu(&device) || scores.dtype() != DType::F32 {
+        return softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3);
     }
-    let shape = filled.dims();
-    let mut p = host(filled);
+    let Some(flags) = host_flags(masked.clone().into_data()) else {
+        return softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3);
+    };
+    let mut p = host(scores);
     let row = shape[3].max(1);
     let rows_per_task = (CHUNK / row).max(1);
-    pieces(&mut p, rows_per_task * row, |rows| {
+    // The mask is written into the rows in the same pass (each masked
+    // entry -inf, as `mask_fill` would), so no masked copy of the scores
+    // is made: the probabilities are those of `mask_fill` then the
+    // softmax, bit for bit (a test checks it).
+    let pass = |first_row: usize, rows: &mut [f32]| {
         vectorized(
             #[inline(always)]
             || {
-                for block in rows.chunks_mut(ROWS * row) {
+                for (b, block) in rows.chunks_mut(ROWS * row).enumerate() {
+                    let start = first_row + b * ROWS;
+                    for (r, values) in block.chunks_mut(row).enumerate() {
+                        layout.fill(start + r, values, &flags);
+                    }
                     softmax_rows(block, row);
                 }
             },
         )
-    });
+    };
+    if p.len() <= rows_per_task * row {
+        pass(0, &mut p);
+    } else {
+        p.par_chunks_mut(rows_per_task * row)
+            .enumerate()
+            .for_each(|(k, rows)| pass(k * rows_per_task, rows));
+    }
     tensor(p, shape, &device)
+}
+
+/// A Bool tensor's flags in host memory, in whichever of burn's three
+/// layouts the backend stores them (`None` for data that is not Bool).
+fn host_flags(data: TensorData) -> Option<Vec<bool>> {
+    match data.dtype() {
+        DType::Bool(BoolStore::Native) => data.as_slice::<bool>().ok().map(<[bool]>::to_vec),
+        DType::Bool(BoolStore::U8) => data
+            .as_slice::<u8>()
+            .ok()
+            .map(|v| v.iter().map(|&b| b != 0).collect()),
+        DType::Bool(BoolStore::U32) => data
+            .as_slice::<u32>()
+            .ok()
+            .map(|v| v.iter().map(|&b| b != 0).collect()),
+        _ => None,
+    }
+}
+
+/// Where the flags of a mask broadcast to `[B, H, L, K]` scores lie: each
+/// axis' stride in the mask's row-major flags, 0 along a broadcast axis.
+#[derive(Debug, Clone, Copy)]
+struct MaskLayout {
+    /// The scores' `[B, H, L]` (rows), for a row's index.
+    rows: [usize; 3],
+    /// The mask's strides along `B, H, L, K` (0 where broadcast).
+    strides: [usize; 4],
+}
+
+impl MaskLayout {
+    /// The layout of a mask of `mask` dims broadcast to `scores` dims, or
+    /// `None` where it does not broadcast (then `mask_fill` says why).
+    fn new(scores: [usize; 4], mask: [usize; 4]) -> Option<Self> {
+        let mut strides = [0usize; 4];
+        let mut step = 1usize;
+        for axis in (0..4).rev() {
+            if mask[axis] == scores[axis] {
+                strides[axis] = step;
+            } else if mask[axis] != 1 {
+                return None;
+            }
+            step *= mask[axis];
+        }
+        Some(Self {
+            rows: [scores[0], scores[1], scores[2]],
+            strides,
+        })
+    }
+
+    /// Sets the masked entries of row `r` (row-major over `[B, H, L]`) of
+    /// the scores, `values`, to -inf.
+    #[inline(always)]
+    fn fill(&self, r: usize, values: &mut [f32], flags: &[bool]) {
+        let [_, h, l] = self.rows;
+        let (b, rest) = (r / (h * l), r % (h * l));
+        let (head, i) = (rest / l, rest % l);
+        let base = b * self.strides[0] + head * self.strides[1] + i * self.strides[2];
+        if self.strides[3] == 1 {
+            let len = values.len();
+            for (v, &m) in values.iter_mut().zip(&flags[base..base + len]) {
+                if m {
+                    *v = f32::NEG_INFINITY;
+                }
+            }
+        } else if flags[base] {
+            values.fill(f32::NEG_INFINITY);
+        }
+    }
 }
 
 /// Rows softmaxed together by [`softmax_rows`].
@@ -389,5 +477,36 @@ mod tests {
         assert_eq!(block[..37], plain[..]);
         assert_eq!(block[37..74], [0.0; 37]);
         assert_eq!(block[74..], rev[..]);
+    }
+
+    #[test]
+    fn the_mask_written_in_the_pass_gives_mask_fill_then_softmax_bit_for_bit() {
+        for choice in [DeviceChoice::Flex, DeviceChoice::Ndarray] {
+            let device = choice.device().expect("cpu");
+            // 840 rows of 70: several rayon pieces, pieces not a multiple of
+            // the row blocks; causal tails, scattered flags and whole rows.
+            let (b, h, l, k) = (3, 4, 70, 70);
+            let scores = Tensor::<4>::random([b, h, l, k], Distribution::Normal(0.0, 3.0), &device);
+            let flag = |i: usize| (i * 2_654_435_761) % 7 == 0;
+            let shapes: [[usize; 4]; 4] = [[b, 1, l, k], [b, h, l, k], [1, 1, l, k], [b, 1, l, 1]];
+            for dims in shapes {
+                let n: usize = dims.iter().product();
+                let flags: Vec<bool> = (0..n)
+                    .map(|i| {
+                        let (row, key) = (i / dims[3], i % dims[3]);
+                        (dims[3] > 1 && key > row % l) || flag(i)
+                    })
+                    .collect();
+                let masked = crate::mask::mask(&flags, dims, &device);
+                let filled = scores.clone().mask_fill(masked.clone(), f32::NEG_INFINITY);
+                let none = crate::mask::mask(&[false], [1, 1, 1, 1], &device);
+                let want = values(masked_softmax_untracked(filled, none));
+                let got = values(masked_softmax_untracked(scores.clone(), masked));
+                assert_eq!(got.len(), want.len());
+                for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(g.to_bits(), w.to_bits(), "{choice:?} {dims:?} entry {i}");
+                }
+            }
+        }
     }
 }
