@@ -5,7 +5,7 @@ use std::cell::Cell;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::bounding_volume::Aabb;
-use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy};
+use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
 use parry3d_f64::query::{self, Ray, RayCast};
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Shape};
 
@@ -183,24 +183,33 @@ impl Scene {
         let best = if self.prims.is_empty() {
             None
         } else {
-            self.bvh.cast_ray(&ray, limit, |leaf, best| {
-                let (p, iso) = &self.prims[leaf as usize];
-                match p {
-                    Prim::Cuboid(s) => s.cast_ray(iso, &ray, best, true),
-                    Prim::Cylinder(s) => {
-                        if !self.uprights[leaf as usize].may_hit(origin, dir, best) {
-                            return None;
+            let slabs = InvRay::new(&ray);
+            // parry's `Bvh::cast_ray` is this `find_best` with each node's
+            // `Aabb::cast_local_ray`; `InvRay::node_cost` is that test with the
+            // ray's reciprocals computed once instead of three divisions a
+            // node: the same values, so the same traversal and hit.
+            self.bvh.find_best(
+                limit,
+                |node, best| slabs.node_cost(node, best),
+                |leaf, best| {
+                    let (p, iso) = &self.prims[leaf as usize];
+                    match p {
+                        Prim::Cuboid(s) => s.cast_ray(iso, &ray, best, true),
+                        Prim::Cylinder(s) => {
+                            if !self.uprights[leaf as usize].may_hit(origin, dir, best) {
+                                return None;
+                            }
+                            let hit = s.cast_ray_and_get_normal(iso, &ray, best, true)?;
+                            let t = hit.time_of_impact;
+                            if cylinder_hit.get().is_none_or(|(_, kept, _)| t < kept) {
+                                cylinder_hit.set(Some((leaf, t, hit.normal)));
+                            }
+                            Some(t)
                         }
-                        let hit = s.cast_ray_and_get_normal(iso, &ray, best, true)?;
-                        let t = hit.time_of_impact;
-                        if cylinder_hit.get().is_none_or(|(_, kept, _)| t < kept) {
-                            cylinder_hit.set(Some((leaf, t, hit.normal)));
-                        }
-                        Some(t)
+                        Prim::Ball(s) => s.cast_ray(iso, &ray, best, true),
                     }
-                    Prim::Ball(s) => s.cast_ray(iso, &ray, best, true),
-                }
-            })
+                },
+            )
         };
         match best {
             Some((leaf, t)) if ground.is_none_or(|g| t < g) => {
@@ -251,6 +260,56 @@ impl Scene {
     /// The objects whose bounding boxes overlap `aabb`.
     pub fn objects_in<'a>(&'a self, aabb: &'a Aabb) -> impl Iterator<Item = usize> + 'a {
         self.bvh.intersect_aabb(aabb).map(|l| l as usize)
+    }
+}
+
+/// A ray with the reciprocals of its direction, for the slab test of the
+/// BVH's nodes.
+struct InvRay {
+    origin: [f64; 3],
+    dir: [f64; 3],
+    inv: [f64; 3],
+}
+
+impl InvRay {
+    fn new(ray: &Ray) -> Self {
+        let (o, d) = (ray.origin, ray.dir);
+        Self {
+            origin: [o.x, o.y, o.z],
+            dir: [d.x, d.y, d.z],
+            inv: [1.0 / d.x, 1.0 / d.y, 1.0 / d.z],
+        }
+    }
+
+    /// parry 0.25.3's `BvhNode::cast_ray(ray, max_m)` (its solid
+    /// `Aabb::cast_local_ray`, `Real::MAX` for a miss), operation for
+    /// operation, with `1 / dir[i]` read from [`Self::inv`] (IEEE division is
+    /// exact to the last bit, so the value is the one parry computes).
+    #[inline]
+    fn node_cost(&self, node: &BvhNode, max_m: f64) -> f64 {
+        let (mins, maxs) = (node.mins(), node.maxs());
+        let mut tmin: f64 = 0.0;
+        let mut tmax: f64 = max_m;
+        for i in 0..3 {
+            if self.dir[i] == 0.0 {
+                if self.origin[i] < mins[i] || self.origin[i] > maxs[i] {
+                    return f64::MAX;
+                }
+            } else {
+                let denom = self.inv[i];
+                let mut near = (mins[i] - self.origin[i]) * denom;
+                let mut far = (maxs[i] - self.origin[i]) * denom;
+                if near > far {
+                    std::mem::swap(&mut near, &mut far);
+                }
+                tmin = tmin.max(near);
+                tmax = tmax.min(far);
+                if tmin > tmax {
+                    return f64::MAX;
+                }
+            }
+        }
+        tmin
     }
 }
 
@@ -357,6 +416,38 @@ mod tests {
             let hit = shape.cast_ray(&iso, &Ray::new(origin, dir), max, true);
             if hit.is_some() {
                 proptest::prop_assert!(u.may_hit(&origin, &dir, max), "{hit:?}");
+            }
+        }
+    }
+
+    proptest::proptest! {
+        /// The node test with the ray's reciprocals gives parry's own node
+        /// test bit for bit (hits, misses, rays along an axis, a node the
+        /// ray starts in), so the traversal and every rendered pixel are
+        /// parry's `Bvh::cast_ray`'s.
+        #[test]
+        fn the_node_test_with_reciprocals_is_parrys_bit_for_bit(
+            lo in (-50.0..50.0f64, -50.0..50.0f64, 0.0..40.0f64),
+            size in (0.0..30.0f64, 0.0..30.0f64, 0.0..60.0f64),
+            o in (-80.0..80.0f64, -80.0..80.0f64, 0.0..90.0f64),
+            d in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+            axis in 0usize..4,
+            max in 0.0..400.0f64,
+        ) {
+            let mins = Point3::new(lo.0, lo.1, lo.2);
+            let node = BvhNode::leaf(Aabb::new(mins, mins + Vector3::new(size.0, size.1, size.2)), 0);
+            // Axis 3: a general direction; 0-2: one or two components zero.
+            let mut dir = Vector3::new(d.0, d.1, d.2);
+            if axis < 3 {
+                dir[axis] = 0.0;
+                dir[(axis + 1) % 3] *= f64::from(u8::from(d.0 > 0.0));
+            }
+            proptest::prop_assume!(dir.norm() > 1e-9);
+            let ray = Ray::new(Point3::new(o.0, o.1, o.2), dir.normalize());
+            for limit in [max, f64::MAX] {
+                let want = node.cast_ray(&ray, limit);
+                let got = InvRay::new(&ray).node_cost(&node, limit);
+                proptest::prop_assert_eq!(got.to_bits(), want.to_bits());
             }
         }
     }
