@@ -487,7 +487,7 @@ mod tests {
             // the row blocks; causal tails, scattered flags and whole rows.
             let (b, h, l, k) = (3, 4, 70, 70);
             let scores = Tensor::<4>::random([b, h, l, k], Distribution::Normal(0.0, 3.0), &device);
-            let flag = |i: usize| (i * 2_654_435_761) % 7 == 0;
+            let flag = |i: usize| (i * 2_654_435_761).is_multiple_of(7);
             let shapes: [[usize; 4]; 4] = [[b, 1, l, k], [b, h, l, k], [1, 1, l, k], [b, 1, l, 1]];
             for dims in shapes {
                 let n: usize = dims.iter().product();

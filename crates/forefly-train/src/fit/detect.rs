@@ -304,7 +304,8 @@ mod tests {
     }
 
     /// Two replicas taking half the batch each give the one-piece step's
-    /// losses and weights, up to float rounding.
+    /// losses and, through the trained weights, its pair scores on a probe,
+    /// up to float rounding.
     #[test]
     fn a_step_in_two_parts_is_the_step_in_one() {
         let train = Device::flex().autodiff();

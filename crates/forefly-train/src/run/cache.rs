@@ -183,9 +183,7 @@ impl Run<'_> {
         let sibling = |who: u8| {
             let other = failed.load(Ordering::Relaxed);
             if other != 0 && other != who {
-                return Err(TrainError::Stopped {
-                    during: "pretraining (the other half of it failed)".into(),
-                });
+                return Err(other_half_failed());
             }
             Ok(())
         };
@@ -213,9 +211,7 @@ impl Run<'_> {
                 scope.spawn(move || {
                     // None: ψ failed before its first step ended.
                     let Ok(det) = handed.recv() else {
-                        return Err(TrainError::Stopped {
-                            during: "pretraining (the other half of it failed)".into(),
-                        });
+                        return Err(other_half_failed());
                     };
                     let secs = Instant::now();
                     let mut lines = Vec::new();
@@ -319,5 +315,13 @@ impl Run<'_> {
         )?;
         demo.save(&self.out.join(FEATURES_DIR).join(&demo.id), id)?;
         Ok(demo)
+    }
+}
+
+/// The error of the half of the pretraining (ψ or the pixel detector) that
+/// stops because the other half failed (whose error is the run's).
+fn other_half_failed() -> TrainError {
+    TrainError::Stopped {
+        during: "pretraining (the other half of it failed)".into(),
     }
 }
