@@ -187,13 +187,13 @@ pub(crate) fn silu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 pub(crate) fn masked_softmax_untracked(scores: Tensor<4>, masked: Tensor<4, Bool>) -> Tensor<4> {
     let device = scores.device();
     let shape = scores.dims();
-    let Some(layout) = MaskLayout::new(shape, masked.dims()) else {
-        return softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3);
-    };
-    if !on_cpu(&device) || scores.dtype() != DType::F32 {
-        return softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3);
-    }
-    let Some(flags) = host_flags(masked.clone().into_data()) else {
+    // The host pass: f32 scores on a CPU backend, a mask that broadcasts
+    // to them, its flags in host memory. Elsewhere burn's ops.
+    let host_pass = (on_cpu(&device) && scores.dtype() == DType::F32)
+        .then(|| MaskLayout::new(shape, masked.dims()))
+        .flatten()
+        .and_then(|layout| Some((layout, host_flags(masked.clone().into_data())?)));
+    let Some((layout, flags)) = host_pass else {
         return softmax(scores.mask_fill(masked, f32::NEG_INFINITY), 3);
     };
     let mut p = host(scores);
