@@ -91,6 +91,11 @@ pub struct ForeFlyConfig {
     /// The same for the colours, in the palette's order.
     #[config(default = "Vec::new()")]
     pub grounding_colour_words: Vec<u32>,
+    /// Whether the action also reads the grounding head's score of each
+    /// down-view token (where the named object is, not only whether it is
+    /// in view: [`TargetGroundingConfig::cell_map`]). `false`: as before.
+    #[config(default = false)]
+    pub grounding_cells: bool,
 }
 
 impl ForeFlyConfig {
@@ -269,6 +274,8 @@ impl ForeFlyConfig {
                 TargetGroundingConfig::new(d, pairs / colours.max(1), colours)
                     .with_class_words(self.grounding_class_words.clone())
                     .with_colour_words(self.grounding_colour_words.clone())
+                    .with_cell_map(self.grounding_cells)
+                    .with_tokens(TOKENS_PER_VIEW)
                     .init(device)
             }),
             proximal: self.proximal,
@@ -462,7 +469,7 @@ impl ForeFly {
                 }
             };
             let out = g.forward(h.clone().narrow(1, 0, l_i), ids, instruction_pad, pairs);
-            h_a = h_a.clone() + g.embed(out.logit.clone());
+            h_a = h_a.clone() + g.embed(&out);
             Some(out)
         });
         let target_logit = match (&grounding, &self.target_probe) {

@@ -55,6 +55,17 @@ pub struct TargetGroundingConfig {
     /// The same for the colours (`colours` of them) and `W_col`.
     #[config(default = "Vec::new()")]
     pub colour_words: Vec<u32>,
+    /// Whether the action queries also read *where* the named object is:
+    /// each down-view token's own calibrated score `σ(a s_p + b)` through a
+    /// learned embedding ([`TargetGrounding::where_found`], starting at
+    /// zero), beside the whole view's `σ(logit)`. `false`: the view's
+    /// score alone, as before.
+    #[config(default = false)]
+    pub cell_map: bool,
+    /// Down-view tokens the cell map reads (the encoder's 17: the global
+    /// token and the 4x4 cells).
+    #[config(default = 17)]
+    pub tokens: usize,
 }
 
 impl TargetGroundingConfig {
@@ -73,6 +84,9 @@ impl TargetGroundingConfig {
             scale: Initializer::Ones.init([1], device),
             bias: Initializer::Zeros.init([1], device),
             found: crate::zero::zero_linear(1, d, device),
+            where_found: self
+                .cell_map
+                .then(|| crate::zero::zero_linear(self.tokens, d, device)),
             class_words: (!self.class_words.is_empty())
                 .then(|| WordPointerConfig::new(d, self.class_words.clone()).init(device)),
             colour_words: (!self.colour_words.is_empty())
@@ -97,6 +111,10 @@ pub struct TargetGrounding {
     pub bias: Param<Tensor<1>>,
     /// Embeds `σ(logit)` for the action queries' states.
     pub found: Linear,
+    /// Embeds the down-view tokens' own scores `σ(a s_p + b)` (`[17] -> d`)
+    /// for the action queries' states, when the config asks for the cell
+    /// map.
+    pub where_found: Option<Linear>,
     /// The class's word pointer, when the config names the class words.
     pub class_words: Option<WordPointer>,
     /// The colour's word pointer, when the config names the colour words.
@@ -108,6 +126,9 @@ pub struct TargetGrounding {
 pub struct Grounding {
     /// The logit that the named object is in the down view, `[B]`.
     pub logit: Tensor<1>,
+    /// Each down-view token's own logit that it holds the named object,
+    /// `a s_p + b`, `[B, 17]` (the global token, then the 4x4 cells).
+    pub cells: Tensor<2>,
     /// The class it reads in the instruction, logits `[B, classes]`.
     pub class_logits: Tensor<2>,
     /// The colour it reads, logits `[B, colours]`.
@@ -150,24 +171,31 @@ impl TargetGrounding {
         let n = pairs.dims()[1];
         let s = pairs.matmul(pi.reshape([b, c * k, 1])).reshape([b, n]);
         let m = s.clone().max_dim(1).detach();
+        let cells = s.clone() * self.scale.val().reshape([1, 1]) + self.bias.val().reshape([1, 1]);
         let lse = (m.clone() + (s - m).exp().sum_dim(1).log()).reshape([b]);
         Grounding {
             logit: lse * self.scale.val() + self.bias.val(),
+            cells,
             class_logits,
             colour_logits,
         }
     }
 
-    /// What the action queries' states gain from `logit` (no gradient
-    /// flows back into the detector).
+    /// What the action queries' states gain from what the head found: its
+    /// `σ(logit)` and, with the cell map, its tokens' `σ(cells)` (no
+    /// gradient flows back into the head or the detector).
     ///
     /// # Shapes
-    /// - logit `[B]` -> `[B, 1, d]`
-    pub fn embed(&self, logit: Tensor<1>) -> Tensor<3> {
-        let [b] = logit.dims();
-        self.found
-            .forward(sigmoid(logit.detach()).reshape([b, 1]))
-            .unsqueeze_dim::<3>(1)
+    /// - `found.logit` `[B]`, `found.cells` `[B, 17]` -> `[B, 1, d]`
+    pub fn embed(&self, found: &Grounding) -> Tensor<3> {
+        let [b] = found.logit.dims();
+        let mut e = self
+            .found
+            .forward(sigmoid(found.logit.clone().detach()).reshape([b, 1]));
+        if let Some(w) = &self.where_found {
+            e = e + w.forward(sigmoid(found.cells.clone().detach()));
+        }
+        e.unsqueeze_dim::<3>(1)
     }
 }
 
@@ -221,20 +249,77 @@ mod tests {
             pad,
             t3(pairs, [b, 2, 6], &device),
         );
-        let logit = out.logit.into_data().try_to_vec::<f32>().expect("f32");
+        let logit = out
+            .logit
+            .clone()
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32");
         // Sample 0 looks for (1, 2) and finds it: about logsumexp(-6, 6) = 6;
         // sample 1 looks for (0, 0), absent everywhere: about -6 + ln 2.
         assert!((logit[0] - 6.0).abs() < 1e-3, "{logit:?}");
         assert!((logit[1] - (-6.0 + 2f32.ln())).abs() < 1e-3, "{logit:?}");
         assert_eq!(out.class_logits.dims(), [b, 2]);
         assert_eq!(out.colour_logits.dims(), [b, 3]);
+        // Each token's own logit: token 1 holds the pair (about a 6 + b).
+        let cells = out
+            .cells
+            .clone()
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32");
+        assert_eq!(out.cells.dims(), [b, 2]);
+        assert!(
+            (cells[1] - 6.0).abs() < 1e-3 && (cells[0] + 6.0).abs() < 1e-3,
+            "{cells:?}"
+        );
         // A new head adds exactly nothing to the action queries.
-        let e = g.embed(Tensor::<1>::from_data(TensorData::new(logit, [b]), &device));
+        let e = g.embed(&out);
         assert_eq!(e.dims(), [b, 1, d]);
         assert_eq!(
             e.into_data().try_to_vec::<f32>().expect("f32"),
             vec![0.0; b * d]
         );
+    }
+
+    #[test]
+    fn with_the_cell_map_the_action_reads_where_the_object_is() {
+        let device = Device::flex();
+        let (b, d) = (1, 3);
+        let mut g = TargetGroundingConfig::new(d, 1, 1)
+            .with_cell_map(true)
+            .with_tokens(2)
+            .init(&device);
+        let found = |cells: Vec<f32>| Grounding {
+            logit: Tensor::<1>::from_data(TensorData::new(vec![2.0f32], [b]), &device),
+            cells: Tensor::<2>::from_data(TensorData::new(cells, [b, 2]), &device),
+            class_logits: Tensor::<2>::zeros([b, 1], &device),
+            colour_logits: Tensor::<2>::zeros([b, 1], &device),
+        };
+        let (left, right) = (found(vec![9.0, -9.0]), found(vec![-9.0, 9.0]));
+        let e = |g: &TargetGrounding, f: &Grounding| {
+            g.embed(f).into_data().try_to_vec::<f32>().expect("f32")
+        };
+        // Closed at the start: nothing, wherever the object is.
+        assert_eq!(e(&g, &left), vec![0.0; d]);
+        assert_eq!(e(&g, &right), vec![0.0; d]);
+        // Token 0's score into unit 0, token 1's into unit 1.
+        let w = g.where_found.as_mut().expect("a cell map");
+        w.weight = Param::from_tensor(Tensor::<2>::from_data(
+            TensorData::new(vec![1.0f32, 0.0, 0.0, 0.0, 1.0, 0.0], [2, d]),
+            &device,
+        ));
+        let (l, r) = (e(&g, &left), e(&g, &right));
+        let s = |x: f32| 1.0 / (1.0 + (-x).exp());
+        assert!(
+            (l[0] - s(9.0)).abs() < 1e-6 && (l[1] - s(-9.0)).abs() < 1e-6,
+            "{l:?}"
+        );
+        assert!(
+            (r[0] - s(-9.0)).abs() < 1e-6 && (r[1] - s(9.0)).abs() < 1e-6,
+            "{r:?}"
+        );
+        assert_eq!(l[2], 0.0);
     }
 
     #[test]

@@ -94,6 +94,26 @@ pub(crate) struct RunArgs {
     /// --pretrain-steps, 3,000 at its default).
     #[arg(long)]
     pub(crate) detector_steps: Option<usize>,
+    /// The pixel detector's learning rate at its last step, as a fraction of
+    /// its first (a cosine decay; 1: constant).
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().detector_final_lr)]
+    pub(crate) detector_final_lr: f64,
+    /// The dilations of the pixel detector's 5x5 neighbourhoods, pixels
+    /// (default 1,3).
+    #[arg(long, value_delimiter = ',', default_values_t = forefly_train::RunConfig::default().detector_dilations)]
+    pub(crate) detector_dilations: Vec<usize>,
+    /// The width of the pixel detector's hidden layers (default 48).
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().detector_hidden)]
+    pub(crate) detector_hidden: usize,
+    /// The pixel detector trains on its views turned by the square's eight
+    /// symmetries; `--detector-flips true|false`.
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().detector_flips, action = clap::ArgAction::Set)]
+    pub(crate) detector_flips: bool,
+    /// The action reads where in the down view the grounding head finds the
+    /// named object (each token's score), not only whether;
+    /// `--grounding-cells true|false`.
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().grounding_cells, action = clap::ArgAction::Set)]
+    pub(crate) grounding_cells: bool,
     /// The grounding head reads the target's class and colour with word
     /// pointers (an open vocabulary: a class never a target in training is
     /// read too; on by default); `--word-pointers true|false`.
@@ -267,6 +287,11 @@ impl RunArgs {
             stem_channels: self.stem_channels,
             detector: self.detector,
             detector_steps: self.detector_steps,
+            detector_final_lr: self.detector_final_lr,
+            detector_dilations: self.detector_dilations.clone(),
+            detector_hidden: self.detector_hidden,
+            detector_flips: self.detector_flips,
+            grounding_cells: self.grounding_cells,
             word_pointers: self.word_pointers,
             reflex: self.reflex,
             target_probe_weight: self.target_probe_weight,

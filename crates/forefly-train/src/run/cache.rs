@@ -159,6 +159,8 @@ impl Run<'_> {
         // 5/2 of ψ's pretraining steps (3,000 by default) unless the run says.
         let det_cfg = DetectorConfig {
             steps: config.detector_training_steps(),
+            final_lr_ratio: config.detector_final_lr,
+            flips: config.detector_flips,
             seed: config.seed,
             // The run's replicas: both cores once ψ's core is free (history 37).
             replicas: config.replicas,

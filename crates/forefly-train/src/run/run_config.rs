@@ -109,6 +109,25 @@ pub struct RunConfig {
     /// precision / recall 0.77 / 0.92 against 0.69 / 0.86; about 150 s
     /// more, docs/history/32-word-pointers-and-reflex.md).
     pub detector_steps: Option<usize>,
+    /// The pixel detector's learning rate at its last step as a fraction of
+    /// its first (a cosine decay, [`crate::DetectorConfig::final_lr_ratio`]);
+    /// 1: constant.
+    pub detector_final_lr: f64,
+    /// The dilations of the pixel detector's neighbourhoods
+    /// ([`PixelDetectorConfig::dilations`]: each a 5x5 sample of the pixels
+    /// around, that many pixels apart); `[1, 3]` by default (history 30).
+    pub detector_dilations: Vec<usize>,
+    /// The width of the pixel detector's two hidden layers
+    /// ([`PixelDetectorConfig::hidden`]); 48 by default (32: held-out SR 62
+    /// and 50 % against 68, seed 0, history 37).
+    pub detector_hidden: usize,
+    /// Whether the pixel detector trains on its views turned by the
+    /// square's eight symmetries ([`crate::DetectorConfig::flips`]).
+    pub detector_flips: bool,
+    /// Whether the action reads where in the down view the grounding head
+    /// finds the named object (each token's score,
+    /// [`forefly_model::ForeFlyConfig::grounding_cells`]), not only whether.
+    pub grounding_cells: bool,
     /// The grounding head reads the target's class and colour with word
     /// pointers ([`forefly_model::WordPointer`]: where the target's words
     /// stand, answered by the words themselves), so a class never a target
@@ -223,6 +242,11 @@ impl Default for RunConfig {
             stem_channels: 0,
             detector: true,
             detector_steps: None,
+            detector_final_lr: 1.0,
+            detector_dilations: vec![1, 3],
+            detector_hidden: 48,
+            detector_flips: false,
+            grounding_cells: false,
             word_pointers: true,
             reflex: Reflex::Depth,
             dagger_rounds: 0,
@@ -259,6 +283,7 @@ impl RunConfig {
         config.visual.channels = if self.depth { 4 } else { 3 };
         config.visual.stem_channels = self.stem_channels;
         config.grounding = self.grounding_weight > 0.0;
+        config.grounding_cells = self.grounding_cells;
         config.target_probe = self.target_probe_weight > 0.0 && !config.grounding;
         if config.grounding && self.detector {
             config.visual.detector = Some(
@@ -270,7 +295,9 @@ impl RunConfig {
                 // The built-in cameras' depth is along each ray (history 31).
                 .with_ray_fov_deg(Some(forefly_sim::CameraConfig::default().fov_deg))
                 .with_coordinates(true)
-                .with_mean_pool(true),
+                .with_mean_pool(true)
+                .with_dilations(self.detector_dilations.clone())
+                .with_hidden(self.detector_hidden),
             );
         } else if config.grounding {
             config.visual.pair_labels = crate::data::phrase::PAIR_LABELS;

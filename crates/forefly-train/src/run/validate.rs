@@ -97,6 +97,23 @@ impl RunConfig {
                 "a decay in [0, 1) (0: no average)",
             );
         }
+        if !(self.detector_final_lr > 0.0 && self.detector_final_lr <= 1.0) {
+            return bad(
+                "detector_final_lr",
+                self.detector_final_lr.to_string(),
+                "a fraction of the first rate in (0, 1] (1: constant)",
+            );
+        }
+        if self.detector_dilations.is_empty() || self.detector_dilations.iter().any(|&d| d == 0) {
+            return bad(
+                "detector_dilations",
+                format!("{:?}", self.detector_dilations),
+                "at least one dilation, each at least 1 pixel",
+            );
+        }
+        if self.detector_hidden == 0 {
+            return bad("detector_hidden", "0".into(), "at least 1 unit");
+        }
         if self.detector_steps == Some(0) {
             return bad("detector_steps", "0".into(), "at least 1 step (or unset)");
         }
