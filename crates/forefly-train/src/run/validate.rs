@@ -104,7 +104,7 @@ impl RunConfig {
                 "a fraction of the first rate in (0, 1] (1: constant)",
             );
         }
-        if self.detector_dilations.is_empty() || self.detector_dilations.iter().any(|&d| d == 0) {
+        if self.detector_dilations.is_empty() || self.detector_dilations.contains(&0) {
             return bad(
                 "detector_dilations",
                 format!("{:?}", self.detector_dilations),
