@@ -54,7 +54,8 @@ pub use fit::checkpoint::{
     LATEST_FILE, Resumed, checkpoint_folders, latest_checkpoint, load_train_checkpoint,
     read_progress, save_train_checkpoint, verify_checkpoint,
 };
-pub use fit::detect::{DetectorConfig, DetectorLog, pretrain_detector};
+pub use fit::detect::pretrain_detector;
+pub use fit::detect_config::{DetectorConfig, DetectorLog};
 pub use fit::devices::Devices;
 pub use fit::open_loop::{OpenLoop, evaluate_recorded, open_loop};
 pub use fit::parallel::{ParallelGrads, parallel_grads, replica, replica_on};

@@ -13,89 +13,10 @@ use forefly_model::{DOWN_VIEW, PixelDetector, VisualEncoder};
 use forefly_sim::{PALETTE, Rng, SemanticClass};
 
 use crate::error::{Result, TrainError};
+use crate::fit::detect_config::{DetectorConfig, DetectorLog};
 use crate::fit::detect_step::{Batch, part_grads};
 use crate::fit::presence::{LANDMARK_FROM, palette_bin, presence_labels};
-use crate::fit::schedule::Schedule;
-
-/// The detector's training parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DetectorConfig {
-    /// Optimizer steps.
-    pub steps: usize,
-    /// Down views per step.
-    pub batch: usize,
-    /// AdamW learning rate (the peak, at the first step).
-    pub lr: f64,
-    /// The rate at the last step as a fraction of [`DetectorConfig::lr`],
-    /// reached by a cosine decay without warm-up ([`crate::Schedule`]);
-    /// 1: a constant rate.
-    pub final_lr_ratio: f64,
-    /// Whether each drawn view is first turned by one of the square's eight
-    /// symmetries (quarter turns and mirrors, drawn per view): a down view's
-    /// rendering has them all (the camera looks straight down with a square
-    /// field of view), so the detector sees each object in every
-    /// orientation. `false`: the views as rendered.
-    pub flips: bool,
-    /// Weight of a landmark pixel's class term against any other pixel's
-    /// (landmarks cover about 1 % of a down view).
-    pub landmark_weight: f32,
-    /// Seed of the view draws.
-    pub seed: u64,
-    /// Data-parallel parts of each step, each a thread with its own copy of
-    /// the detector taking an equal share of the batch (their gradients
-    /// summed: the same step up to float rounding). 1: the step in one
-    /// piece.
-    pub replicas: usize,
-}
-
-impl Default for DetectorConfig {
-    fn default() -> Self {
-        Self {
-            steps: 1200,
-            batch: 16,
-            lr: 3e-3,
-            final_lr_ratio: 1.0,
-            flips: false,
-            landmark_weight: 4.0,
-            seed: 0,
-            replicas: 1,
-        }
-    }
-}
-
-impl DetectorConfig {
-    /// The learning rate of step `step` (0-based): [`DetectorConfig::lr`]
-    /// decayed by a cosine to `final_lr_ratio` of it at the last step; a
-    /// ratio of 1 gives `lr` itself at every step, bit for bit.
-    pub fn step_lr(&self, step: usize) -> f64 {
-        if self.final_lr_ratio == 1.0 {
-            return self.lr;
-        }
-        Schedule {
-            peak: self.lr,
-            warmup: 0,
-            total: self.steps.saturating_sub(1),
-            min_ratio: self.final_lr_ratio,
-        }
-        .lr(step)
-    }
-}
-
-/// What one step reports.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DetectorLog {
-    /// Step index.
-    pub step: usize,
-    /// Weighted cross-entropy of the pixels' classes (nats).
-    pub class: f64,
-    /// Cross-entropy of the landmark pixels' colours (nats; 0 in a batch
-    /// without one).
-    pub colour: f64,
-    /// Binary cross-entropy of the pooled pair scores against the cells'
-    /// (class, colour) presence labels (present pairs weighted 16), summed
-    /// over the pairs, mean over the 17 tokens (nats).
-    pub cells: f64,
-}
+use crate::fit::symmetry::symmetric_view;
 
 /// The detector's per-pixel labels of one down view: class (0: no
 /// landmark, `1 + c`: landmark class `c`) and, for landmark pixels, the
@@ -132,47 +53,6 @@ pub fn pretrain_detector(
     };
     let size = encoder.image_size();
     Ok(encoder.with_detector(train_detector(det, size, frames, cfg, device, log)?))
-}
-
-/// The pixel a `size`-square view turned by symmetry `t` (0..8: bit 2 a
-/// transpose, bit 0 a mirror in `x`, bit 1 in `y`; 0 the identity) shows at
-/// `(y, x)`, as an index into the view as rendered.
-fn symmetric_source(size: usize, t: usize, y: usize, x: usize) -> usize {
-    let m = size - 1;
-    let (mut yy, mut xx) = if t & 4 != 0 { (x, y) } else { (y, x) };
-    if t & 1 != 0 {
-        xx = m - xx;
-    }
-    if t & 2 != 0 {
-        yy = m - yy;
-    }
-    yy * size + xx
-}
-
-/// One down view's RGB (3 bytes a pixel), semantic and depth bytes turned
-/// by symmetry `t` ([`symmetric_source`]).
-fn symmetric_view(
-    size: usize,
-    t: usize,
-    rgb: &[u8],
-    sem: &[u8],
-    dep: &[u8],
-) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
-    let n = size * size;
-    let (mut r, mut s, mut d) = (
-        Vec::with_capacity(3 * n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    );
-    for y in 0..size {
-        for x in 0..size {
-            let q = symmetric_source(size, t, y, x);
-            r.extend_from_slice(&rgb[3 * q..3 * q + 3]);
-            s.push(sem[q]);
-            d.push(dep[q]);
-        }
-    }
-    (r, s, d)
 }
 
 /// [`pretrain_detector`]'s training of `det` alone (views of `size` pixels
@@ -380,56 +260,6 @@ mod tests {
             semantic: Some(sem),
         };
         (frames, encoder)
-    }
-
-    #[test]
-    fn the_eight_symmetries_are_distinct_turns_of_the_square() {
-        let size = 3;
-        let views: Vec<Vec<usize>> = (0..8)
-            .map(|t| {
-                (0..size * size)
-                    .map(|p| symmetric_source(size, t, p / size, p % size))
-                    .collect()
-            })
-            .collect();
-        assert_eq!(views[0], (0..9).collect::<Vec<_>>());
-        // A mirror in x, a transpose.
-        assert_eq!(views[1], vec![2, 1, 0, 5, 4, 3, 8, 7, 6]);
-        assert_eq!(views[4], vec![0, 3, 6, 1, 4, 7, 2, 5, 8]);
-        for (t, v) in views.iter().enumerate() {
-            let mut sorted = v.clone();
-            sorted.sort_unstable();
-            assert_eq!(
-                sorted,
-                (0..9).collect::<Vec<_>>(),
-                "symmetry {t} is a permutation"
-            );
-            assert!(views[..t].iter().all(|u| u != v), "symmetry {t} is new");
-        }
-        // The view's bytes move together: pixel 2's RGB, class and depth.
-        let rgb: Vec<u8> = (0..27).collect();
-        let sem: Vec<u8> = (0..9).collect();
-        let (r, s, d) = symmetric_view(size, 1, &rgb, &sem, &sem);
-        assert_eq!((&r[..3], s[0], d[0]), (&[6u8, 7, 8][..], 2, 2));
-    }
-
-    #[test]
-    fn the_rate_decays_by_a_cosine_from_the_peak_to_its_last_step_or_stays() {
-        let cfg = DetectorConfig {
-            steps: 5,
-            lr: 2e-3,
-            final_lr_ratio: 0.1,
-            ..DetectorConfig::default()
-        };
-        assert_eq!(cfg.step_lr(0), 2e-3);
-        // Half way (step 2 of 0..=4): the mean of the peak and the floor.
-        assert!((cfg.step_lr(2) - 1.1e-3).abs() < 1e-15);
-        assert!((cfg.step_lr(4) - 2e-4).abs() < 1e-15);
-        let constant = DetectorConfig {
-            final_lr_ratio: 1.0,
-            ..cfg
-        };
-        assert!((0..5).all(|k| constant.step_lr(k) == 2e-3));
     }
 
     /// Two replicas taking half the batch each give the one-piece step's

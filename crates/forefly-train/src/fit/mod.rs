@@ -6,6 +6,7 @@
 pub(crate) mod average;
 pub(crate) mod checkpoint;
 pub(crate) mod detect;
+pub(crate) mod detect_config;
 pub(crate) mod detect_step;
 pub(crate) mod devices;
 pub(crate) mod open_loop;
@@ -14,3 +15,4 @@ pub(crate) mod presence;
 pub(crate) mod pretrain;
 pub(crate) mod schedule;
 pub(crate) mod stage;
+pub(crate) mod symmetry;
