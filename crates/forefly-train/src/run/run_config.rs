@@ -142,7 +142,9 @@ pub struct RunConfig {
     /// collided in 0.5 % against 26 % and flew SR 54 against 48 %
     /// (docs/history/32-word-pointers-and-reflex.md).
     pub reflex: Reflex,
-    /// DAgger rounds after the two stages.
+    /// DAgger rounds after the two stages. 0 by default: in the distractor
+    /// world one round turned wrong stops into flights that never stop (seed
+    /// 0's held-out SR 76 -> 58 %, docs/history/41-dagger-in-the-distractor-world.md).
     pub dagger_rounds: usize,
     /// Training episodes flown per DAgger round.
     pub dagger_episodes: usize,
