@@ -23,6 +23,7 @@ mod memory_trace;
 mod plot;
 mod render;
 mod report;
+mod serve;
 mod signals;
 mod train;
 mod train_tokenizer;
@@ -77,6 +78,8 @@ enum Command {
     Ablate(ablate::Args),
     /// Bird's-eye PNGs of executed vs ground-truth trajectories.
     Plot(plot::Args),
+    /// Serves this machine's device to trainers elsewhere (`train --devices ws://HOST:PORT`; feature `remote`).
+    Serve(serve::Args),
     /// Trains ForeFly on the built-in world (both stages, DAgger) and evaluates it closed loop.
     Train(train::Args),
     /// Trains the built-in instruction tokenizer (byte-level BPE) on the world's instructions.
@@ -128,6 +131,7 @@ fn main() -> std::process::ExitCode {
         Command::TrainTokenizer(a) => train_tokenizer::run(&a),
         Command::Train(a) => train::run(&a),
         Command::Plot(a) => plot::run(&a),
+        Command::Serve(a) => serve::run(&a),
         Command::Ablate(a) => ablate::run(&a),
         Command::Validate(a) => validate::run(&a),
     };

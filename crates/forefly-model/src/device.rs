@@ -66,23 +66,50 @@ impl DeviceChoice {
 }
 
 /// One device of a backend: `flex`, `ndarray`, `wgpu` (the first adapter)
-/// or `wgpu:N` (adapter `N` in [`Device::enumerate`]'s order). A CPU backend
-/// has one device, which runs on every core: several replicas on a CPU name
-/// it several times (`flex,flex`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct DeviceSpec {
-    /// The backend.
-    pub backend: DeviceChoice,
-    /// Which of its devices (0 for a CPU backend).
-    pub index: usize,
+/// or `wgpu:N` (adapter `N` in [`Device::enumerate`]'s order), or a
+/// worker's device on another machine, `ws://HOST:PORT` (served by `cargo
+/// xtask serve`; needs the `remote` feature, [`crate::remote_device`]). A CPU
+/// backend has one device, which runs on every core: several replicas on a
+/// CPU name it several times (`flex,flex`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DeviceSpec {
+    /// A device of this machine.
+    Local {
+        /// The backend.
+        backend: DeviceChoice,
+        /// Which of its devices (0 for a CPU backend).
+        index: usize,
+    },
+    /// The device a worker serves at this WebSocket address.
+    Remote {
+        /// `ws://HOST:PORT`.
+        url: String,
+    },
+}
+
+impl Default for DeviceSpec {
+    fn default() -> Self {
+        DeviceChoice::default().into()
+    }
 }
 
 impl FromStr for DeviceSpec {
     type Err = ModelError;
 
     fn from_str(s: &str) -> Result<Self> {
-        let (name, index) = match s.trim().split_once(':') {
-            None => (s.trim(), 0),
+        let s = s.trim();
+        if s.starts_with("ws://") || s.starts_with("wss://") {
+            let rest = s.split_once("://").map_or("", |(_, r)| r);
+            if rest.is_empty() || !rest.contains(':') {
+                return Err(ModelError::Device {
+                    name: s.into(),
+                    reason: "a remote device is ws://HOST:PORT".into(),
+                });
+            }
+            return Ok(Self::Remote { url: s.into() });
+        }
+        let (name, index) = match s.split_once(':') {
+            None => (s, 0),
             Some((name, index)) => {
                 let index = index.parse().map_err(|_| ModelError::Device {
                     name: s.into(),
@@ -100,34 +127,52 @@ impl FromStr for DeviceSpec {
                 ),
             });
         }
-        Ok(Self { backend, index })
+        Ok(Self::Local { backend, index })
     }
 }
 
 impl fmt::Display for DeviceSpec {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self.index {
-            0 => write!(f, "{}", self.backend),
-            i => write!(f, "{}:{i}", self.backend),
+        match self {
+            Self::Local { backend, index: 0 } => write!(f, "{backend}"),
+            Self::Local { backend, index } => write!(f, "{backend}:{index}"),
+            Self::Remote { url } => f.write_str(url),
         }
     }
 }
 
 impl From<DeviceChoice> for DeviceSpec {
     fn from(backend: DeviceChoice) -> Self {
-        Self { backend, index: 0 }
+        Self::Local { backend, index: 0 }
     }
 }
 
 impl DeviceSpec {
     /// The device, or an error when it cannot run here (see
     /// [`DeviceChoice::device`]; `wgpu:N` also when there are `N` adapters
-    /// or fewer).
-    pub fn device(self) -> Result<Device> {
-        match self.backend {
-            DeviceChoice::Wgpu => wgpu_device(self.index),
-            cpu => cpu.device(),
+    /// or fewer; a remote one when its worker cannot be reached).
+    pub fn device(&self) -> Result<Device> {
+        match self {
+            Self::Local {
+                backend: DeviceChoice::Wgpu,
+                index,
+            } => wgpu_device(*index),
+            Self::Local { backend, .. } => backend.device(),
+            Self::Remote { url } => crate::remote::remote_device(url),
         }
+    }
+
+    /// The local backend, `None` for a remote device.
+    pub fn backend(&self) -> Option<DeviceChoice> {
+        match self {
+            Self::Local { backend, .. } => Some(*backend),
+            Self::Remote { .. } => None,
+        }
+    }
+
+    /// Whether this is a worker's device on another machine.
+    pub fn is_remote(&self) -> bool {
+        matches!(self, Self::Remote { .. })
     }
 }
 
@@ -158,7 +203,7 @@ fn wgpu_device(index: usize) -> Result<Device> {
             .get(index)
             .cloned()
             .ok_or_else(|| ModelError::Device {
-                name: DeviceSpec {
+                name: DeviceSpec::Local {
                     backend: DeviceChoice::Wgpu,
                     index,
                 }
@@ -197,7 +242,7 @@ mod tests {
             ("wgpu:3", DeviceChoice::Wgpu, 3),
         ] {
             let spec: DeviceSpec = text.parse().expect(text);
-            assert_eq!(spec, DeviceSpec { backend, index });
+            assert_eq!(spec, DeviceSpec::Local { backend, index });
             assert_eq!(spec.to_string(), text);
         }
         assert_eq!(
@@ -213,6 +258,8 @@ mod tests {
             ("wgpu:x", "`x` is not a device index"),
             ("wgpu:-1", "`-1` is not a device index"),
             ("cuda", "expected flex, ndarray or wgpu"),
+            ("ws://", "ws://HOST:PORT"),
+            ("ws://host", "ws://HOST:PORT"),
         ] {
             let err = text.parse::<DeviceSpec>().expect_err(text).to_string();
             assert!(
@@ -221,6 +268,20 @@ mod tests {
             );
             assert!(err.contains(reason), "{text}: {err}");
         }
+    }
+
+    #[test]
+    fn a_remote_spec_keeps_its_address() {
+        let spec: DeviceSpec = " ws://10.0.0.2:7070 ".parse().expect("ws");
+        assert_eq!(
+            spec,
+            DeviceSpec::Remote {
+                url: "ws://10.0.0.2:7070".into()
+            }
+        );
+        assert_eq!(spec.to_string(), "ws://10.0.0.2:7070");
+        assert!(spec.is_remote());
+        assert_eq!(spec.backend(), None);
     }
 
     #[test]

@@ -242,6 +242,28 @@ pub enum TrainError {
         /// The names there are.
         expected: &'static str,
     },
+    /// A data-parallel replica failed on its device (burn panicked there).
+    #[error("the training replica on device #{device} failed: {reason}")]
+    Replica {
+        /// Its index in the run's replica devices.
+        device: usize,
+        /// burn's message.
+        reason: String,
+    },
+    /// A remote worker's replica failed mid-run (the worker is gone): the
+    /// run stopped with its checkpoints.
+    #[error(
+        "worker {worker} failed during a training step ({reason}); the last checkpoint is in {}: start the worker again and continue with --resume",
+        dir.display()
+    )]
+    WorkerLost {
+        /// The worker's address (`ws://host:port`).
+        worker: String,
+        /// burn's message.
+        reason: String,
+        /// The checkpoints' folder.
+        dir: PathBuf,
+    },
     /// A worker thread panicked.
     #[error("a {what} thread panicked")]
     WorkerPanicked {

@@ -177,9 +177,12 @@ pub(crate) struct RunArgs {
     pub(crate) device: String,
     /// Devices the replicas of a training step run on, comma-separated, one
     /// replica each unless --replicas says otherwise (`flex,flex`: two
-    /// replicas sharing the CPU; `wgpu:0,wgpu:1`: one per GPU). The first
-    /// is the main device: the model, the optimizer step, the encoder and
-    /// the closed-loop flights live there. Replaces --device.
+    /// replicas sharing the CPU; `wgpu:0,wgpu:1`: one per GPU;
+    /// `ws://HOST:PORT,ws://HOST:PORT`: one on each `cargo xtask serve`
+    /// worker, with the `remote` feature, docs/scale.md). The first local
+    /// one (flex when all are workers) is the main device: the model, the
+    /// optimizer step, the checkpoints, the encoder and the closed-loop
+    /// flights live there. Replaces --device.
     #[arg(long, value_delimiter = ',', conflicts_with = "device")]
     pub(crate) devices: Vec<DeviceSpec>,
     /// Seed of everything (data stream, initialisation, batch order).

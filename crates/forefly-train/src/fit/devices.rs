@@ -19,9 +19,10 @@ pub struct Devices {
     pub train: Device,
     /// Where the replicas of a training step run ([`crate::run_stage`]):
     /// replica `k` on `replica_devices[k % len]`, each an autodiff device;
-    /// the first is [`Devices::train`].
+    /// the first is [`Devices::train`] unless it is a worker's.
     pub replica_devices: Vec<Device>,
-    /// What each of [`Devices::replica_devices`] was named (`flex`, `wgpu:1`).
+    /// What each of [`Devices::replica_devices`] was named (`flex`, `wgpu:1`,
+    /// `ws://host:7070`).
     pub names: Vec<DeviceSpec>,
 }
 
@@ -33,28 +34,50 @@ impl Devices {
     }
 
     /// One replica per named device (`flex,flex`: two replicas sharing the
-    /// CPU; `wgpu:0,wgpu:1`: one per GPU), the first the main device; the
-    /// backends may differ (`flex,ndarray`). An error when the list is empty
-    /// or a device is unavailable.
+    /// CPU; `wgpu:0,wgpu:1`: one per GPU; `ws://a:7070,ws://b:7070`: one on
+    /// each worker), the main device the first local one (the model, the
+    /// optimizer and the checkpoints stay with it), flex when every named
+    /// device is a worker's; the backends may differ (`flex,ndarray`). An
+    /// error when the list is empty or a device is unavailable (a worker
+    /// that cannot be reached: the error names its address).
     pub fn spread(specs: &[DeviceSpec]) -> Result<Self> {
-        let Some(first) = specs.first() else {
+        if specs.is_empty() {
             return Err(TrainError::InvalidRun {
                 field: "devices",
                 value: String::new(),
                 reason: "at least one device",
             });
-        };
+        }
+        let choice = specs
+            .iter()
+            .find_map(DeviceSpec::backend)
+            .unwrap_or_default();
+        let main = specs
+            .iter()
+            .find(|s| !s.is_remote())
+            .cloned()
+            .unwrap_or_else(|| choice.into());
+        let plain = main.device()?;
         let replica_devices = specs
             .iter()
             .map(|s| Ok(s.device()?.autodiff()))
             .collect::<Result<Vec<_>>>()?;
         Ok(Self {
-            choice: first.backend,
-            plain: first.device()?,
-            train: replica_devices[0].clone(),
+            choice,
+            train: plain.clone().autodiff(),
+            plain,
             replica_devices,
             names: specs.to_vec(),
         })
+    }
+
+    /// The address of the worker serving replica device `index`
+    /// (`ws://...`), `None` for a local one.
+    pub fn worker(&self, index: usize) -> Option<&str> {
+        match self.names.get(index)? {
+            DeviceSpec::Remote { url } => Some(url),
+            DeviceSpec::Local { .. } => None,
+        }
     }
 
     /// The devices' names, comma-separated (`flex,ndarray`).

@@ -52,41 +52,48 @@ pub struct ParallelGrads<T> {
 
 /// Runs `part(k, replica, device)` for `k` in `0..parts`, each on its own
 /// thread with its own replica of `model` on `devices[k % devices.len()]`
-/// (`devices[0]` is the main device, where `model` lives), and sums the
-/// parts' gradients on the main device in part order, so the result does not
-/// depend on which thread finishes first.
+/// (`model`'s own device, the main one, is usually `devices[0]`; a worker's
+/// device over burn's remote backend is one more), and sums the parts'
+/// gradients on the main device in part order, so the result does not
+/// depend on which thread finishes first. A part that fails on its device
+/// (a worker gone: burn panics at the first read) is
+/// [`TrainError::Replica`] naming the device's index in `devices`.
 pub fn parallel_grads<T: Send>(
     model: &ForeFly,
     devices: &[Device],
     parts: usize,
     part: impl Fn(usize, &ForeFly, &Device) -> (T, GradientsParams) + Sync,
 ) -> Result<ParallelGrads<T>> {
-    let Some(main) = devices.first() else {
+    let Some(first) = devices.first() else {
         return Err(TrainError::InvalidRun {
             field: "devices",
             value: String::new(),
             reason: "at least one device",
         });
     };
+    let main = model.devices().into_iter().next().unwrap_or_else(|| first.clone());
+    let main = &main;
     let part = &part;
     let clock = Instant::now();
-    let replicas: Vec<(ForeFly, &Device)> = (0..parts)
+    let replicas: Vec<(ForeFly, usize)> = (0..parts)
         .map(|k| {
-            let device = &devices[k % devices.len()];
+            let at = k % devices.len();
+            let device = &devices[at];
             if device == main {
-                (replica(model), device)
+                Ok((replica(model), at))
             } else {
-                (replica_on(model, device), device)
+                on_device(at, || (replica_on(model, device), at))
             }
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let scatter_s = clock.elapsed().as_secs_f64();
     let pools = thread_pools(parts)?;
     let outputs: Vec<(T, GradientsParams)> = scoped_parts(
         replicas.into_iter().zip(pools.iter()).enumerate(),
         "a training replica",
-        |(k, ((replica, device), pool))| {
-            Ok::<_, TrainError>(pool.install(|| part(k, &replica, device)))
+        |(k, ((replica, at), pool))| {
+            let device = &devices[at];
+            on_device(at, || pool.install(|| part(k, &replica, device)))
         },
     )?;
     let clock = Instant::now();
@@ -94,10 +101,11 @@ pub fn parallel_grads<T: Send>(
     let mut acc = GradientsAccumulator::<ForeFly>::new();
     let mut out = Vec::with_capacity(outputs.len());
     for (k, (t, g)) in outputs.into_iter().enumerate() {
-        let g = if &devices[k % devices.len()] == main {
+        let at = k % devices.len();
+        let g = if &devices[at] == main {
             g
         } else {
-            g.to_device(&home, model)
+            on_device(at, || g.to_device(&home, model))?
         };
         acc.accumulate(model, g);
         out.push(t);
@@ -108,5 +116,20 @@ pub fn parallel_grads<T: Send>(
         grads,
         scatter_s,
         gather_s: clock.elapsed().as_secs_f64(),
+    })
+}
+
+/// `f`, with a panic on replica device `at` (burn's remote backend panics
+/// when a worker is gone) turned into [`TrainError::Replica`].
+fn on_device<R>(at: usize, f: impl FnOnce() -> R) -> Result<R> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|p| {
+        let reason = p
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| p.downcast_ref::<&str>().map(|s| (*s).to_owned()))
+            .unwrap_or_else(|| "it panicked".to_owned());
+        // burn's messages run over several lines: one line, for the log.
+        let reason = reason.split_whitespace().collect::<Vec<_>>().join(" ");
+        TrainError::Replica { device: at, reason }
     })
 }

@@ -272,6 +272,14 @@ impl Run<'_> {
                     source: Box::new(e),
                     dir: ckpt_root.clone(),
                 },
+                TrainError::Replica { device, reason } => match dev.worker(device) {
+                    Some(worker) => TrainError::WorkerLost {
+                        worker: worker.to_owned(),
+                        reason,
+                        dir: ckpt_root.clone(),
+                    },
+                    None => TrainError::Replica { device, reason },
+                },
                 other => other,
             })?;
             obs.task_done();
