@@ -54,9 +54,11 @@ pub(crate) struct Args {
     #[arg(long, default_value_t = forefly_train::RunConfig::default().replicas)]
     replicas: usize,
     /// Devices the replicas run on instead of each of --devices in turn
-    /// (replica k on the k-th, cycling; the first is the main device, where
-    /// the gradients are summed): `flex,ndarray` measures the gradient
-    /// gather between two distinct devices.
+    /// (replica k on the k-th, cycling; the first local one is the main
+    /// device, where the gradients are summed, flex when all are workers'):
+    /// `flex,ndarray` measures the gradient gather between two distinct
+    /// devices, `flex,ws://HOST:PORT` the copies to and from a `serve`
+    /// worker (the `remote` feature).
     #[arg(long, value_delimiter = ',')]
     spread: Vec<DeviceSpec>,
     /// Rounds per preset, PyTorch and burn measured alternately in each, so
@@ -112,7 +114,13 @@ fn measure(
         .iter()
         .map(|s| s.device())
         .collect::<Result<_, _>>()?;
-    let device = plain.first().context("no device")?.clone();
+    // The main device as a run has it: the first local one, flex when every
+    // listed device is a worker's (`ws://...`).
+    let device = match spread.iter().position(|s| !s.is_remote()) {
+        Some(i) => plain[i].clone(),
+        None if plain.is_empty() => bail!("no device"),
+        None => DeviceChoice::Flex.device()?,
+    };
     device.seed(0);
     let r = args.replicas.max(1);
     if !args.batch.is_multiple_of(r) {
@@ -142,7 +150,7 @@ fn measure(
     });
 
     let ad: Vec<Device> = plain.iter().map(|d| d.clone().autodiff()).collect();
-    let model = cfg.init(&ad[0])?;
+    let model = cfg.init(&device.clone().autodiff())?;
     let chunks: Vec<Chunk> = (0..r)
         .map(|k| Chunk::new(cfg, b, tokens, &ad[k % ad.len()]))
         .collect();

@@ -22,7 +22,10 @@ pub(crate) struct Args {
 
 pub(crate) fn run(args: &Args) -> Result<()> {
     if args.device.is_remote() {
-        bail!("--device {}: a worker serves a device of its own machine (flex, ndarray or wgpu[:N])", args.device);
+        bail!(
+            "--device {}: a worker serves a device of its own machine (flex, ndarray or wgpu[:N])",
+            args.device
+        );
     }
     if !forefly_model::REMOTE {
         bail!(

@@ -35,9 +35,19 @@ const ARGS: &[&str] = &[
     "--no-eval",
 ];
 
+/// A worker process, killed when dropped (also when an assertion fails).
+struct Worker(Child);
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// A `serve` worker on `port` (0: a free one); returns it with its port,
 /// once it has bound (its first line says so).
-fn worker(port: u16) -> (Child, u16) {
+fn worker(port: u16) -> (Worker, u16) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_xtask"))
         .args(["serve", "--listen", &format!("127.0.0.1:{port}")])
         .stdout(Stdio::piped())
@@ -57,7 +67,7 @@ fn worker(port: u16) -> (Child, u16) {
     // Keep reading (the session lines) so the worker never blocks on a
     // full pipe.
     std::thread::spawn(move || for _ in lines {});
-    (child, port)
+    (Worker(child), port)
 }
 
 fn train(out: &Path, devices: &str, extra: &[&str]) -> Command {
@@ -101,11 +111,6 @@ fn assert_close(got: &[(String, u64, f64)], want: &[(String, u64, f64)], what: &
     }
 }
 
-fn stop(mut child: Child) {
-    let _ = child.kill();
-    let _ = child.wait();
-}
-
 #[test]
 fn two_workers_train_like_two_local_replicas_and_a_lost_one_resumes() {
     let (a, pa) = worker(0);
@@ -121,7 +126,11 @@ fn two_workers_train_like_two_local_replicas_and_a_lost_one_resumes() {
     let far = Scratch::fresh("remote-far");
     let o = train(&far, &remote, &[]).output().expect("remote run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_close(&losses(&far), &want, "two workers against two local replicas");
+    assert_close(
+        &losses(&far),
+        &want,
+        "two workers against two local replicas",
+    );
 
     // Worker b killed after step 7 of the first stage.
     let cut = Scratch::fresh("remote-cut");
@@ -139,7 +148,7 @@ fn two_workers_train_like_two_local_replicas_and_a_lost_one_resumes() {
         assert!(started.elapsed() < Duration::from_secs(600), "timeout");
         std::thread::sleep(Duration::from_millis(5));
     }
-    stop(b);
+    drop(b);
     let killed = Instant::now();
     let status = loop {
         if let Some(s) = trainer.try_wait().expect("wait") {
@@ -152,11 +161,8 @@ fn two_workers_train_like_two_local_replicas_and_a_lost_one_resumes() {
         std::thread::sleep(Duration::from_millis(20));
     };
     let mut stderr = String::new();
-    std::io::Read::read_to_string(
-        &mut trainer.stderr.take().expect("stderr"),
-        &mut stderr,
-    )
-    .expect("stderr");
+    std::io::Read::read_to_string(&mut trainer.stderr.take().expect("stderr"), &mut stderr)
+        .expect("stderr");
     assert!(!status.success(), "{stderr}");
     let error = stderr
         .lines()
@@ -168,12 +174,13 @@ fn two_workers_train_like_two_local_replicas_and_a_lost_one_resumes() {
 
     // The worker back on its port, and the run resumed.
     let (b, _) = worker(pb);
-    let o = train(&cut, &remote, &["--resume"]).output().expect("resume");
+    let o = train(&cut, &remote, &["--resume"])
+        .output()
+        .expect("resume");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_close(&losses(&cut), &want, "resumed after a lost worker");
 
-    stop(a);
-    stop(b);
+    drop((a, b));
     for d in [local, far, cut] {
         let _ = std::fs::remove_dir_all(d);
     }

@@ -40,7 +40,9 @@ fn open(url: &str) -> Result<Device> {
         .init()
         .map_err(|e| ModelError::Device {
             name: url.into(),
-            reason: format!("the worker cannot be reached ({e}); is `cargo xtask serve` running there?"),
+            reason: format!(
+                "the worker cannot be reached ({e}); is `cargo xtask serve` running there?"
+            ),
         })
 }
 

@@ -71,7 +71,11 @@ pub fn parallel_grads<T: Send>(
             reason: "at least one device",
         });
     };
-    let main = model.devices().into_iter().next().unwrap_or_else(|| first.clone());
+    let main = model
+        .devices()
+        .into_iter()
+        .next()
+        .unwrap_or_else(|| first.clone());
     let main = &main;
     let part = &part;
     let clock = Instant::now();

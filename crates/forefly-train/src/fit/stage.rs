@@ -221,8 +221,9 @@ pub struct Stage<'a> {
 }
 
 /// Runs `steps` of a stage (all of it is `0..stage.config.schedule.total`; a resumed
-/// run starts later) on `model`, which lives on the first of the autodiff
-/// `devices` (the others: where the replicas run, [`StageConfig::replicas`]), calling
+/// run starts later) on `model`, which lives on the main device, usually the
+/// first of the autodiff `devices` (they are where the replicas run,
+/// [`StageConfig::replicas`]; a worker's device is one more), calling
 /// `after` with the model, the optimizer and the log of every step (logging,
 /// checkpoints; an error from it stops the stage).
 pub fn run_stage(
