@@ -15,7 +15,7 @@ pub(crate) struct Args {
     /// authenticated nor encrypted: listen on a trusted network only.
     #[arg(long, default_value = "127.0.0.1:7070")]
     listen: String,
-    /// The local device to serve: flex, ndarray or wgpu[:N].
+    /// The local device to serve: flex, ndarray, wgpu or wgpu:N.
     #[arg(long, default_value = "flex")]
     device: DeviceSpec,
 }
