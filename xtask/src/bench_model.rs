@@ -31,7 +31,10 @@ pub(crate) struct Args {
     /// Presets, comma-separated (tiny, small).
     #[arg(long, default_value = "tiny,small")]
     presets: String,
-    /// Backends, comma-separated (flex; ndarray and wgpu with their features).
+    /// Devices, comma-separated, one row each with every replica on it:
+    /// flex; ndarray and wgpu[:N] with their features; `ws://HOST:PORT`, a
+    /// `serve` worker (the `remote` feature), whose row shows what moving
+    /// the parameters there and the gradients back costs a step.
     #[arg(long, default_value = "flex")]
     devices: String,
     /// Samples per batch (by default `cargo xtask train`'s, 16).
@@ -53,12 +56,12 @@ pub(crate) struct Args {
     /// burn's single-replica step, whose elementwise ops run on one thread).
     #[arg(long, default_value_t = forefly_train::RunConfig::default().replicas)]
     replicas: usize,
-    /// Devices the replicas run on instead of each of --devices in turn
-    /// (replica k on the k-th, cycling; the first local one is the main
-    /// device, where the gradients are summed, flex when all are workers'):
-    /// `flex,ndarray` measures the gradient gather between two distinct
-    /// devices, `flex,ws://HOST:PORT` the copies to and from a `serve`
-    /// worker (the `remote` feature).
+    /// One more row, after --devices' rows, whose replicas share these
+    /// devices (replica k on the k-th, cycling; the first local one is the
+    /// main device, where the gradients are summed, flex when all are
+    /// workers'): `flex,ndarray` measures the gradient gather between two
+    /// distinct devices, `flex,ws://HOST:PORT` a local replica beside one on
+    /// a `serve` worker.
     #[arg(long, value_delimiter = ',')]
     spread: Vec<DeviceSpec>,
     /// Rounds per preset, PyTorch and burn measured alternately in each, so
@@ -215,18 +218,18 @@ fn measure(
 type Measured = (Rate, Rate, [f64; 3]);
 
 pub(crate) fn run(args: &Args) -> Result<()> {
-    let rows: Vec<Vec<DeviceSpec>> = if args.spread.is_empty() {
-        args.devices
-            .split(',')
-            .map(|s| {
-                let choice: DeviceChoice =
-                    s.trim().parse().with_context(|| format!("--devices {s}"))?;
-                Ok(vec![choice.into()])
-            })
-            .collect::<Result<_>>()?
-    } else {
-        vec![args.spread.clone()]
-    };
+    let mut rows: Vec<Vec<DeviceSpec>> = args
+        .devices
+        .split(',')
+        .map(|s| {
+            let spec: DeviceSpec = s.trim().parse().with_context(|| format!("--devices {s}"))?;
+            Ok(vec![spec])
+        })
+        .collect::<Result<_>>()?;
+    if !args.spread.is_empty() {
+        rows.push(args.spread.clone());
+    }
+    let remote = rows.iter().flatten().any(DeviceSpec::is_remote);
     let rounds = args.rounds.max(1);
     println!(
         "CPU: {} ({}); {}",
@@ -329,6 +332,9 @@ pub(crate) fn run(args: &Args) -> Result<()> {
                 median(col(&|m| m.1.cores)),
             );
         }
+        if remote {
+            notes.push(moved(name, &cfg, &flex, args.replicas.max(1))?);
+        }
         notes.push(format!(
             "{name}: {:.4} GFLOP per forward and {:.4} per train step of {} samples (counted from the shapes, xtask/src/bench_model/flops.rs); GEMM rate {gemm_rate:.1} GFLOP/s (median of the rounds)",
             fwd_flops / 1e9,
@@ -358,4 +364,14 @@ pub(crate) fn run(args: &Args) -> Result<()> {
 fn label(spread: &[DeviceSpec]) -> String {
     let names: Vec<String> = spread.iter().map(ToString::to_string).collect();
     names.join(",")
+}
+
+/// What a train step moves per worker replica: the parameters there, the
+/// gradients back (f32 each), besides the replica's part of the batch.
+fn moved(name: &str, cfg: &ForeFlyConfig, device: &Device, replicas: usize) -> Result<String> {
+    let params = cfg.init(device)?.num_params();
+    let mb = params as f64 * 4.0 / 1e6;
+    Ok(format!(
+        "{name}: {params} parameters: each train step sends {mb:.2} MB of parameters to every replica on a worker and brings {mb:.2} MB of gradients back ({replicas} replicas per step)"
+    ))
 }

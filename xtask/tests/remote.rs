@@ -10,6 +10,9 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+
+use common::{Loss, losses, losses_so_far};
 use forefly_testkit::files::Scratch;
 
 const ARGS: &[&str] = &[
@@ -80,23 +83,7 @@ fn train(out: &Path, devices: &str, extra: &[&str]) -> Command {
     c
 }
 
-/// `(phase, step, loss)` of every training step in the log.
-fn losses(out: &Path) -> Vec<(String, u64, f64)> {
-    let text = std::fs::read_to_string(out.join("train.jsonl")).unwrap_or_default();
-    text.lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .filter(|v| v["phase"] != "pretrain" && v.get("loss").is_some())
-        .map(|v| {
-            (
-                v["phase"].as_str().expect("phase").to_string(),
-                v["step"].as_u64().expect("step"),
-                v["loss"].as_f64().expect("loss"),
-            )
-        })
-        .collect()
-}
-
-fn assert_close(got: &[(String, u64, f64)], want: &[(String, u64, f64)], what: &str) {
+fn assert_close(got: &[Loss], want: &[Loss], what: &str) {
     assert_eq!(got.len(), want.len(), "{what}: steps");
     for (g, w) in got.iter().zip(want) {
         assert_eq!((&g.0, g.1), (&w.0, w.1), "{what}");
@@ -140,7 +127,7 @@ fn two_workers_train_like_two_local_replicas_and_a_lost_one_resumes() {
         .spawn()
         .expect("spawn trainer");
     let started = Instant::now();
-    while losses(&cut).len() < 8 {
+    while losses_so_far(&cut).len() < 8 {
         assert!(
             trainer.try_wait().expect("wait").is_none(),
             "the run ended before step 7"

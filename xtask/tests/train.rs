@@ -6,6 +6,9 @@
 //! on a held folder is refused; then `eval --checkpoint` (and signals to
 //! it) and `plot` on what it left.
 
+mod common;
+
+use common::losses;
 use forefly_testkit::files::Scratch;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -45,22 +48,6 @@ fn train(out: &Path, extra: &[&str]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_xtask"));
     c.args(ARGS).arg("--out").arg(out).args(extra);
     c
-}
-
-/// `(phase, step, loss)` of every training step in the log.
-fn losses(out: &Path) -> Vec<(String, u64, f64)> {
-    let text = std::fs::read_to_string(out.join("train.jsonl")).expect("log");
-    text.lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("json line"))
-        .filter(|v| v["phase"] != "pretrain" && v.get("loss").is_some())
-        .map(|v| {
-            (
-                v["phase"].as_str().expect("phase").to_string(),
-                v["step"].as_u64().expect("step"),
-                v["loss"].as_f64().expect("loss"),
-            )
-        })
-        .collect()
 }
 
 /// `train --no-eval` into `out` as a child process, its output dropped.

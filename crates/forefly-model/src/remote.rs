@@ -65,19 +65,20 @@ pub fn serve(
     device: Device,
     on_session: impl Fn(&str) + Send + Sync + 'static,
 ) -> Result<()> {
-    serve_impl(listener, device, on_session)
+    let name = listener
+        .local_addr()
+        .map_or_else(|_| "ws://?".to_owned(), |a| format!("ws://{a}"));
+    serve_impl(listener, name, device, on_session)
 }
 
 #[cfg(feature = "remote-server")]
 fn serve_impl(
     listener: std::net::TcpListener,
+    name: String,
     device: Device,
     on_session: impl Fn(&str) + Send + Sync + 'static,
 ) -> Result<()> {
     use burn::server::{AuthorizationRequest, RemoteServer, WebSocketTransport};
-    let addr = listener
-        .local_addr()
-        .map_or_else(|_| "?".to_owned(), |a| a.to_string());
     RemoteServer::new([device])
         .with_authorizer(move |r: AuthorizationRequest<'_>| {
             on_session(&r.client.to_string());
@@ -85,22 +86,20 @@ fn serve_impl(
         })
         .serve(WebSocketTransport::from_listener(listener))
         .map_err(|e| ModelError::Device {
-            name: format!("ws://{addr}"),
+            name,
             reason: format!("serving failed: {e}"),
         })
 }
 
 #[cfg(not(feature = "remote-server"))]
 fn serve_impl(
-    listener: std::net::TcpListener,
+    _listener: std::net::TcpListener,
+    name: String,
     _device: Device,
     _on_session: impl Fn(&str) + Send + Sync + 'static,
 ) -> Result<()> {
-    let addr = listener
-        .local_addr()
-        .map_or_else(|_| "?".to_owned(), |a| a.to_string());
     Err(ModelError::Device {
-        name: format!("ws://{addr}"),
+        name,
         reason: "this build has no remote server (rebuild with --features remote, e.g. \
                  `cargo run --release -p xtask --features remote -- serve ...`)"
             .into(),

@@ -90,3 +90,39 @@ pub(crate) fn fifo(path: &Path) {
         .expect("mkfifo runs");
     assert!(ok.success());
 }
+
+/// One logged training step: `(phase, step, loss)`.
+pub(crate) type Loss = (String, u64, f64);
+
+/// The losses of every training step a finished run in `out` logged
+/// (train.jsonl; pretraining left out). A missing log or a line that is
+/// not JSON fails the test.
+pub(crate) fn losses(out: &Path) -> Vec<Loss> {
+    let text = std::fs::read_to_string(out.join("train.jsonl")).expect("train.jsonl");
+    logged(&text, true)
+}
+
+/// The same for a run that may still be writing: no log yet is no steps, a
+/// line being written is left out.
+pub(crate) fn losses_so_far(out: &Path) -> Vec<Loss> {
+    let text = std::fs::read_to_string(out.join("train.jsonl")).unwrap_or_default();
+    logged(&text, false)
+}
+
+fn logged(text: &str, whole: bool) -> Vec<Loss> {
+    text.lines()
+        .filter_map(|l| match serde_json::from_str::<serde_json::Value>(l) {
+            Ok(v) => Some(v),
+            Err(e) if whole => panic!("train.jsonl line {l:?}: {e}"),
+            Err(_) => None,
+        })
+        .filter(|v| v["phase"] != "pretrain" && v.get("loss").is_some())
+        .map(|v| {
+            (
+                v["phase"].as_str().expect("phase").to_string(),
+                v["step"].as_u64().expect("step"),
+                v["loss"].as_f64().expect("loss"),
+            )
+        })
+        .collect()
+}
