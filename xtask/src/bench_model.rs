@@ -32,7 +32,7 @@ pub(crate) struct Args {
     #[arg(long, default_value = "tiny,small")]
     presets: String,
     /// Devices, comma-separated, one row each with every replica on it:
-    /// flex; ndarray and wgpu[:N] with their features; `ws://HOST:PORT`, a
+    /// flex; ndarray and `wgpu[:N]` with their features; `ws://HOST:PORT`, a
     /// `serve` worker (the `remote` feature), whose row shows what moving
     /// the parameters there and the gradients back costs a step.
     #[arg(long, default_value = "flex")]
