@@ -405,15 +405,26 @@ fn eval_flies_held_out_training_episodes_on_request() {
 
 #[test]
 fn bench_step_times_a_closed_loop_step() {
-    let o = xtask(&["bench-step", "--episodes", "1"]);
+    let o = xtask(&["bench-step", "--episodes", "1", "--rounds", "2"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = String::from_utf8_lossy(&o.stdout);
+    // One row per round (the same episodes, so the same steps), the verdict
+    // on their median.
+    let rows: Vec<&str> = out
+        .lines()
+        .filter(|l| l.starts_with("| default tiny, fresh weights | flex | 1 |"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{out}");
+    assert!(rows[0].starts_with("| default tiny, fresh weights | flex | 1 | 1 | 1 |"), "{out}");
+    assert!(rows[1].starts_with("| default tiny, fresh weights | flex | 1 | 2 | 1 |"), "{out}");
+    let steps = |row: &str| row.split('|').nth(6).map(str::trim).map(str::to_owned);
+    assert_eq!(steps(rows[0]), steps(rows[1]), "{out}");
     assert!(
-        out.contains("| default tiny, fresh weights | flex | 1 | 1 |")
-            && out.contains("ms a step against the target of 5 ms on one core"),
+        out.contains("ms a step (median of 2 rounds) against the target of 5 ms on one core"),
         "{out}"
     );
     refused(&["bench-step", "--threads", "0"], &["--threads"]);
+    refused(&["bench-step", "--rounds", "0"], &["--rounds"]);
     // The evaluation's batched step: also per episode state.
     let o = xtask(&[
         "bench-step",
@@ -423,11 +434,13 @@ fn bench_step_times_a_closed_loop_step() {
         "2",
         "--threads",
         "2",
+        "--rounds",
+        "1",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
-        out.contains("| default tiny, fresh weights | flex | 2 | 2 |")
+        out.contains("| default tiny, fresh weights | flex | 2 | 1 | 2 |")
             && out.contains("lockstep steps of up to 2: per state world"),
         "{out}"
     );

@@ -194,7 +194,11 @@ impl Scene {
                 |leaf, best| {
                     let (p, iso) = &self.prims[leaf as usize];
                     match p {
-                        Prim::Cuboid(s) => s.cast_ray(iso, &ray, best, true),
+                        // `Cuboid::cast_ray` with the ray's reciprocals
+                        // (boxes are only translated: `InvRay::box_time`).
+                        Prim::Cuboid(s) => {
+                            slabs.box_time(&iso.translation.vector, &s.half_extents, best)
+                        }
                         Prim::Cylinder(s) => {
                             if !self.uprights[leaf as usize].may_hit(origin, dir, best) {
                                 return None;
@@ -310,6 +314,42 @@ impl InvRay {
             }
         }
         tmin
+    }
+
+    /// parry 0.25.3's solid `Cuboid::cast_ray(iso, ray, max_m, true)` for
+    /// a box of half extents `half` (metres) translated to `centre` with no
+    /// rotation, operation for operation: the ray brought into the box's
+    /// frame (`origin - centre`; the identity rotation parry applies next
+    /// changes no value, at most the sign of a zero), then
+    /// `Aabb::cast_local_ray` on `[-half, half]` with `1 / dir[i]` read from
+    /// [`Self::inv`] instead of three divisions a box. The time of the
+    /// first hit within `max_m` (metres; 0 when the ray starts inside), or
+    /// `None`.
+    #[inline]
+    fn box_time(&self, centre: &Vector3<f64>, half: &Vector3<f64>, max_m: f64) -> Option<f64> {
+        let mut tmin: f64 = 0.0;
+        let mut tmax: f64 = max_m;
+        for i in 0..3 {
+            let o = self.origin[i] - centre[i];
+            if self.dir[i] == 0.0 {
+                if o < -half[i] || o > half[i] {
+                    return None;
+                }
+            } else {
+                let denom = self.inv[i];
+                let mut near = (-half[i] - o) * denom;
+                let mut far = (half[i] - o) * denom;
+                if near > far {
+                    std::mem::swap(&mut near, &mut far);
+                }
+                tmin = tmin.max(near);
+                tmax = tmax.min(far);
+                if tmin > tmax {
+                    return None;
+                }
+            }
+        }
+        Some(tmin)
     }
 }
 
@@ -448,6 +488,35 @@ mod tests {
                 let want = node.cast_ray(&ray, limit);
                 let got = InvRay::new(&ray).node_cost(&node, limit);
                 proptest::prop_assert_eq!(got.to_bits(), want.to_bits());
+            }
+        }
+
+        /// The box test with the ray's reciprocals gives parry's
+        /// `Cuboid::cast_ray` on a translated box bit for bit (hits,
+        /// misses, rays along an axis, a ray that starts inside), so every
+        /// rendered pixel is the one parry's cast gives.
+        #[test]
+        fn the_box_test_with_reciprocals_is_parrys_bit_for_bit(
+            c in (-50.0..50.0f64, -50.0..50.0f64, 0.0..40.0f64),
+            half in (0.01..30.0f64, 0.01..30.0f64, 0.01..60.0f64),
+            o in (-80.0..80.0f64, -80.0..80.0f64, 0.0..90.0f64),
+            d in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+            axis in 0usize..4,
+            max in 0.0..400.0f64,
+        ) {
+            let half = Vector3::new(half.0, half.1, half.2);
+            let iso = Isometry3::translation(c.0, c.1, c.2);
+            let mut dir = Vector3::new(d.0, d.1, d.2);
+            if axis < 3 {
+                dir[axis] = 0.0;
+                dir[(axis + 1) % 3] *= f64::from(u8::from(d.0 > 0.0));
+            }
+            proptest::prop_assume!(dir.norm() > 1e-9);
+            let ray = Ray::new(Point3::new(o.0, o.1, o.2), dir.normalize());
+            for limit in [max, f64::MAX] {
+                let want = Cuboid::new(half).cast_ray(&iso, &ray, limit, true);
+                let got = InvRay::new(&ray).box_time(&iso.translation.vector, &half, limit);
+                proptest::prop_assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits));
             }
         }
     }
