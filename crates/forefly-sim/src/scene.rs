@@ -220,10 +220,14 @@ impl Scene {
                 let (p, iso) = &self.prims[leaf as usize];
                 let normal = match cylinder_hit.get() {
                     Some((l, kept, n)) if l == leaf && kept == t => n,
-                    _ => p
-                        .shape()
-                        .cast_ray_and_get_normal(iso, &ray, t + 1e-6, true)
-                        .map_or(-*dir, |i| i.normal),
+                    _ => match p {
+                        Prim::Cuboid(s) => slabs.box_normal(&ray, iso, &s.half_extents, t + 1e-6),
+                        _ => p
+                            .shape()
+                            .cast_ray_and_get_normal(iso, &ray, t + 1e-6, true)
+                            .map(|i| i.normal),
+                    }
+                    .unwrap_or(-*dir),
                 };
                 Some(Hit {
                     object: Some(leaf as usize),
@@ -350,6 +354,87 @@ impl InvRay {
             }
         }
         Some(tmin)
+    }
+
+    /// The normal of parry 0.25.3's solid
+    /// `Cuboid::cast_ray_and_get_normal(iso, ray, max_m, true)` for a box of
+    /// half extents `half` (metres) posed by `iso`, operation for operation:
+    /// the ray brought into the box's frame as parry brings it, parry's
+    /// `clip_aabb_line` on `[-half, half]` with `1 / dir[i]` read from
+    /// [`Self::inv`] (a local direction's entry is nonzero exactly where the
+    /// world one is, and then the same value under the boxes' identity
+    /// rotations, which the proptest checks), `ray_aabb`'s choice of side,
+    /// and the normal brought back by `iso`. `None` for no hit within
+    /// `max_m`.
+    fn box_normal(
+        &self,
+        ray: &Ray,
+        iso: &Isometry3<f64>,
+        half: &Vector3<f64>,
+        max_m: f64,
+    ) -> Option<Vector3<f64>> {
+        let local = ray.inverse_transform_by(iso);
+        let (origin, dir) = (local.origin, local.dir);
+        let mut tmax = f64::MAX;
+        let mut tmin = -tmax;
+        let (mut near_side, mut far_side) = (0usize, 0usize);
+        let mut near_flip = false;
+        let (mut near_diag, mut far_diag) = (false, false);
+        for i in 0..3 {
+            if dir[i] == 0.0 {
+                if origin[i] < -half[i] || origin[i] > half[i] {
+                    return None;
+                }
+            } else {
+                let denom = if dir[i] == self.dir[i] {
+                    self.inv[i]
+                } else {
+                    1.0 / dir[i]
+                };
+                let mut near = (-half[i] - origin[i]) * denom;
+                let mut far = (half[i] - origin[i]) * denom;
+                let flip = near > far;
+                if flip {
+                    std::mem::swap(&mut near, &mut far);
+                }
+                if near > tmin {
+                    (tmin, near_side, near_flip, near_diag) = (near, i + 1, flip, false);
+                } else if near == tmin {
+                    near_diag = true;
+                }
+                if far < tmax {
+                    (tmax, far_side, far_diag) = (far, i + 1, false);
+                } else if far == tmax {
+                    far_diag = true;
+                }
+                if tmax < 0.0 || tmin > tmax {
+                    return None;
+                }
+            }
+        }
+        // `clip_aabb_line`'s degenerate exits (no side chosen): a hit of
+        // time 0 with a zero normal when the ray starts inside.
+        let inside = || !(0..3).any(|i| origin[i] < -half[i] || origin[i] > half[i]);
+        if (!near_diag && near_side == 0) || (!far_diag && far_side == 0) {
+            return (inside() && 0.0 <= max_m).then(|| iso.rotation * Vector3::zeros());
+        }
+        let normal = if tmin < 0.0 {
+            // Solid: the ray starts inside, parry's zero normal.
+            Vector3::zeros()
+        } else if tmin <= max_m {
+            if near_diag {
+                -dir.normalize()
+            } else {
+                // The near side's outward normal: `-1` on a side whose
+                // slab was not flipped (`near_side > 0` in parry's sign).
+                let mut n = Vector3::zeros();
+                n[near_side - 1] = if near_flip { 1.0 } else { -1.0 };
+                n
+            }
+        } else {
+            return None;
+        };
+        Some(iso.rotation * normal)
     }
 }
 
@@ -491,10 +576,11 @@ mod tests {
             }
         }
 
-        /// The box test with the ray's reciprocals gives parry's
-        /// `Cuboid::cast_ray` on a translated box bit for bit (hits,
-        /// misses, rays along an axis, a ray that starts inside), so every
-        /// rendered pixel is the one parry's cast gives.
+        /// The box test and the box normal with the ray's reciprocals give
+        /// parry's `Cuboid::cast_ray` and `cast_ray_and_get_normal` on a
+        /// translated box bit for bit (hits, misses, rays along an axis, a
+        /// ray that starts inside), so every rendered pixel is the one
+        /// parry's casts give.
         #[test]
         fn the_box_test_with_reciprocals_is_parrys_bit_for_bit(
             c in (-50.0..50.0f64, -50.0..50.0f64, 0.0..40.0f64),
@@ -517,7 +603,35 @@ mod tests {
                 let want = Cuboid::new(half).cast_ray(&iso, &ray, limit, true);
                 let got = InvRay::new(&ray).box_time(&iso.translation.vector, &half, limit);
                 proptest::prop_assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits));
+                let bits = |n: Vector3<f64>| n.map(f64::to_bits);
+                let want = Cuboid::new(half).cast_ray_and_get_normal(&iso, &ray, limit, true);
+                let got = InvRay::new(&ray).box_normal(&ray, &iso, &half, limit);
+                proptest::prop_assert_eq!(got.map(bits), want.map(|i| bits(i.normal)));
             }
+        }
+    }
+
+    /// The corner cases random rays rarely draw: a ray along a cube's
+    /// diagonal (all three sides at once: parry's `-dir` normal), one from
+    /// inside (a zero normal), one along an edge; each the same bits as
+    /// parry's.
+    #[test]
+    fn the_box_normal_at_corners_and_inside_is_parrys() {
+        let half = Vector3::new(1.0, 1.0, 1.0);
+        let iso = Isometry3::translation(3.0, -2.0, 5.0);
+        let cases = [
+            (Point3::new(-7.0, -12.0, -5.0), Vector3::new(1.0, 1.0, 1.0)),
+            (Point3::new(3.2, -2.1, 5.3), Vector3::new(0.3, -1.0, 0.2)),
+            (Point3::new(2.0, -12.0, 4.0), Vector3::new(0.0, 1.0, 0.0)),
+            (Point3::new(-7.0, -12.0, 5.0), Vector3::new(1.0, 1.0, 0.0)),
+        ];
+        let bits = |n: Vector3<f64>| n.map(f64::to_bits);
+        for (origin, dir) in cases {
+            let ray = Ray::new(origin, dir.normalize());
+            let want = Cuboid::new(half).cast_ray_and_get_normal(&iso, &ray, 100.0, true);
+            let got = InvRay::new(&ray).box_normal(&ray, &iso, &half, 100.0);
+            assert!(want.is_some(), "{origin:?}");
+            assert_eq!(got.map(bits), want.map(|i| bits(i.normal)), "{origin:?}");
         }
     }
 
