@@ -90,12 +90,14 @@ fn exp(x: f32) -> f32 {
 }
 
 /// Runs `f` compiled for the widest vector instructions this CPU has
-/// (pulp's run-time dispatch: AVX2 and FMA where present, else the
-/// baseline), so that the loops in it vectorise 8 lanes wide. Only code
-/// inlined into the dispatched function gets them: `f` (a closure marked
-/// `#[inline(always)]`) and every function it calls must be inlined, or
-/// they run on the baseline's 4-lane SSE2 (as the softmax and SiLU did,
-/// unnoticed, before 2026-12-23).
+/// (pulp's run-time dispatch: AVX-512 where present, 16 lanes; else AVX2
+/// and FMA, 8 lanes; else the baseline), so that the loops in it
+/// vectorise: the same IEEE operations in the same order at every level
+/// (Rust neither reassociates nor contracts them), so the same bits. Only
+/// code inlined into the dispatched function gets them: `f` (a closure
+/// marked `#[inline(always)]`) and every function it calls must be
+/// inlined, or they run on the baseline's 4-lane SSE2 (as the softmax and
+/// SiLU did, unnoticed, before 2026-12-23).
 #[inline(always)]
 fn vectorized(f: impl FnOnce()) {
     pulp::Arch::new().dispatch(f);

@@ -194,11 +194,7 @@ impl Scene {
                 |leaf, best| {
                     let (p, iso) = &self.prims[leaf as usize];
                     match p {
-                        // `Cuboid::cast_ray` with the ray's reciprocals
-                        // (boxes are only translated: `InvRay::box_time`).
-                        Prim::Cuboid(s) => {
-                            slabs.box_time(&iso.translation.vector, &s.half_extents, best)
-                        }
+                        Prim::Cuboid(s) => s.cast_ray(iso, &ray, best, true),
                         Prim::Cylinder(s) => {
                             if !self.uprights[leaf as usize].may_hit(origin, dir, best) {
                                 return None;
@@ -220,14 +216,10 @@ impl Scene {
                 let (p, iso) = &self.prims[leaf as usize];
                 let normal = match cylinder_hit.get() {
                     Some((l, kept, n)) if l == leaf && kept == t => n,
-                    _ => match p {
-                        Prim::Cuboid(s) => slabs.box_normal(&ray, iso, &s.half_extents, t + 1e-6),
-                        _ => p
-                            .shape()
-                            .cast_ray_and_get_normal(iso, &ray, t + 1e-6, true)
-                            .map(|i| i.normal),
-                    }
-                    .unwrap_or(-*dir),
+                    _ => p
+                        .shape()
+                        .cast_ray_and_get_normal(iso, &ray, t + 1e-6, true)
+                        .map_or(-*dir, |i| i.normal),
                 };
                 Some(Hit {
                     object: Some(leaf as usize),
@@ -318,123 +310,6 @@ impl InvRay {
             }
         }
         tmin
-    }
-
-    /// parry 0.25.3's solid `Cuboid::cast_ray(iso, ray, max_m, true)` for
-    /// a box of half extents `half` (metres) translated to `centre` with no
-    /// rotation, operation for operation: the ray brought into the box's
-    /// frame (`origin - centre`; the identity rotation parry applies next
-    /// changes no value, at most the sign of a zero), then
-    /// `Aabb::cast_local_ray` on `[-half, half]` with `1 / dir[i]` read from
-    /// [`Self::inv`] instead of three divisions a box. The time of the
-    /// first hit within `max_m` (metres; 0 when the ray starts inside), or
-    /// `None`.
-    #[inline]
-    fn box_time(&self, centre: &Vector3<f64>, half: &Vector3<f64>, max_m: f64) -> Option<f64> {
-        let mut tmin: f64 = 0.0;
-        let mut tmax: f64 = max_m;
-        for i in 0..3 {
-            let o = self.origin[i] - centre[i];
-            if self.dir[i] == 0.0 {
-                if o < -half[i] || o > half[i] {
-                    return None;
-                }
-            } else {
-                let denom = self.inv[i];
-                let mut near = (-half[i] - o) * denom;
-                let mut far = (half[i] - o) * denom;
-                if near > far {
-                    std::mem::swap(&mut near, &mut far);
-                }
-                tmin = tmin.max(near);
-                tmax = tmax.min(far);
-                if tmin > tmax {
-                    return None;
-                }
-            }
-        }
-        Some(tmin)
-    }
-
-    /// The normal of parry 0.25.3's solid
-    /// `Cuboid::cast_ray_and_get_normal(iso, ray, max_m, true)` for a box of
-    /// half extents `half` (metres) posed by `iso`, operation for operation:
-    /// the ray brought into the box's frame as parry brings it, parry's
-    /// `clip_aabb_line` on `[-half, half]` with `1 / dir[i]` read from
-    /// [`Self::inv`] (a local direction's entry is nonzero exactly where the
-    /// world one is, and then the same value under the boxes' identity
-    /// rotations, which the proptest checks), `ray_aabb`'s choice of side,
-    /// and the normal brought back by `iso`. `None` for no hit within
-    /// `max_m`.
-    fn box_normal(
-        &self,
-        ray: &Ray,
-        iso: &Isometry3<f64>,
-        half: &Vector3<f64>,
-        max_m: f64,
-    ) -> Option<Vector3<f64>> {
-        let local = ray.inverse_transform_by(iso);
-        let (origin, dir) = (local.origin, local.dir);
-        let mut tmax = f64::MAX;
-        let mut tmin = -tmax;
-        let (mut near_side, mut far_side) = (0usize, 0usize);
-        let mut near_flip = false;
-        let (mut near_diag, mut far_diag) = (false, false);
-        for i in 0..3 {
-            if dir[i] == 0.0 {
-                if origin[i] < -half[i] || origin[i] > half[i] {
-                    return None;
-                }
-            } else {
-                let denom = if dir[i] == self.dir[i] {
-                    self.inv[i]
-                } else {
-                    1.0 / dir[i]
-                };
-                let mut near = (-half[i] - origin[i]) * denom;
-                let mut far = (half[i] - origin[i]) * denom;
-                let flip = near > far;
-                if flip {
-                    std::mem::swap(&mut near, &mut far);
-                }
-                if near > tmin {
-                    (tmin, near_side, near_flip, near_diag) = (near, i + 1, flip, false);
-                } else if near == tmin {
-                    near_diag = true;
-                }
-                if far < tmax {
-                    (tmax, far_side, far_diag) = (far, i + 1, false);
-                } else if far == tmax {
-                    far_diag = true;
-                }
-                if tmax < 0.0 || tmin > tmax {
-                    return None;
-                }
-            }
-        }
-        // `clip_aabb_line`'s degenerate exits (no side chosen): a hit of
-        // time 0 with a zero normal when the ray starts inside.
-        let inside = || !(0..3).any(|i| origin[i] < -half[i] || origin[i] > half[i]);
-        if (!near_diag && near_side == 0) || (!far_diag && far_side == 0) {
-            return (inside() && 0.0 <= max_m).then(|| iso.rotation * Vector3::zeros());
-        }
-        let normal = if tmin < 0.0 {
-            // Solid: the ray starts inside, parry's zero normal.
-            Vector3::zeros()
-        } else if tmin <= max_m {
-            if near_diag {
-                -dir.normalize()
-            } else {
-                // The near side's outward normal: `-1` on a side whose
-                // slab was not flipped (`near_side > 0` in parry's sign).
-                let mut n = Vector3::zeros();
-                n[near_side - 1] = if near_flip { 1.0 } else { -1.0 };
-                n
-            }
-        } else {
-            return None;
-        };
-        Some(iso.rotation * normal)
     }
 }
 
@@ -574,64 +449,6 @@ mod tests {
                 let got = InvRay::new(&ray).node_cost(&node, limit);
                 proptest::prop_assert_eq!(got.to_bits(), want.to_bits());
             }
-        }
-
-        /// The box test and the box normal with the ray's reciprocals give
-        /// parry's `Cuboid::cast_ray` and `cast_ray_and_get_normal` on a
-        /// translated box bit for bit (hits, misses, rays along an axis, a
-        /// ray that starts inside), so every rendered pixel is the one
-        /// parry's casts give.
-        #[test]
-        fn the_box_test_with_reciprocals_is_parrys_bit_for_bit(
-            c in (-50.0..50.0f64, -50.0..50.0f64, 0.0..40.0f64),
-            half in (0.01..30.0f64, 0.01..30.0f64, 0.01..60.0f64),
-            o in (-80.0..80.0f64, -80.0..80.0f64, 0.0..90.0f64),
-            d in (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
-            axis in 0usize..4,
-            max in 0.0..400.0f64,
-        ) {
-            let half = Vector3::new(half.0, half.1, half.2);
-            let iso = Isometry3::translation(c.0, c.1, c.2);
-            let mut dir = Vector3::new(d.0, d.1, d.2);
-            if axis < 3 {
-                dir[axis] = 0.0;
-                dir[(axis + 1) % 3] *= f64::from(u8::from(d.0 > 0.0));
-            }
-            proptest::prop_assume!(dir.norm() > 1e-9);
-            let ray = Ray::new(Point3::new(o.0, o.1, o.2), dir.normalize());
-            for limit in [max, f64::MAX] {
-                let want = Cuboid::new(half).cast_ray(&iso, &ray, limit, true);
-                let got = InvRay::new(&ray).box_time(&iso.translation.vector, &half, limit);
-                proptest::prop_assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits));
-                let bits = |n: Vector3<f64>| n.map(f64::to_bits);
-                let want = Cuboid::new(half).cast_ray_and_get_normal(&iso, &ray, limit, true);
-                let got = InvRay::new(&ray).box_normal(&ray, &iso, &half, limit);
-                proptest::prop_assert_eq!(got.map(bits), want.map(|i| bits(i.normal)));
-            }
-        }
-    }
-
-    /// The corner cases random rays rarely draw: a ray along a cube's
-    /// diagonal (all three sides at once: parry's `-dir` normal), one from
-    /// inside (a zero normal), one along an edge; each the same bits as
-    /// parry's.
-    #[test]
-    fn the_box_normal_at_corners_and_inside_is_parrys() {
-        let half = Vector3::new(1.0, 1.0, 1.0);
-        let iso = Isometry3::translation(3.0, -2.0, 5.0);
-        let cases = [
-            (Point3::new(-7.0, -12.0, -5.0), Vector3::new(1.0, 1.0, 1.0)),
-            (Point3::new(3.2, -2.1, 5.3), Vector3::new(0.3, -1.0, 0.2)),
-            (Point3::new(2.0, -12.0, 4.0), Vector3::new(0.0, 1.0, 0.0)),
-            (Point3::new(-7.0, -12.0, 5.0), Vector3::new(1.0, 1.0, 0.0)),
-        ];
-        let bits = |n: Vector3<f64>| n.map(f64::to_bits);
-        for (origin, dir) in cases {
-            let ray = Ray::new(origin, dir.normalize());
-            let want = Cuboid::new(half).cast_ray_and_get_normal(&iso, &ray, 100.0, true);
-            let got = InvRay::new(&ray).box_normal(&ray, &iso, &half, 100.0);
-            assert!(want.is_some(), "{origin:?}");
-            assert_eq!(got.map(bits), want.map(|i| bits(i.normal)), "{origin:?}");
         }
     }
 

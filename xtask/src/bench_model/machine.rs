@@ -49,10 +49,13 @@ pub(crate) fn host_simd() -> String {
 pub(crate) fn our_simd() -> String {
     #[cfg(target_arch = "x86_64")]
     {
-        let ours = if pulp::x86::V3::try_new().is_some() {
-            "AVX2 + FMA (pulp V3)"
-        } else {
-            "scalar (pulp, no AVX2 here)"
+        // The level `forefly_model`'s kernels get from `pulp::Arch::new()`
+        // (pulp is built with `x86-v4` in this workspace: V4 where the host
+        // has AVX-512 F, BW, CD, DQ and VL).
+        let ours = match pulp::Arch::new() {
+            pulp::Arch::V4(_) => "AVX-512 (pulp V4)",
+            pulp::Arch::V3(_) => "AVX2 + FMA (pulp V3)",
+            pulp::Arch::Scalar => "scalar (pulp, no AVX2 here)",
         };
         // burn-flex is built with its `x86-v4` feature (the workspace
         // Cargo.toml): gemm takes its AVX-512 kernels where pulp's V4 level
