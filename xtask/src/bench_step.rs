@@ -103,7 +103,12 @@ fn measure(args: &Args) -> Result<()> {
             bail!("the episodes took no step");
         }
         let states: usize = rollouts.iter().map(|r| r.poses.len()).sum();
-        rounds.push(Round { t, cores, episodes: rollouts.len(), states });
+        rounds.push(Round {
+            t,
+            cores,
+            episodes: rollouts.len(),
+            states,
+        });
     }
     println!("{}", table(&what, args, &rounds));
     let mut order: Vec<&Round> = rounds.iter().collect();

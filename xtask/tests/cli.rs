@@ -415,8 +415,14 @@ fn bench_step_times_a_closed_loop_step() {
         .filter(|l| l.starts_with("| default tiny, fresh weights | flex | 1 |"))
         .collect();
     assert_eq!(rows.len(), 2, "{out}");
-    assert!(rows[0].starts_with("| default tiny, fresh weights | flex | 1 | 1 | 1 |"), "{out}");
-    assert!(rows[1].starts_with("| default tiny, fresh weights | flex | 1 | 2 | 1 |"), "{out}");
+    assert!(
+        rows[0].starts_with("| default tiny, fresh weights | flex | 1 | 1 | 1 |"),
+        "{out}"
+    );
+    assert!(
+        rows[1].starts_with("| default tiny, fresh weights | flex | 1 | 2 | 1 |"),
+        "{out}"
+    );
     let steps = |row: &str| row.split('|').nth(6).map(str::trim).map(str::to_owned);
     assert_eq!(steps(rows[0]), steps(rows[1]), "{out}");
     assert!(
