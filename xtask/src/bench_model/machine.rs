@@ -55,7 +55,7 @@ pub(crate) fn our_simd() -> String {
         let ours = match pulp::Arch::new() {
             pulp::Arch::V4(_) => "AVX-512 (pulp V4)",
             pulp::Arch::V3(_) => "AVX2 + FMA (pulp V3)",
-            pulp::Arch::Scalar => "scalar (pulp, no AVX2 here)",
+            _ => "scalar (pulp, no AVX2 here)",
         };
         // burn-flex is built with its `x86-v4` feature (the workspace
         // Cargo.toml): gemm takes its AVX-512 kernels where pulp's V4 level
