@@ -6,7 +6,7 @@ use forefly_sim::{
 
 use crate::bearing::BearingPolicy;
 use crate::error::AgentError;
-use crate::guidance::{GuidanceConfig, LandingNotice};
+use crate::guidance::GuidanceConfig;
 
 /// The built-in reference policies: the paper's Random Action and Fixed
 /// Action rows, the guidance-only [`BearingPolicy`] with and without the
@@ -63,10 +63,7 @@ impl Baseline {
                 // The policy cruises and stops where the expert's routes do.
                 let planner = PlannerConfig::default();
                 let policy = BearingPolicy::new(
-                    GuidanceConfig {
-                        down_fov_deg: env.camera.fov_deg,
-                        landing: LandingNotice::Ideal,
-                    },
+                    GuidanceConfig::default(),
                     planner.cruise_altitude_m - START_ALTITUDE_M,
                     planner.final_altitude_m - START_ALTITUDE_M,
                     planner.step_m,

@@ -134,8 +134,8 @@ impl BatchShape {
         let guidance = match (guidance_dims, LandingNotice::for_dims(guidance_dims)) {
             (0, _) => None,
             (_, Some(landing)) => Some(GuidanceConfig {
-                down_fov_deg: forefly_sim::EnvConfig::default().camera.fov_deg,
                 landing,
+                ..GuidanceConfig::default()
             }),
             (got, None) => {
                 return Err(AgentError::GuidanceDims {

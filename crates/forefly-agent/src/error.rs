@@ -22,6 +22,19 @@ pub enum AgentError {
         /// What is wrong.
         reason: String,
     },
+    /// A network whose pixel detector was trained on down views of another
+    /// field of view than the world renders.
+    #[error(
+        "the network's pixel detector was trained on {trained_deg}-degree down views, \
+         the world renders {rendered_deg}-degree ones (a checkpoint of an older build: \
+         retrain it, docs/history/43)"
+    )]
+    DownViewField {
+        /// The detector's field, degrees.
+        trained_deg: f64,
+        /// The camera's down field, degrees.
+        rendered_deg: f64,
+    },
     /// Frames of another size than the encoder reads.
     #[error("frames are {width}x{height} pixels, the encoder reads {expected}x{expected}")]
     FrameSize {

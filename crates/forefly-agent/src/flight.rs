@@ -17,7 +17,7 @@ use nalgebra::Vector3;
 
 use crate::batch::{BatchShape, EpisodeView, make_batch};
 use crate::encode::encode_views;
-use crate::error::{Result, host};
+use crate::error::{AgentError, Result, host};
 use crate::features::EpisodeFeatures;
 use crate::inputs::Views;
 use crate::pools::{scoped_parts, thread_pools};
@@ -132,6 +132,15 @@ pub fn fly_timed(
     mut on_done: impl FnMut(&Rollout),
 ) -> Result<(Vec<Rollout>, FlightTimes)> {
     let mut times = FlightTimes::default();
+    if let Some(trained_deg) = model.visual.detector_ray_fov_deg() {
+        let rendered_deg = config.env.camera.down_fov_deg;
+        if (trained_deg - rendered_deg).abs() > 1e-6 {
+            return Err(AgentError::DownViewField {
+                trained_deg,
+                rendered_deg,
+            });
+        }
+    }
     let FlightConfig {
         env,
         shape,

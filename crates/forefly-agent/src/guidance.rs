@@ -91,18 +91,21 @@ pub const GUIDANCE_SCALE_M: f64 = 100.0;
 /// What the guidance needs of the world's cameras.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GuidanceConfig {
-    /// Full field of view of the down camera, degrees.
-    pub down_fov_deg: f64,
+    /// Full angle of the downward cone inside which the ideal landing
+    /// notice fires, degrees: 90, the footprint of TravelUAV's 90-degree
+    /// down camera, whatever field the down view is rendered with (60
+    /// since docs/history/43; the notice is not a view).
+    pub notice_fov_deg: f64,
     /// Whether the vector ends with the landing notice.
     pub landing: LandingNotice,
 }
 
 impl Default for GuidanceConfig {
-    /// The built-in cameras (90 degrees), with the ideal notice (what the
-    /// `bearing` baselines stop on).
+    /// A 90-degree cone, with the ideal notice (what the `bearing`
+    /// baselines stop on).
     fn default() -> Self {
         Self {
-            down_fov_deg: 90.0,
+            notice_fov_deg: 90.0,
             landing: LandingNotice::Ideal,
         }
     }
@@ -160,7 +163,7 @@ pub fn guidance(
     let left = -s * px + c * py;
     let above = position[2] - target[2];
     let off = (position[0] - target[0]).hypot(position[1] - target[1]);
-    let half = (cfg.down_fov_deg.to_radians() / 2.0).tan();
+    let half = (cfg.notice_fov_deg.to_radians() / 2.0).tan();
     let seen = above > 0.0 && off <= above * half;
     [
         delta.cos() as f32,

@@ -225,6 +225,13 @@ impl VisualEncoder {
             .map_or(0, |d| d.classes() * d.colours())
     }
 
+    /// The down view's field of view (degrees) its pixel detector was
+    /// built for ([`PixelDetector::ray_fov_deg`]), `None` without one or
+    /// for a planar depth.
+    pub fn detector_ray_fov_deg(&self) -> Option<f64> {
+        self.detector.as_ref().and_then(PixelDetector::ray_fov_deg)
+    }
+
     /// The encoder without its pixel detector, and the detector (to train it
     /// alone; [`with_detector`](Self::with_detector) puts it back).
     pub fn take_detector(mut self) -> (Self, Option<PixelDetector>) {

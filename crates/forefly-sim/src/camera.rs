@@ -1,5 +1,6 @@
 //! The UAV's five cameras (front, rear, left, right, down; appendix A.2),
-//! 90 degree field of view, rendered by ray casting against the scene BVH.
+//! 90 degree field of view (the down camera's its own, [`CameraConfig::down_fov_deg`]),
+//! rendered by ray casting against the scene BVH.
 //!
 //! Body frame: `x` forward, `y` left, `z` up; the body yaws with the flight
 //! direction and never rolls or pitches. The down camera's image top points
@@ -70,8 +71,15 @@ pub struct CameraConfig {
     pub width: usize,
     /// Image height, pixels.
     pub height: usize,
-    /// Horizontal field of view, degrees.
+    /// Horizontal field of view of the four side views, degrees.
     pub fov_deg: f64,
+    /// Field of view of the down view, degrees (square pixels, as the
+    /// others). Narrower than the side views' 90 degrees, the down view's
+    /// pixels are finer on the ground it looks at: at 60 degrees and the
+    /// 30 m cruise a pixel spans 0.72 m (1.25 m at 90) and the footprint
+    /// is 35 m wide, so a bus (2.5 m wide) and a tent (4-5 m) no longer
+    /// come out 2 and 3-4 pixels wide (docs/history/43).
+    pub down_fov_deg: f64,
     /// Depth clip, metres (TravelUAV: 100).
     pub max_depth_m: f64,
     /// Colour range, metres: surfaces fade into haze up to here, so the far
@@ -85,6 +93,7 @@ impl Default for CameraConfig {
             width: 48,
             height: 48,
             fov_deg: 90.0,
+            down_fov_deg: 60.0,
             max_depth_m: 100.0,
             visibility_m: 300.0,
         }
@@ -110,6 +119,13 @@ impl CameraConfig {
         if !(self.fov_deg > 1.0 && self.fov_deg < 170.0) {
             return bad("fov_deg", self.fov_deg.to_string(), "must be in (1, 170)");
         }
+        if !(self.down_fov_deg > 1.0 && self.down_fov_deg < 170.0) {
+            return bad(
+                "down_fov_deg",
+                self.down_fov_deg.to_string(),
+                "must be in (1, 170)",
+            );
+        }
         if !(self.max_depth_m.is_finite() && self.max_depth_m > 1.0) {
             return bad(
                 "max_depth_m",
@@ -125,16 +141,19 @@ impl CameraConfig {
 #[derive(Debug, Clone)]
 pub struct Renderer {
     config: CameraConfig,
-    /// Per pixel `(x, y)` image-plane offsets, precomputed.
+    /// Per pixel `(x, y)` image-plane offsets of the side views,
+    /// precomputed.
     plane: Vec<(f64, f64)>,
+    /// The same for the down view ([`CameraConfig::down_fov_deg`]).
+    down_plane: Vec<(f64, f64)>,
 }
 
 const LIGHT: Vector3<f64> = Vector3::new(0.35, 0.25, 0.9);
 
 /// Each pixel's `(x, y)` offset on the image plane at unit distance
-/// (right, up), row-major.
-fn plane_offsets(config: &CameraConfig) -> Vec<(f64, f64)> {
-    let tan = (config.fov_deg.to_radians() / 2.0).tan();
+/// (right, up), row-major, for a field of view of `fov_deg` degrees.
+fn plane_offsets(config: &CameraConfig, fov_deg: f64) -> Vec<(f64, f64)> {
+    let tan = (fov_deg.to_radians() / 2.0).tan();
     let aspect = config.height as f64 / config.width as f64;
     let mut plane = Vec::with_capacity(config.width * config.height);
     for i in 0..config.height {
@@ -148,6 +167,15 @@ fn plane_offsets(config: &CameraConfig) -> Vec<(f64, f64)> {
 }
 
 impl CameraConfig {
+    /// The field of view of `view`, degrees.
+    pub fn view_fov_deg(&self, view: View) -> f64 {
+        if view == View::Down {
+            self.down_fov_deg
+        } else {
+            self.fov_deg
+        }
+    }
+
     /// The unit ray of every pixel of `view` in the body frame (`x`
     /// forward, `y` left, `z` up), row-major: the directions the renderer
     /// casts, along which each pixel's depth is measured (metres along the
@@ -155,7 +183,7 @@ impl CameraConfig {
     pub fn body_rays(&self, view: View) -> Vec<Vector3<f64>> {
         let (fwd, up) = view.basis(0.0);
         let right = fwd.cross(&up);
-        plane_offsets(self)
+        plane_offsets(self, self.view_fov_deg(view))
             .into_iter()
             .map(|(x, y)| (fwd + right * x + up * y).normalize())
             .collect()
@@ -167,7 +195,8 @@ impl Renderer {
     pub fn new(config: CameraConfig) -> Result<Self> {
         config.validate()?;
         Ok(Self {
-            plane: plane_offsets(&config),
+            plane: plane_offsets(&config, config.fov_deg),
+            down_plane: plane_offsets(&config, config.down_fov_deg),
             config,
         })
     }
@@ -186,7 +215,12 @@ impl Renderer {
         let vis = self.config.visibility_m;
         let mut img = ViewImage::new(self.config.width, self.config.height);
         let sky = SemanticClass::Sky.base_colour().map(f64::from);
-        for (k, &(x, y)) in self.plane.iter().enumerate() {
+        let plane = if view == View::Down {
+            &self.down_plane
+        } else {
+            &self.plane
+        };
+        for (k, &(x, y)) in plane.iter().enumerate() {
             let dir = (fwd + right * x + up * y).normalize();
             let (rgb, depth, class) = match scene.cast_ray(&pose.position, &dir, vis) {
                 Some(hit) => {

@@ -18,7 +18,7 @@ const SHAPE: BatchShape = BatchShape {
     max_instruction: 64,
     pad_id: 0,
     guidance: Some(GuidanceConfig {
-        down_fov_deg: 90.0,
+        notice_fov_deg: 90.0,
         landing: forefly_train::LandingNotice::Ideal,
     }),
     phrase: None,

@@ -295,7 +295,7 @@ impl RunConfig {
                     config.grounding_colours,
                 )
                 // The built-in cameras' depth is along each ray (history 31).
-                .with_ray_fov_deg(Some(forefly_sim::CameraConfig::default().fov_deg))
+                .with_ray_fov_deg(Some(forefly_sim::CameraConfig::default().down_fov_deg))
                 .with_coordinates(true)
                 .with_mean_pool(true)
                 .with_dilations(self.detector_dilations.clone())
