@@ -26,8 +26,8 @@ pub enum AgentError {
     /// field of view than the world renders.
     #[error(
         "the network's pixel detector was trained on {trained_deg}-degree down views, \
-         the world renders {rendered_deg}-degree ones (a checkpoint of an older build: \
-         retrain it, docs/history/43)"
+         the world renders {rendered_deg}-degree ones (`CameraConfig::down_fov_deg`): \
+         render the field it was trained on, or train it on this one"
     )]
     DownViewField {
         /// The detector's field, degrees.

@@ -93,8 +93,9 @@ pub const GUIDANCE_SCALE_M: f64 = 100.0;
 pub struct GuidanceConfig {
     /// Full angle of the downward cone inside which the ideal landing
     /// notice fires, degrees: 90, the footprint of TravelUAV's 90-degree
-    /// down camera, whatever field the down view is rendered with (60
-    /// since docs/history/43; the notice is not a view).
+    /// down camera, whatever field the down view is rendered with
+    /// ([`forefly_sim::CameraConfig::down_fov_deg`]; the notice is not a
+    /// view).
     pub notice_fov_deg: f64,
     /// Whether the vector ends with the landing notice.
     pub landing: LandingNotice,

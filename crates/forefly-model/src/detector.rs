@@ -183,13 +183,13 @@ pub struct PixelLogits {
     pub colour: Tensor<3>,
 }
 
+impl PixelDetector {
     /// The field of view (degrees) its depth channel is read along rays
     /// of, `None` for a planar depth: the down view it was trained on.
     pub fn ray_fov_deg(&self) -> Option<f64> {
         (self.ray_tan > 0.0).then(|| 2.0 * self.ray_tan.atan().to_degrees())
     }
 
-impl PixelDetector {
     /// Input channels it reads.
     pub fn channels(&self) -> usize {
         self.channels

@@ -74,11 +74,11 @@ pub struct CameraConfig {
     /// Horizontal field of view of the four side views, degrees.
     pub fov_deg: f64,
     /// Field of view of the down view, degrees (square pixels, as the
-    /// others). Narrower than the side views' 90 degrees, the down view's
-    /// pixels are finer on the ground it looks at: at 60 degrees and the
-    /// 30 m cruise a pixel spans 0.72 m (1.25 m at 90) and the footprint
-    /// is 35 m wide, so a bus (2.5 m wide) and a tent (4-5 m) no longer
-    /// come out 2 and 3-4 pixels wide (docs/history/43).
+    /// others; 90, TravelUAV's, by default). Narrower, its pixels are finer
+    /// on the ground it looks at: at 60 degrees and the 30 m cruise a pixel
+    /// spans 0.72 m (1.25 m at 90) and the footprint is 35 m wide (60 m at
+    /// 90). Measured as a default and not adopted (docs/history/43): a
+    /// network trained on one field refuses to fly another.
     pub down_fov_deg: f64,
     /// Depth clip, metres (TravelUAV: 100).
     pub max_depth_m: f64,
@@ -93,7 +93,7 @@ impl Default for CameraConfig {
             width: 48,
             height: 48,
             fov_deg: 90.0,
-            down_fov_deg: 60.0,
+            down_fov_deg: 90.0,
             max_depth_m: 100.0,
             visibility_m: 300.0,
         }
@@ -283,5 +283,43 @@ mod tests {
         assert!(down[0].x > 0.0 && down[7].x < 0.0);
         // The left view looks at +y.
         assert!(cfg.body_rays(View::Left).iter().all(|r| r.y > 0.5));
+    }
+
+    #[test]
+    fn the_down_view_has_its_own_field_of_view() {
+        let wide = CameraConfig {
+            width: 4,
+            height: 2,
+            ..CameraConfig::default()
+        };
+        assert_eq!(wide.view_fov_deg(View::Down), 90.0);
+        let narrow = CameraConfig {
+            down_fov_deg: 60.0,
+            ..wide.clone()
+        };
+        assert_eq!(narrow.view_fov_deg(View::Down), 60.0);
+        assert_eq!(narrow.view_fov_deg(View::Front), 90.0);
+        // The side views do not move.
+        for view in [View::Front, View::Rear, View::Left, View::Right] {
+            assert_eq!(narrow.body_rays(view), wide.body_rays(view), "{view:?}");
+        }
+        // Row 0, column 0 of the down view: image top forward (+x), image
+        // right -y; the plane offsets (-0.75, 0.25) scaled by tan 30 deg.
+        let t = 30f64.to_radians().tan();
+        let want = Vector3::new(0.25 * t, 0.75 * t, -1.0).normalize();
+        let got = narrow.body_rays(View::Down)[0];
+        assert!((got - want).norm() < 1e-12, "{got:?}");
+        let want90 = Vector3::new(0.25, 0.75, -1.0).normalize();
+        assert!((wide.body_rays(View::Down)[0] - want90).norm() < 1e-12);
+        // Out of range: named.
+        for bad in [0.5, 170.0, f64::NAN] {
+            let cfg = CameraConfig {
+                down_fov_deg: bad,
+                ..CameraConfig::default()
+            };
+            let err = cfg.validate().expect_err("refused").to_string();
+            assert!(err.contains("down_fov_deg"), "{err}");
+            assert!(Renderer::new(cfg).is_err());
+        }
     }
 }

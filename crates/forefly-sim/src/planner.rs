@@ -42,11 +42,10 @@ pub struct PlannerConfig {
     pub final_altitude_m: f64,
     /// Horizontal distance from the goal, metres, at which the route leaves
     /// the cruise altitude for a straight glide to the goal, as TravelUAV's
-    /// trajectories approach and descend onto their target: about where the
-    /// 60-degree down view at cruise first sees a target on the ground
-    /// (`30 tan 30° = 17.3 m`; 28 m with the 90-degree view before
-    /// docs/history/43), so the approach starts when the agent can see
-    /// what it descends onto. 0: fly to
+    /// trajectories approach and descend onto their target: about where a
+    /// 90-degree down camera at cruise first sees a target on the ground,
+    /// so the approach starts when the landing notice can fire (with a
+    /// narrower down view, less: 17 m at 60 degrees, docs/history/43). 0: fly to
     /// above the goal and descend vertically. Where something stands under
     /// the glide, the route falls back to the vertical descent.
     pub glide_start_m: f64,
@@ -78,7 +77,7 @@ impl Default for PlannerConfig {
             overfly_margin_m: 5.0,
             step_m: 5.0,
             final_altitude_m: 14.0,
-            glide_start_m: 17.0,
+            glide_start_m: 28.0,
             rejoin_band_m: 3.0,
             rejoin_m: 20.0,
             centre_m: 4.0,

@@ -23,6 +23,19 @@ pub enum TrainError {
         /// What is wrong.
         reason: String,
     },
+    /// A network whose pixel detector was trained on down views of another
+    /// field of view than the world renders.
+    #[error(
+        "the network's pixel detector was trained on {trained_deg}-degree down views, \
+         the world renders {rendered_deg}-degree ones (`CameraConfig::down_fov_deg`): \
+         render the field it was trained on, or train it on this one"
+    )]
+    DownViewField {
+        /// The detector's field, degrees.
+        trained_deg: f64,
+        /// The camera's down field, degrees.
+        rendered_deg: f64,
+    },
     /// Frames of another size than the encoder reads.
     #[error("frames are {width}x{height} pixels, the encoder reads {expected}x{expected}")]
     FrameSize {
@@ -299,6 +312,13 @@ impl From<AgentError> for TrainError {
         match e {
             AgentError::Io { path, source } => Self::Io { path, source },
             AgentError::Cache { path, reason } => Self::Cache { path, reason },
+            AgentError::DownViewField {
+                trained_deg,
+                rendered_deg,
+            } => Self::DownViewField {
+                trained_deg,
+                rendered_deg,
+            },
             AgentError::FrameSize {
                 width,
                 height,

@@ -34,6 +34,45 @@ fn spec(split: Split, k: usize) -> forefly_sim::EpisodeSpec {
 }
 
 #[test]
+fn a_detector_trained_on_another_down_field_refuses_to_fly() {
+    let device = DeviceChoice::Flex.device().expect("flex");
+    // The run's own network: its pixel detector reads the built-in 90-degree down view.
+    let config = forefly_train::RunConfig::default()
+        .model_config()
+        .expect("config");
+    let model = config.init(&device).expect("valid");
+    assert_eq!(model.visual.detector_ray_fov_deg(), Some(90.0));
+    let tokenizer = InstructionTokenizer::builtin().expect("tokenizer");
+    let mut env = EnvConfig {
+        max_steps: 2,
+        ..EnvConfig::default()
+    };
+    env.camera.down_fov_deg = 60.0;
+    let flights = FlightConfig {
+        env,
+        shape: SHAPE,
+        sample: SampleConfig::default(),
+        lockstep: 1,
+        threads: 1,
+        views: forefly_agent::Views::Rendered,
+        reflex: forefly_agent::Reflex::None,
+    };
+    let specs = vec![spec(Split::Seen, 0)];
+    let err = fly_timed(&model, &tokenizer, &specs, &flights, &device, |_| {})
+        .expect_err("refused");
+    assert!(
+        matches!(
+            err,
+            forefly_agent::AgentError::DownViewField {
+                trained_deg,
+                rendered_deg,
+            } if (trained_deg - 90.0).abs() < 1e-9 && rendered_deg == 60.0
+        ),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_tiny_model_flies_episodes_in_lockstep() {
     let device = DeviceChoice::Flex.device().expect("flex");
     // With the guidance token: the flight builds the TravelUAV aids itself.
