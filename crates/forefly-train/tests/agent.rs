@@ -58,8 +58,8 @@ fn a_detector_trained_on_another_down_field_refuses_to_fly() {
         reflex: forefly_agent::Reflex::None,
     };
     let specs = vec![spec(Split::Seen, 0)];
-    let err = fly_timed(&model, &tokenizer, &specs, &flights, &device, |_| {})
-        .expect_err("refused");
+    let err =
+        fly_timed(&model, &tokenizer, &specs, &flights, &device, |_| {}).expect_err("refused");
     assert!(
         matches!(
             err,
