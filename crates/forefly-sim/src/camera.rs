@@ -295,7 +295,7 @@ mod tests {
         assert_eq!(wide.view_fov_deg(View::Down), 90.0);
         let narrow = CameraConfig {
             down_fov_deg: 60.0,
-            ..wide.clone()
+            ..wide
         };
         assert_eq!(narrow.view_fov_deg(View::Down), 60.0);
         assert_eq!(narrow.view_fov_deg(View::Front), 90.0);
