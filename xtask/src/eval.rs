@@ -42,9 +42,10 @@ pub(crate) struct Args {
     /// place (and in the memories built from them): does the model see?
     #[arg(long, default_value = "rendered")]
     views: Views,
-    /// With --checkpoint: `depth` guards the model's actions with the depth
-    /// reflex (its own depth views; the default of `cargo xtask train`), or
-    /// `none`.
+    /// With --checkpoint: `none` (the default of `cargo xtask train`) flies
+    /// the network's actions as they are; `depth` guards them with the depth
+    /// reflex (a hand-written rule on its own depth views: outside issue
+    /// 17's rules for the model's policy path).
     #[arg(long, default_value_t = forefly_train::RunConfig::default().reflex)]
     reflex: forefly_train::Reflex,
     /// Device for --checkpoint: flex, ndarray or wgpu.

@@ -119,8 +119,10 @@ pub(crate) struct RunArgs {
     /// read too; on by default); `--word-pointers true|false`.
     #[arg(long, default_value_t = forefly_train::RunConfig::default().word_pointers, action = clap::ArgAction::Set)]
     pub(crate) word_pointers: bool,
-    /// `depth`: the depth reflex guards the model's actions in every flight
-    /// of the run (its own depth views; off with blank views); `none`.
+    /// `none` (the default): the network's actions fly as they are;
+    /// `depth`: the depth reflex, a hand-written rule on the agent's own
+    /// depth views (off with blank views), guards every action of the run's
+    /// flights: outside issue 17's rules for the model's policy path.
     #[arg(long, default_value_t = forefly_train::RunConfig::default().reflex)]
     pub(crate) reflex: forefly_train::Reflex,
     /// Weight of the target probe's term: the network also predicts from its
@@ -147,6 +149,11 @@ pub(crate) struct RunArgs {
     /// DAgger keeps a flight's states until it is this far from the route, metres.
     #[arg(long, default_value_t = 25.0)]
     pub(crate) dagger_max_deviation: f64,
+    /// DAgger keeps a flight's states until it is horizontally this close to
+    /// the target, metres (0: all): its drift and collisions on the way
+    /// relabelled, its stops among the distractors not.
+    #[arg(long, default_value_t = forefly_train::RunConfig::default().dagger_target_margin_m)]
+    pub(crate) dagger_target_margin: f64,
     /// Peak learning rate of the DAgger rounds (default: --lr).
     #[arg(long)]
     pub(crate) dagger_lr: Option<f64>,
@@ -302,6 +309,7 @@ impl RunArgs {
             dagger_rounds: self.dagger_rounds,
             dagger_episodes: self.dagger_episodes,
             dagger_max_deviation_m: self.dagger_max_deviation,
+            dagger_target_margin_m: self.dagger_target_margin,
             dagger_lr: self.dagger_lr,
             dagger_epochs: self.dagger_epochs,
             ema_decay: self.ema_decay,

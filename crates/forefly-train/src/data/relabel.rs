@@ -15,13 +15,17 @@ use crate::error::{Result, TrainError};
 /// pose to the episode's goal). The corrected episode ends at the first state
 /// farther than `max_deviation_m` (horizontally) from the ground-truth route,
 /// where the way back cannot be read from what the agent sees, or that the
-/// planner cannot route from (inside an obstacle's clearance, say); the count
-/// kept is `demo.samples.len()`.
+/// planner cannot route from (inside an obstacle's clearance, say), and,
+/// where `target_margin_m` is above 0, at the first state horizontally
+/// closer than that to the target (metres: the stops and the search among
+/// the target's distractors keep the expert's demonstrations only); the
+/// count kept is `demo.samples.len()`.
 pub fn corrected_demo(
     rollout: &Rollout,
     env: &mut SimEnv,
     sample: &SampleConfig,
     max_deviation_m: f64,
+    target_margin_m: f64,
 ) -> Result<Demo> {
     let world = env.world(&rollout.spec)?;
     let goal = rollout
@@ -31,9 +35,12 @@ pub fn corrected_demo(
         .copied()
         .unwrap_or(rollout.spec.target.position);
     let expert = Expert::new(&world.city, &world.occupancy, &goal, &world.planner)?;
+    let target = rollout.spec.target.position;
     let mut labels = Vec::with_capacity(rollout.poses.len());
     for p in &rollout.poses {
-        if route_deviation_m(&rollout.spec.gt_path, p.position) > max_deviation_m {
+        if route_deviation_m(&rollout.spec.gt_path, p.position) > max_deviation_m
+            || within_m(p.position, target, target_margin_m)
+        {
             break;
         }
         let pose = Pose {
@@ -82,6 +89,12 @@ pub(crate) fn expert_label(a: &Action) -> ActionLabel {
     }
 }
 
+/// Whether `p` is horizontally closer than `margin_m` (metres, 0: never) to
+/// `target`.
+fn within_m(p: [f64; 3], target: nalgebra::Point3<f64>, margin_m: f64) -> bool {
+    margin_m > 0.0 && (p[0] - target.x).hypot(p[1] - target.y) < margin_m
+}
+
 fn point(p: nalgebra::Point3<f64>) -> [f64; 3] {
     [p.x, p.y, p.z]
 }
@@ -120,5 +133,13 @@ mod tests {
         assert_eq!(route_deviation_m(&path, [-3.0, 4.0, 90.0]), 5.0);
         assert_eq!(route_deviation_m(&path[..1], [3.0, 4.0, 0.0]), 5.0);
         assert_eq!(route_deviation_m(&[], [3.0, 4.0, 0.0]), f64::INFINITY);
+    }
+
+    #[test]
+    fn the_target_margin_is_horizontal_and_off_at_zero() {
+        let target = Point3::new(10.0, 0.0, 1.0);
+        assert!(within_m([10.0, 59.0, 30.0], target, 60.0));
+        assert!(!within_m([10.0, 60.0, 1.0], target, 60.0));
+        assert!(!within_m([10.0, 0.0, 1.0], target, 0.0));
     }
 }

@@ -96,6 +96,7 @@ pub(crate) fn dagger_round(
             &mut env,
             &SampleConfig::default(),
             run.config.dagger_max_deviation_m,
+            run.config.dagger_target_margin_m,
         ) {
             Ok(demo) => {
                 states += demo.samples.len();

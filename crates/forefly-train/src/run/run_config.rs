@@ -137,10 +137,14 @@ pub struct RunConfig {
     pub word_pointers: bool,
     /// Whether the depth reflex guards the model's actions in every
     /// closed-loop flight of the run ([`forefly_agent::DepthReflex`]: its
-    /// own depth views, no map; off with blank views). `depth` by default:
-    /// on 200 training-split episodes no run trains on, one checkpoint
-    /// collided in 0.5 % against 26 % and flew SR 54 against 48 %
-    /// (docs/history/32-word-pointers-and-reflex.md).
+    /// own depth views, no map; off with blank views). `none` by default
+    /// (docs/history/45-the-reflex-leaves-the-policy-path.md): the reflex
+    /// is a hand-written rule between the network and the UAV, which issue
+    /// 17 keeps out of the model's policy path; `depth` (the default from
+    /// history 32 to 44: on 200 training-split episodes no run trains on,
+    /// one checkpoint collided in 0.5 % against 26 % and flew SR 54
+    /// against 48 %) flies the network with it, as an option outside that
+    /// rule, labelled so wherever it is reported.
     pub reflex: Reflex,
     /// DAgger rounds after the two stages. 0 by default: in the distractor
     /// world one round turned wrong stops into flights that never stop (seed
@@ -151,6 +155,12 @@ pub struct RunConfig {
     /// A DAgger flight's states are kept until it is this far from the
     /// route, metres.
     pub dagger_max_deviation_m: f64,
+    /// A DAgger flight's states are kept until it is horizontally this
+    /// close to the target, metres (0, the default: all): with 65 m the
+    /// relabelled states are the flight to the target's surroundings (its
+    /// drift and its collisions), never the stops among its distractors,
+    /// 30-60 m from it, where one round taught the agent not to stop (history 41).
+    pub dagger_target_margin_m: f64,
     /// Peak learning rate of the DAgger rounds (`None`: [`RunConfig::lr`]).
     pub dagger_lr: Option<f64>,
     /// Epochs over the aggregated set per DAgger round.
@@ -250,10 +260,11 @@ impl Default for RunConfig {
             detector_flips: false,
             grounding_cells: false,
             word_pointers: true,
-            reflex: Reflex::Depth,
+            reflex: Reflex::None,
             dagger_rounds: 0,
             dagger_episodes: 60,
             dagger_max_deviation_m: 25.0,
+            dagger_target_margin_m: 0.0,
             dagger_lr: None,
             dagger_epochs: 0.5,
             ema_decay: 0.999,

@@ -48,6 +48,13 @@ impl RunConfig {
                 "a finite distance > 0",
             );
         }
+        if !(self.dagger_target_margin_m.is_finite() && self.dagger_target_margin_m >= 0.0) {
+            return bad(
+                "dagger_target_margin_m",
+                self.dagger_target_margin_m.to_string(),
+                "a finite distance >= 0",
+            );
+        }
         if !(self.direction_weight.is_finite() && self.direction_weight >= 0.0) {
             return bad(
                 "direction_weight",
