@@ -187,7 +187,8 @@ fn states_on_the_expert_route_get_the_demonstration_labels() {
         features: EpisodeFeatures::from_values(n, 2, vec![0.0; n * 5 * 17 * 2]).expect("valid"),
     };
     let mut env = SimEnv::new(EnvConfig::default()).expect("env");
-    let demo = corrected_demo(&rollout, &mut env, &SampleConfig::default(), 25.0, 0.0).expect("labels");
+    let demo =
+        corrected_demo(&rollout, &mut env, &SampleConfig::default(), 25.0, 0.0).expect("labels");
     assert_eq!(demo.samples.len(), n);
     assert!(demo.corrected);
     for t in 0..n - 1 {
