@@ -223,6 +223,12 @@ pub(crate) fn run(args: &Args) -> Result<()> {
                     "checkpoint": args.checkpoint, "policy": policy, "split": args.split,
                     "skip": args.skip, "episodes": args.episodes,
                     "training_after": args.training_after, "radius_m": args.radius,
+                    // How a checkpoint flew (none for a baseline).
+                    "reflex": args.checkpoint.is_some().then_some(args.reflex),
+                    "instructions": args.checkpoint.is_some()
+                        .then(|| format!("{:?}", args.instructions).to_lowercase()),
+                    "views": args.checkpoint.is_some()
+                        .then(|| format!("{:?}", args.views).to_lowercase()),
             }),
         );
         let text = serde_json::to_string_pretty(&json)?;

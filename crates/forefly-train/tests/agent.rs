@@ -147,11 +147,9 @@ fn a_tiny_model_flies_episodes_in_lockstep() {
     }
 }
 
-#[test]
-#[ignore = "in the distractor world's seen-0003 the expert re-planned from cruise states 24-30 of its own route picks another corner (up to 2.8 m shorter steps, 3.4 degrees); a planner inconsistency left open (docs/limits.md)"]
-fn states_on_the_expert_route_get_the_demonstration_labels() {
-    let s = spec(Split::Seen, 3);
-    // The ground-truth route as visited states, the yaw following the motion.
+/// The ground-truth route of `s` flown as a rollout: its points as visited
+/// states, the yaw following the motion.
+fn route_rollout(s: &forefly_sim::EpisodeSpec) -> (Rollout, Vec<PoseRecord>) {
     let mut yaw = s.start.yaw_rad;
     let poses: Vec<PoseRecord> = s
         .gt_path
@@ -186,6 +184,41 @@ fn states_on_the_expert_route_get_the_demonstration_labels() {
         poses: poses.clone(),
         features: EpisodeFeatures::from_values(n, 2, vec![0.0; n * 5 * 17 * 2]).expect("valid"),
     };
+    (rollout, poses)
+}
+
+#[test]
+fn a_target_margin_ends_the_relabelled_states_where_the_flight_nears_the_target() {
+    let s = spec(Split::Seen, 3);
+    let (rollout, poses) = route_rollout(&s);
+    let t = s.target.position;
+    let near = |p: &PoseRecord| (p.position[0] - t.x).hypot(p.position[1] - t.y) < 60.0;
+    let first_near = poses
+        .iter()
+        .position(near)
+        .expect("the route ends at the target");
+    assert!(
+        first_near > 0 && first_near < poses.len() - 1,
+        "{first_near}"
+    );
+    let mut env = SimEnv::new(EnvConfig::default()).expect("env");
+    let cfg = SampleConfig::default();
+    let all = corrected_demo(&rollout, &mut env, &cfg, 25.0, 0.0).expect("labels");
+    let kept = corrected_demo(&rollout, &mut env, &cfg, 25.0, 60.0).expect("labels");
+    assert_eq!(all.samples.len(), poses.len());
+    assert_eq!(kept.samples.len(), first_near);
+    // The states kept are labelled as without the margin.
+    for (a, b) in kept.samples.iter().zip(&all.samples) {
+        assert_eq!(a.action, b.action);
+    }
+}
+
+#[test]
+#[ignore = "in the distractor world's seen-0003 the expert re-planned from cruise states 24-30 of its own route picks another corner (up to 2.8 m shorter steps, 3.4 degrees); a planner inconsistency left open (docs/limits.md)"]
+fn states_on_the_expert_route_get_the_demonstration_labels() {
+    let s = spec(Split::Seen, 3);
+    let (rollout, poses) = route_rollout(&s);
+    let n = poses.len();
     let mut env = SimEnv::new(EnvConfig::default()).expect("env");
     let demo =
         corrected_demo(&rollout, &mut env, &SampleConfig::default(), 25.0, 0.0).expect("labels");

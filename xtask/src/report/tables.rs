@@ -57,6 +57,20 @@ fn split_sr_means(runs: &RunSet, policy: &str) -> Result<Vec<f64>> {
         .collect()
 }
 
+/// Whether any seed of the set flew its network behind the depth reflex
+/// (`run.reflex` of a run's results.json, `eval.reflex` of `eval --json`;
+/// runs from before the reflex have none), a hand-written rule that issue
+/// 17 keeps out of the model's policy path (history 45).
+fn reflex_guarded(runs: &RunSet) -> bool {
+    runs.seeds.iter().any(|(_, r)| {
+        ["/run/reflex", "/eval/reflex"].iter().any(|at| {
+            r.pointer(at)
+                .and_then(Value::as_str)
+                .is_some_and(|x| x != "none")
+        })
+    })
+}
+
 fn mean(xs: &[f64]) -> f64 {
     xs.iter().sum::<f64>() / xs.len().max(1) as f64
 }
@@ -159,6 +173,17 @@ pub(super) fn acceptance_table(
         slash(&collided, 1),
         holds(all_collided <= 10.0 && collided.iter().all(|&c| c <= 15.0))
     );
+    let guarded = reflex_guarded(runs);
+    let _ = writeln!(
+        s,
+        "| no hand-written rule in the policy path | the network's actions as they are | {} | {} |",
+        if guarded {
+            "every action guarded by the depth reflex (`--reflex depth`)"
+        } else {
+            "no reflex (`--reflex none`)"
+        },
+        holds(!guarded)
+    );
     let half: Vec<f64> = sr.iter().map(|v| v / 2.0).collect();
     let _ = writeln!(
         s,
@@ -226,6 +251,11 @@ pub(super) fn splits_table(runs: &RunSet) -> Result<String> {
         "| Policy | Split | SR s{seeds} | SR mean ± std | NE mean ± std (m) | SPL mean | collided s{seeds} (%) | stopped far (%) | timed out (%) |\n|---|---|---|---:|---:|---:|---|---:|---:|\n",
         seeds = seed_list(runs, " / s")
     );
+    let guard = if reflex_guarded(runs) {
+        " + depth reflex"
+    } else {
+        ""
+    };
     for (policy, label) in [
         ("forefly", "ForeFly"),
         ("forefly_shuffled", "ForeFly, shuffled instructions"),
@@ -243,6 +273,11 @@ pub(super) fn splits_table(runs: &RunSet) -> Result<String> {
             let ne = per_seed(runs, &[policy, split, "full", "ne"])?;
             let spl = per_seed(runs, &[policy, split, "full", "spl"])?;
             let out = |k: &str| per_seed(runs, &["outcomes", policy, split, "full", k]);
+            let label = if policy.starts_with("forefly") {
+                format!("{label}{guard}")
+            } else {
+                label.to_owned()
+            };
             let _ = writeln!(
                 s,
                 "| {label} | {split} | {} | {:.1} ± {:.1} | {:.1} ± {:.1} | {:.1} | {} | {:.1} | {:.1} |",
@@ -305,8 +340,13 @@ pub(super) fn headline(runs: &RunSet) -> Result<String> {
         (false, true) => "it uses its instruction's words, but not its views",
         (false, false) => "it uses neither its views nor its instruction's words",
     };
+    let flown = if reflex_guarded(runs) {
+        "every action guarded by the depth reflex (a hand-written rule, outside issue 17's rules)"
+    } else {
+        "its network's actions flown as they are (no reflex)"
+    };
     Ok(format!(
-        "At today's default, with no landing notice in a world of distractors, the tiny agent \
+        "At today's default, with no landing notice in a world of distractors and {flown}, the tiny agent \
          reaches a mean SR of {} % (seen / unseen_map / unseen_object, seeds {}, `{}`), {collided:.1} % \
          of its episodes colliding; with another episode's instruction {} %, with blank views {} %: \
          {uses} (issue 17 asks for {} % and at most half with another's words; \
@@ -336,5 +376,19 @@ mod tests {
             vec![50.0, 70.0]
         );
         assert!(per_seed(&s, &["bearing", "seen", "full", "sr"]).is_err());
+    }
+
+    #[test]
+    fn a_set_flown_behind_the_reflex_says_so() {
+        let mut s = test_set(&[50.0, 70.0]);
+        // Runs from before the reflex record none.
+        assert!(!reflex_guarded(&s));
+        s.seeds[1].1["run"]["reflex"] = "none".into();
+        assert!(!reflex_guarded(&s));
+        s.seeds[0].1["eval"] = serde_json::json!({"reflex": "depth"});
+        assert!(reflex_guarded(&s));
+        s.seeds[0].1["eval"]["reflex"] = "none".into();
+        s.seeds[1].1["run"]["reflex"] = "depth".into();
+        assert!(reflex_guarded(&s));
     }
 }
