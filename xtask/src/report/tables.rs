@@ -273,7 +273,8 @@ pub(super) fn splits_table(runs: &RunSet) -> Result<String> {
             let ne = per_seed(runs, &[policy, split, "full", "ne"])?;
             let spl = per_seed(runs, &[policy, split, "full", "spl"])?;
             let out = |k: &str| per_seed(runs, &["outcomes", policy, split, "full", k]);
-            let label = if policy.starts_with("forefly") {
+            // Blank views give the reflex no depth: it is off there.
+            let label = if policy.starts_with("forefly") && policy != "forefly_blank" {
                 format!("{label}{guard}")
             } else {
                 label.to_owned()
