@@ -21,6 +21,7 @@ use forefly_model::{
     ForeFly, ForeFlyConfig, ForeFlyInput, TOKENS_PER_VIEW, TrajectoryEncoder, body_frame_history,
 };
 
+use crate::clearance::{CLEARANCE_DIMS, clearance_in_frame};
 use crate::error::{AgentError, Result};
 use crate::features::EpisodeFeatures;
 use crate::guidance::{
@@ -118,6 +119,9 @@ pub struct BatchShape {
     /// Build the guidance vectors (for a network with `guidance_dims` of
     /// [`LandingNotice::dims`]); `None`: no guidance.
     pub guidance: Option<GuidanceConfig>,
+    /// The guidance vectors end with the [`CLEARANCE_DIMS`] clearance
+    /// entries of each state ([`clearance_in_frame`]); only with guidance.
+    pub clearance: bool,
     /// Classes and colours of the grounding head's labels (`None`: a
     /// network without the head; the batch then has no phrase labels).
     pub phrase: Option<[usize; 2]>,
@@ -131,26 +135,54 @@ impl BatchShape {
     /// and closed-loop flights both take their shape from here, so they
     /// cannot drift apart.
     pub fn for_guidance_dims(guidance_dims: usize) -> Result<Self> {
-        let guidance = match (guidance_dims, LandingNotice::for_dims(guidance_dims)) {
-            (0, _) => None,
-            (_, Some(landing)) => Some(GuidanceConfig {
-                landing,
-                ..GuidanceConfig::default()
-            }),
-            (got, None) => {
-                return Err(AgentError::GuidanceDims {
-                    got,
-                    expected: GUIDANCE_DIMS,
-                });
-            }
+        let decode = |dims: usize| LandingNotice::for_dims(dims);
+        let (guidance, clearance) = match guidance_dims {
+            0 => (None, false),
+            got => match (
+                decode(got),
+                got.checked_sub(CLEARANCE_DIMS).and_then(decode),
+            ) {
+                (Some(landing), _) => (Some(landing), false),
+                (None, Some(landing)) => (Some(landing), true),
+                (None, None) => {
+                    return Err(AgentError::GuidanceDims {
+                        got,
+                        expected: GUIDANCE_DIMS,
+                        clearance: CLEARANCE_DIMS,
+                    });
+                }
+            },
         };
         Ok(Self {
             recent: 5,
             max_instruction: 64,
             pad_id: 0,
-            guidance,
+            guidance: guidance.map(|landing| GuidanceConfig {
+                landing,
+                ..GuidanceConfig::default()
+            }),
+            clearance,
             phrase: None,
         })
+    }
+
+    /// The width of the guidance vectors of this shape (0: none).
+    pub fn guidance_dims(&self) -> usize {
+        self.guidance.as_ref().map_or(0, |g| {
+            g.dims() + if self.clearance { CLEARANCE_DIMS } else { 0 }
+        })
+    }
+
+    /// Refuses an episode whose features lack what this shape reads (the
+    /// clearance of frames without depth), before any batch of it is made.
+    pub fn check(&self, episode: &EpisodeView<'_>, name: &str) -> Result<()> {
+        let last = episode.features.steps().saturating_sub(1);
+        if self.guidance.is_some() && self.clearance && episode.features.clearance(last).is_none() {
+            return Err(AgentError::MissingClearance {
+                episode: name.to_owned(),
+            });
+        }
+        Ok(())
     }
 
     /// The yaw (radians) of the frame the history and the actions of state
@@ -301,6 +333,12 @@ pub fn make_batch(
         );
         if let Some(cfg) = &shape.guidance {
             guide.extend_from_slice(&g[..cfg.dims()]);
+            if shape.clearance {
+                // Checked by `BatchShape::check`; all free where absent.
+                let c = e.features.clearance(s.t).unwrap_or(&[]);
+                let turn = shape.frame_yaw(e, s.t) - e.yaws[s.t];
+                guide.extend_from_slice(&clearance_in_frame(c, turn));
+            }
         }
         below.push(g[GUIDANCE_DIMS - 1]);
         histories.push(body_frame_history(
@@ -325,9 +363,9 @@ pub fn make_batch(
             recent_pad: m2(recent_pad, [b, r_len]),
             route: f3(route, [b, a_max, d]),
             route_pad: m2(route_pad, [b, a_max]),
-            guidance: shape
-                .guidance
-                .map(|cfg| Tensor::<2>::from_data(TensorData::new(guide, [b, cfg.dims()]), device)),
+            guidance: shape.guidance.map(|_| {
+                Tensor::<2>::from_data(TensorData::new(guide, [b, shape.guidance_dims()]), device)
+            }),
             down_pairs: (pairs > 0).then(|| f3(down, [b, tok, pairs])),
         },
         target_proximal: f3(tp, [b, tok, d]),

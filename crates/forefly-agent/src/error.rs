@@ -45,6 +45,24 @@ pub enum AgentError {
         /// The encoder's image side, pixels.
         expected: usize,
     },
+    /// Depth bytes of the wrong count for the clearance sensor's rig.
+    #[error("{got} depth values for the clearance sensor, expected {expected} (5 views x H x W)")]
+    ClearanceDepth {
+        /// Values given.
+        got: usize,
+        /// `5 * H * W` of the sensor's camera.
+        expected: usize,
+    },
+    /// A network that reads the clearance entries given features without
+    /// them (frames without depth, or features computed elsewhere).
+    #[error(
+        "episode `{episode}`: the network reads clearance entries, its features have none \
+         (frames without depth views?)"
+    )]
+    MissingClearance {
+        /// The episode (or its index in a set, where it has no id).
+        episode: String,
+    },
     /// Feature values of the wrong count for their shape.
     #[error("{values} feature values for T = {steps}, d = {d}: expected {expected} (T, d >= 1)")]
     FeatureShape {
@@ -71,13 +89,15 @@ pub enum AgentError {
     },
     /// A network's guidance token reads another width than this build gives.
     #[error(
-        "the model's guidance token reads {got} values; this build gives {expected} (landing notice `ideal`) or one fewer (`none`)"
+        "the model's guidance token reads {got} values; this build gives {expected} (landing notice `ideal`) or one fewer (`none`), each with {clearance} clearance entries more or without them"
     )]
     GuidanceDims {
         /// The width the network reads.
         got: usize,
         /// [`crate::GUIDANCE_DIMS`].
         expected: usize,
+        /// [`crate::CLEARANCE_DIMS`].
+        clearance: usize,
     },
     /// A landing-notice level that does not exist.
     #[error("unknown landing notice `{name}` (expected none or ideal)")]

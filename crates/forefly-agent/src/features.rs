@@ -3,40 +3,28 @@
 //! view tokens, its memories (appendix A.2: front-view tokens only) and the
 //! latent targets of eq. `supp_dual_targets`, never change between epochs.
 
-use std::collections::HashMap;
-use std::path::Path;
-
 use burn::tensor::Device;
 use forefly_data::{Frames, VIEWS};
 use forefly_model::{TOKENS_PER_VIEW, VisualEncoder};
 
+use crate::clearance::{CLEARANCE_VALUES, ClearanceSensor};
 use crate::encode::encode_views;
-use safetensors::{Dtype, SafeTensors};
-
 use crate::error::{AgentError, Result};
-
-/// The tensor name inside a feature file.
-pub const FEATURES_KEY: &str = "features";
-/// Metadata key naming the encoder the features came from.
-const ENCODER_KEY: &str = "encoder";
-/// The metadata key of the values' CRC-32 (hex).
-const CRC_KEY: &str = "crc32";
-/// The tensor name of the down view's pixel-detector pair scores.
-const PAIRS_KEY: &str = "down_pairs";
-/// The metadata key of the pair scores' CRC-32 (hex).
-const PAIRS_CRC_KEY: &str = "down_pairs_crc32";
 
 /// Features `[T, 5, 17, d]` (row-major f32) of one episode's frames, and,
 /// for an encoder with a pixel detector, the down view's pair scores
-/// `[T, 17, P]` ([`VisualEncoder::detector_pairs`]).
+/// `[T, 17, P]` ([`VisualEncoder::detector_pairs`]); for frames with depth,
+/// the clearance of each `[T, 17]` ([`ClearanceSensor`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeFeatures {
-    steps: usize,
-    d: usize,
-    values: Vec<f32>,
+    pub(crate) steps: usize,
+    pub(crate) d: usize,
+    pub(crate) values: Vec<f32>,
     /// Pairs per token `P` (0: no detector).
-    pairs: usize,
-    pair_values: Vec<f32>,
+    pub(crate) pairs: usize,
+    pub(crate) pair_values: Vec<f32>,
+    /// `[T, CLEARANCE_VALUES]`, or empty (frames without depth).
+    pub(crate) clearance: Vec<f32>,
 }
 
 impl EpisodeFeatures {
@@ -62,6 +50,13 @@ impl EpisodeFeatures {
         let (h, w) = (frames.height, frames.width);
         let per_frame = VIEWS.len() * h * w;
         let (mut values, mut pair_values) = (Vec::new(), Vec::new());
+        let sensor = ClearanceSensor::for_frames(w, h);
+        let mut clearance = Vec::new();
+        if let Some(depth) = frames.depth.as_deref() {
+            for frame in depth.chunks_exact(per_frame).take(frames.steps) {
+                clearance.extend(sensor.measure(frame)?);
+            }
+        }
         for start in (0..frames.steps).step_by(chunk.max(1)) {
             let n = chunk.max(1).min(frames.steps - start);
             let rgb = &frames.rgb[3 * start * per_frame..3 * (start + n) * per_frame];
@@ -80,6 +75,7 @@ impl EpisodeFeatures {
             values,
             pairs: encoder.detector_pair_count(),
             pair_values,
+            clearance,
         })
     }
 
@@ -101,6 +97,7 @@ impl EpisodeFeatures {
             values,
             pairs: 0,
             pair_values: Vec::new(),
+            clearance: Vec::new(),
         })
     }
 
@@ -121,25 +118,54 @@ impl EpisodeFeatures {
         Ok(self)
     }
 
+    /// The same features with the clearance of every frame `[T, 17]`
+    /// ([`ClearanceSensor::measure`], row-major); the length must match.
+    pub fn with_clearance(mut self, values: Vec<f32>) -> Result<Self> {
+        let want = self.steps * CLEARANCE_VALUES;
+        if values.len() != want {
+            return Err(AgentError::FeatureShape {
+                values: values.len(),
+                steps: self.steps,
+                d: CLEARANCE_VALUES,
+                expected: want,
+            });
+        }
+        self.clearance = values;
+        Ok(self)
+    }
+
     /// Features of one frame (`5 * 17 * d` values, as [`frame`](Self::frame))
     /// and its pair scores (`17 * P`, empty without a detector).
-    pub(crate) fn first(frame: &[f32], pairs: &[f32]) -> Result<Self> {
+    pub(crate) fn first(frame: &[f32], pairs: &[f32], clearance: &[f32]) -> Result<Self> {
         let d = frame.len() / (VIEWS.len() * TOKENS_PER_VIEW);
-        let f = Self::from_values(1, d, frame.to_vec())?;
-        if pairs.is_empty() {
+        let mut f = Self::from_values(1, d, frame.to_vec())?;
+        if !pairs.is_empty() {
+            f = f.with_pairs(pairs.len() / TOKENS_PER_VIEW, pairs.to_vec())?;
+        }
+        if clearance.is_empty() {
             Ok(f)
         } else {
-            f.with_pairs(pairs.len() / TOKENS_PER_VIEW, pairs.to_vec())
+            f.with_clearance(clearance.to_vec())
         }
     }
 
-    /// Appends frame `T` (`5 * 17 * d` values, as [`frame`](Self::frame))
-    /// and its pair scores (`17 * P`, empty without a detector).
-    pub(crate) fn push(&mut self, frame: &[f32], pairs: &[f32]) {
+    /// Appends frame `T` (`5 * 17 * d` values, as [`frame`](Self::frame)),
+    /// its pair scores (`17 * P`, empty without a detector) and its
+    /// clearance (17 values, empty without depth, as the first frame's).
+    pub(crate) fn push(&mut self, frame: &[f32], pairs: &[f32], clearance: &[f32]) {
         debug_assert_eq!(frame.len(), VIEWS.len() * TOKENS_PER_VIEW * self.d);
         debug_assert_eq!(pairs.len(), TOKENS_PER_VIEW * self.pairs);
+        debug_assert_eq!(
+            clearance.len(),
+            if self.clearance.is_empty() {
+                0
+            } else {
+                CLEARANCE_VALUES
+            }
+        );
         self.values.extend_from_slice(frame);
         self.pair_values.extend_from_slice(pairs);
+        self.clearance.extend_from_slice(clearance);
         self.steps += 1;
     }
 
@@ -153,6 +179,8 @@ impl EpisodeFeatures {
             values: self.values[..steps * n].to_vec(),
             pairs: self.pairs,
             pair_values: self.pair_values[..steps * TOKENS_PER_VIEW * self.pairs].to_vec(),
+            clearance: self.clearance[..(steps * CLEARANCE_VALUES).min(self.clearance.len())]
+                .to_vec(),
         }
     }
 
@@ -166,6 +194,13 @@ impl EpisodeFeatures {
     pub fn down_pairs(&self, t: usize) -> Option<&[f32]> {
         let n = TOKENS_PER_VIEW * self.pairs;
         (self.pairs > 0).then(|| &self.pair_values[t * n..(t + 1) * n])
+    }
+
+    /// The clearance of frame `t`, 17 values (`None` for frames without
+    /// depth).
+    pub fn clearance(&self, t: usize) -> Option<&[f32]> {
+        self.clearance
+            .get(t * CLEARANCE_VALUES..(t + 1) * CLEARANCE_VALUES)
     }
 
     /// Frames `T`.
@@ -195,141 +230,6 @@ impl EpisodeFeatures {
     /// entry, appendix A.2).
     pub fn global(&self, t: usize) -> &[f32] {
         &self.view(t, 0)[..self.d]
-    }
-
-    /// Writes the features as safetensors, recording `encoder` (any string
-    /// that identifies the encoder's weights) so a stale cache is refused.
-    pub fn save(&self, path: &Path, encoder: &str) -> Result<()> {
-        let bytes: Vec<u8> = self.values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        let shape = vec![self.steps, VIEWS.len(), TOKENS_PER_VIEW, self.d];
-        let bad = |reason: String| AgentError::Cache {
-            path: path.to_path_buf(),
-            reason,
-        };
-        let view = safetensors::tensor::TensorView::new(Dtype::F32, shape, &bytes)
-            .map_err(|e| bad(e.to_string()))?;
-        let meta = HashMap::from([
-            (ENCODER_KEY.to_string(), encoder.to_string()),
-            (
-                CRC_KEY.to_string(),
-                format!("{:08x}", crc32fast::hash(&bytes)),
-            ),
-        ]);
-        let pair_bytes: Vec<u8> = self
-            .pair_values
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        let mut tensors = vec![(FEATURES_KEY, view)];
-        let mut meta = meta;
-        if self.pairs > 0 {
-            let shape = vec![self.steps, TOKENS_PER_VIEW, self.pairs];
-            tensors.push((
-                PAIRS_KEY,
-                safetensors::tensor::TensorView::new(Dtype::F32, shape, &pair_bytes)
-                    .map_err(|e| bad(e.to_string()))?,
-            ));
-            meta.insert(
-                PAIRS_CRC_KEY.to_string(),
-                format!("{:08x}", crc32fast::hash(&pair_bytes)),
-            );
-        }
-        let data = safetensors::serialize(tensors, Some(meta)).map_err(|e| bad(e.to_string()))?;
-        forefly_metrics::write_atomic(path, &data).map_err(crate::error::io(path))
-    }
-
-    /// Reads features written by [`save`](Self::save) for the encoder
-    /// `encoder` with width `d`.
-    pub fn load(path: &Path, encoder: &str, d: usize) -> Result<Self> {
-        let bytes =
-            forefly_metrics::read_regular_binary(path).map_err(|source| AgentError::Io {
-                path: path.to_path_buf(),
-                source,
-            })?;
-        let bad = |reason: String| AgentError::Cache {
-            path: path.to_path_buf(),
-            reason,
-        };
-        let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| bad(e.to_string()))?;
-        let found = meta
-            .metadata()
-            .as_ref()
-            .and_then(|m| m.get(ENCODER_KEY))
-            .cloned()
-            .unwrap_or_default();
-        if found != encoder {
-            return Err(bad(format!(
-                "made by encoder `{found}`, expected `{encoder}` (stale cache)"
-            )));
-        }
-        let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(e.to_string()))?;
-        let t = st
-            .tensor(FEATURES_KEY)
-            .map_err(|e| bad(format!("`{FEATURES_KEY}`: {e}")))?;
-        if t.dtype() != Dtype::F32 {
-            return Err(bad(format!("dtype {:?}, expected F32", t.dtype())));
-        }
-        let shape = t.shape();
-        if shape.len() != 4
-            || shape[0] == 0
-            || shape[1] != VIEWS.len()
-            || shape[2] != TOKENS_PER_VIEW
-            || shape[3] != d
-        {
-            return Err(bad(format!(
-                "shape {shape:?}, expected [T >= 1, {}, {TOKENS_PER_VIEW}, {d}]",
-                VIEWS.len()
-            )));
-        }
-        // The format has no checksum of its own: a flipped bit in the values
-        // would read back as a valid feature.
-        let want = meta.metadata().as_ref().and_then(|m| m.get(CRC_KEY));
-        let got = format!("{:08x}", crc32fast::hash(t.data()));
-        if want != Some(&got) {
-            return Err(bad(format!(
-                "checksum {got} of the values, recorded {} (a damaged file)",
-                want.map_or("none", String::as_str)
-            )));
-        }
-        let floats = |b: &[u8]| -> Vec<f32> {
-            b.chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect()
-        };
-        let steps = shape[0];
-        let (pairs, pair_values) = match st.tensor(PAIRS_KEY) {
-            Err(_) => (0, Vec::new()),
-            Ok(p) => {
-                let ps = p.shape();
-                if p.dtype() != Dtype::F32
-                    || ps.len() != 3
-                    || ps[0] != steps
-                    || ps[1] != TOKENS_PER_VIEW
-                    || ps[2] == 0
-                {
-                    return Err(bad(format!(
-                        "`{PAIRS_KEY}`: {:?} {ps:?}, expected F32 [{steps}, {TOKENS_PER_VIEW}, P >= 1]",
-                        p.dtype()
-                    )));
-                }
-                let want = meta.metadata().as_ref().and_then(|m| m.get(PAIRS_CRC_KEY));
-                let got = format!("{:08x}", crc32fast::hash(p.data()));
-                if want != Some(&got) {
-                    return Err(bad(format!(
-                        "checksum {got} of `{PAIRS_KEY}`, recorded {} (a damaged file)",
-                        want.map_or("none", String::as_str)
-                    )));
-                }
-                (ps[2], floats(p.data()))
-            }
-        };
-        Ok(Self {
-            steps,
-            d,
-            values: floats(t.data()),
-            pairs,
-            pair_values,
-        })
     }
 }
 
@@ -432,6 +332,33 @@ mod tests {
         let err = EpisodeFeatures::load(&path, "enc", 3).expect_err("damaged");
         assert!(err.to_string().contains("checksum"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn clearance_travels_with_the_features_and_is_measured_from_depth() {
+        let a = EpisodeFeatures::from_values(2, 3, vec![0.5; 2 * 5 * 17 * 3]).expect("valid");
+        assert!(a.clearance(0).is_none());
+        let c: Vec<f32> = (0..2 * 17).map(|i| i as f32 / 34.0).collect();
+        assert!(a.clone().with_clearance(c[1..].to_vec()).is_err());
+        let b = a.with_clearance(c.clone()).expect("clearance");
+        assert_eq!(b.clearance(1), Some(&c[17..]));
+        assert_eq!(b.truncated(1).clearance(0), Some(&c[..17]));
+        assert!(b.truncated(1).clearance(1).is_none());
+        let dir = temp("clearance");
+        let path = dir.join("f.safetensors");
+        b.save(&path, "enc").expect("save");
+        assert_eq!(EpisodeFeatures::load(&path, "enc", 3).expect("load"), b);
+        let _ = std::fs::remove_dir_all(&dir);
+        // Encoded frames with depth measure each frame: open sky, all free.
+        let device = DeviceChoice::Flex.device().expect("flex");
+        let enc = VisualEncoderConfig::new(48, 12, 16, 1, 2, 16)
+            .with_channels(4)
+            .init(&device)
+            .expect("valid");
+        let mut f = frames(2, 48);
+        f.depth = Some(vec![255; 2 * 5 * 48 * 48]);
+        let e = EpisodeFeatures::encode(&enc, &f, &device, 2).expect("encode");
+        assert_eq!(e.clearance(1), Some(&[1.0f32; 17][..]));
     }
 
     #[test]

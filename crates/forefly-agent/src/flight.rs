@@ -8,7 +8,7 @@
 use std::time::Instant;
 
 use burn::tensor::Device;
-use forefly_data::{PoseRecord, Sample, SampleConfig};
+use forefly_data::{PoseRecord, Sample, SampleConfig, VIEWS};
 use forefly_memory::DualMemory;
 use forefly_metrics::Episode;
 use forefly_model::{ForeFly, InstructionTokenizer};
@@ -16,6 +16,7 @@ use forefly_sim::{Action, Env, EnvConfig, EpisodeSpec, SimEnv};
 use nalgebra::Vector3;
 
 use crate::batch::{BatchShape, EpisodeView, make_batch};
+use crate::clearance::ClearanceSensor;
 use crate::encode::encode_views;
 use crate::error::{AgentError, Result, host};
 use crate::features::EpisodeFeatures;
@@ -160,6 +161,15 @@ pub fn fly_timed(
     };
     let mut blank: Option<(Vec<f32>, Vec<f32>)> = None;
     let (w, h) = (env.camera.width, env.camera.height);
+    // What the depth views measure of the free space around the UAV, for a
+    // network that reads it (blank views: nothing seen, every direction free).
+    let sensor = shape
+        .clearance
+        .then(|| ClearanceSensor::new(&env.camera, env.uav));
+    let blank_clearance = match &sensor {
+        Some(s) => s.measure(&vec![0u8; VIEWS.len() * w * h])?.to_vec(),
+        None => Vec::new(),
+    };
     let memory = forefly_memory::MemoryConfig {
         local_tokens: 0,
         ..sample.memory
@@ -209,7 +219,7 @@ pub fn fly_timed(
                 None => blank.insert(blank_features(model, [h, w], device)?),
             };
             for r in running.iter_mut() {
-                r.push_features(values, pairs)?;
+                r.push_features(values, pairs, &blank_clearance)?;
             }
         } else {
             let bytes: Vec<u8> = running
@@ -225,7 +235,11 @@ pub fn fly_timed(
             let per = values.len() / n;
             let per_pairs = pairs.len() / n;
             for (j, (r, f)) in running.iter_mut().zip(values.chunks_exact(per)).enumerate() {
-                r.push_features(f, &pairs[j * per_pairs..(j + 1) * per_pairs])?;
+                let clearance = match &sensor {
+                    Some(s) => s.measure(&r.depth)?.to_vec(),
+                    None => Vec::new(),
+                };
+                r.push_features(f, &pairs[j * per_pairs..(j + 1) * per_pairs], &clearance)?;
             }
         }
         times.encode_s += clock.elapsed().as_secs_f64();
@@ -303,7 +317,7 @@ fn blank_features(
     [h, w]: [usize; 2],
     device: &Device,
 ) -> Result<(Vec<f32>, Vec<f32>)> {
-    let views = forefly_data::VIEWS.len();
+    let views = VIEWS.len();
     let rgb = vec![0u8; views * h * w * 3];
     let depth = vec![0u8; views * h * w];
     encode_views(&model.visual, &rgb, Some(&depth), [1, h, w], device)

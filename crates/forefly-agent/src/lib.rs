@@ -4,7 +4,8 @@
 //!
 //! - The input contract that training and flying share, so they cannot
 //!   drift apart: `ψ`'s features of every frame ([`EpisodeFeatures`]), the
-//!   TravelUAV navigation aids of the guidance token ([`guidance`]), and the
+//!   TravelUAV navigation aids of the guidance token ([`guidance`]) and the
+//!   clearance its depth views measure ([`ClearanceSensor`]), and the
 //!   model's batch of a set of states ([`make_batch`], shaped by
 //!   [`BatchShape`], reading no frame after `t`).
 //! - Closed-loop flight ([`fly`], [`fly_timed`]): many episodes in lockstep,
@@ -43,10 +44,12 @@
 mod baseline;
 mod batch;
 mod bearing;
+mod clearance;
 mod encode;
 mod error;
 mod evaluate;
 mod features;
+mod features_file;
 mod flight;
 mod guidance;
 mod inputs;
@@ -57,13 +60,18 @@ mod running;
 pub use baseline::Baseline;
 pub use batch::{BatchShape, EpisodeView, TargetPhrase, TrainBatch, make_batch};
 pub use bearing::BearingPolicy;
+pub use clearance::{
+    CLEARANCE_DIMS, CLEARANCE_HEADINGS, CLEARANCE_REACH_M, CLEARANCE_VALUES, ClearanceSensor,
+    clearance_in_frame,
+};
 pub use encode::image_pixels;
 pub use error::{AgentError, Result};
 pub use evaluate::{
     BASELINE_THREADS, EvalSet, PolicyReport, evaluate_baseline, evaluate_model,
     evaluate_model_with, evaluate_part, flight_parts, report, write_policy_episodes,
 };
-pub use features::{EpisodeFeatures, FEATURES_KEY};
+pub use features::EpisodeFeatures;
+pub use features_file::FEATURES_KEY;
 pub use flight::{FlightConfig, FlightTimes, Rollout, fly, fly_timed, pose_records};
 pub use guidance::{
     GUIDANCE_DIMS, GUIDANCE_SCALE_M, GUIDANCE_Z_SCALE_M, GuidanceConfig, LandingNotice, guidance,

@@ -76,7 +76,7 @@ impl std::str::FromStr for Reflex {
 
 /// Kept between the UAV's body and a surface already inside its
 /// clearance, metres.
-const BODY_MARGIN_M: f64 = 0.25;
+pub(crate) const BODY_MARGIN_M: f64 = 0.25;
 
 /// A floor the reflex was measured with (metres; not its default: on 200
 /// training-split episodes no run trains on, one checkpoint held at 10 m
@@ -88,6 +88,34 @@ pub const FLOOR_M: f64 = 10.0;
 /// Down-view rays within this angle of the vertical measure the height
 /// above the surface below (radians, about the UAV's own footprint).
 const BELOW_HALF_ANGLE_RAD: f64 = 0.35;
+
+/// How far (metres, at most `reach_m`) a sphere of radius `rho_m` moves
+/// from the origin along the unit `direction` before it touches one of
+/// `points` (metres, the UAV's body frame). Only what the move approaches
+/// counts: a point behind or abeam does not block moving away from it; a
+/// point already inside `rho_m` blocks only a move that would bring it
+/// within `body_m` (the UAV's body and a margin).
+pub(crate) fn sweep_free_m(
+    points: impl IntoIterator<Item = Vector3<f64>>,
+    direction: &Vector3<f64>,
+    reach_m: f64,
+    rho_m: f64,
+    body_m: f64,
+) -> f64 {
+    let mut free = reach_m;
+    for p in points {
+        let t = p.dot(direction);
+        if t <= 0.0 || t > free + rho_m {
+            continue;
+        }
+        let r = if p.norm() < rho_m { body_m } else { rho_m };
+        let perp2 = (p.norm_squared() - t * t).max(0.0);
+        if perp2 < r * r {
+            free = free.min((t - (r * r - perp2).sqrt()).max(0.0));
+        }
+    }
+    free
+}
 
 /// The reflex's distances, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -149,25 +177,13 @@ impl DepthReflex {
     /// `depth_m` (the five views' depths, metres along each ray, in
     /// [`View::ALL`] order).
     pub fn free_m(&self, depth_m: &[f32], direction: &Vector3<f64>, reach_m: f64) -> f64 {
-        let rho = self.uav.radius_m + self.config.clearance_m;
-        let body = self.uav.radius_m + BODY_MARGIN_M;
-        let mut free = reach_m;
-        for p in self.points(depth_m) {
-            let t = p.dot(direction);
-            // Only what the move approaches: a surface behind or abeam
-            // does not block moving away from it.
-            if t <= 0.0 || t > free + rho {
-                continue;
-            }
-            // A surface already inside the clearance blocks only a move
-            // that would touch the UAV's body with it.
-            let r = if p.norm() < rho { body } else { rho };
-            let perp2 = (p.norm_squared() - t * t).max(0.0);
-            if perp2 < r * r {
-                free = free.min((t - (r * r - perp2).sqrt()).max(0.0));
-            }
-        }
-        free
+        sweep_free_m(
+            self.points(depth_m),
+            direction,
+            reach_m,
+            self.uav.radius_m + self.config.clearance_m,
+            self.uav.radius_m + BODY_MARGIN_M,
+        )
     }
 
     /// The surface points of `depth_m` (body frame, metres), the clipped

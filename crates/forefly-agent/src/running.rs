@@ -74,10 +74,15 @@ impl Running {
             .map_err(|e| memory_error(&self.spec.id, e))
     }
 
-    pub(crate) fn push_features(&mut self, frame: &[f32], pairs: &[f32]) -> Result<()> {
+    pub(crate) fn push_features(
+        &mut self,
+        frame: &[f32],
+        pairs: &[f32],
+        clearance: &[f32],
+    ) -> Result<()> {
         match &mut self.features {
-            Some(f) => f.push(frame, pairs),
-            None => self.features = Some(EpisodeFeatures::first(frame, pairs)?),
+            Some(f) => f.push(frame, pairs, clearance),
+            None => self.features = Some(EpisodeFeatures::first(frame, pairs, clearance)?),
         }
         Ok(())
     }

@@ -74,6 +74,7 @@ fn batches_read_only_the_past_and_target_the_right_frames() {
         max_instruction: 2,
         pad_id: 0,
         guidance: Some(GuidanceConfig::default()),
+        clearance: false,
         phrase: None,
     };
     let last = samples.len() - 1;
@@ -266,6 +267,7 @@ fn phrase_labels_are_one_hot_where_known_and_zero_where_not() {
         max_instruction: 4,
         pad_id: 0,
         guidance: None,
+        clearance: false,
         phrase: Some([3, 2]),
     };
     let items = [(known, &samples[0]), (unknown, &samples[3])];
@@ -283,6 +285,7 @@ fn phrase_labels_are_one_hot_where_known_and_zero_where_not() {
         &items,
         &traj,
         BatchShape {
+            clearance: false,
             phrase: None,
             ..shape
         },

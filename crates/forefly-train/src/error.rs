@@ -302,6 +302,10 @@ pub enum TrainError {
     /// The model crate refused something.
     #[error(transparent)]
     Model(#[from] forefly_model::ModelError),
+    /// An agent-crate error without a variant of its own here (the
+    /// clearance entries' errors).
+    #[error(transparent)]
+    Agent(Box<AgentError>),
 }
 
 /// The agent crate's errors as this crate's variants of the same name, so
@@ -350,7 +354,10 @@ impl From<AgentError> for TrainError {
                 expected,
                 got,
             },
-            AgentError::GuidanceDims { got, expected } => Self::GuidanceDims { got, expected },
+            AgentError::GuidanceDims { got, expected, .. } => Self::GuidanceDims { got, expected },
+            e @ (AgentError::ClearanceDepth { .. } | AgentError::MissingClearance { .. }) => {
+                Self::Agent(Box::new(e))
+            }
             AgentError::MissingDepth { channels } => Self::MissingDepth { channels },
             AgentError::Readback { what, reason } => Self::Readback { what, reason },
             AgentError::Episode { episode, source } => Self::Episode { episode, source },

@@ -21,6 +21,7 @@ const SHAPE: BatchShape = BatchShape {
         notice_fov_deg: 90.0,
         landing: forefly_train::LandingNotice::Ideal,
     }),
+    clearance: false,
     phrase: None,
 };
 

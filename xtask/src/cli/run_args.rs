@@ -55,6 +55,11 @@ pub(crate) struct RunArgs {
     /// episodes, docs/history/07-collisions-and-detour-states.md).
     #[arg(long, default_value_t = 1)]
     pub(crate) detour_repeat: usize,
+    /// Times each near state (the depth views' clearance under 10 m along
+    /// some level heading, over 10 m below: a wall beside the UAV at its
+    /// cruise) is drawn per epoch (1, the default: once).
+    #[arg(long, default_value_t = 1)]
+    pub(crate) near_repeat: usize,
     /// Weight of an extra direction term (1 - cos between the predicted and
     /// the labelled direction) added to the paper's L_W + L_A (4 by default:
     /// with the weight average, over three seeds, 68.5 % of held-out
@@ -229,6 +234,12 @@ pub(crate) struct RunArgs {
     /// exactly when the target's true centre is in the down camera's view).
     #[arg(long, default_value = "none")]
     pub(crate) landing_notice: forefly_train::LandingNotice,
+    /// End the guidance token with the clearance entries: how far the UAV
+    /// could fly along eight headings and down before it touches what its
+    /// depth views see (a measurement for the network, no rule; needs
+    /// --guidance and --depth).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub(crate) clearance: bool,
     /// Give the visual encoder each camera's depth as a fourth channel
     /// (TravelUAV's cameras record it); `--depth false`: RGB alone. Default:
     /// true, or with --data whether the dataset records depth.
@@ -289,6 +300,7 @@ impl RunArgs {
             stop_repeat: self.stop_repeat,
             turn_repeat: self.turn_repeat,
             detour_repeat: self.detour_repeat,
+            near_repeat: self.near_repeat,
             direction_weight: self.direction_weight,
             perturbed_episodes: self.perturbed_episodes,
             perturb_deg: self.perturb_deg,
@@ -325,6 +337,7 @@ impl RunArgs {
             evaluate: !self.no_eval,
             guidance: self.guidance,
             landing_notice: self.landing_notice,
+            clearance: self.clearance,
             depth,
             data: self.data.clone(),
         })

@@ -1,9 +1,10 @@
 //! The rare states of a demonstration, which training draws more often and
 //! the open-loop diagnostics score apart: turn states (the first heading,
-//! corners, the start of the glide) and detour states (a label that leaves
-//! the bearing to the target: a street, a way around a building).
+//! corners, the start of the glide), detour states (a label that leaves
+//! the bearing to the target: a street, a way around a building) and near
+//! states (a surface close beside the UAV at its cruise).
 
-use forefly_agent::{EpisodeView, rotate_yaw};
+use forefly_agent::{CLEARANCE_HEADINGS, CLEARANCE_REACH_M, EpisodeView, rotate_yaw};
 use forefly_data::Sample;
 use forefly_sim::UavConfig;
 
@@ -18,6 +19,15 @@ pub const DETOUR_DEG: f64 = 30.0;
 /// Closer to the target than this (metres, horizontal), no state is a
 /// detour: the approach and the glide onto the target.
 pub const DETOUR_FROM_M: f64 = 20.0;
+
+/// A state whose level clearance ([`forefly_agent::ClearanceSensor`]) is
+/// under this along some heading (metres) is a near state
+/// ([`crate::TrainSet::with_near_repeated`]).
+pub const NEAR_M: f64 = 10.0;
+
+/// ...while its clearance straight down is over this (metres): the cruise
+/// past a building, not the landing among the objects.
+pub const NEAR_ABOVE_M: f64 = 10.0;
 
 pub(crate) fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
     let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -68,4 +78,82 @@ pub(crate) fn detour_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<b
                 && angle_deg([d[0], d[1], 0.0], to) > DETOUR_DEG
         })
         .collect()
+}
+
+/// Whether each of an episode's samples is a near state: its depth views
+/// measure under [`NEAR_M`] of clearance along some level heading and over
+/// [`NEAR_ABOVE_M`] below (none for features without clearance): the
+/// states where the expert's label keeps the UAV off a wall it is passing
+/// or heading at, about one in six of the default run's (3,850 of its
+/// 23,770 demonstrated and perturbed states, seed 0;
+/// docs/history/46-clearance-from-the-depth-views.md).
+pub(crate) fn near_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<bool> {
+    samples
+        .iter()
+        .map(|s| {
+            view.features.clearance(s.t).is_some_and(|c| {
+                let level = c[..CLEARANCE_HEADINGS]
+                    .iter()
+                    .fold(f32::INFINITY, |a, &b| a.min(b));
+                f64::from(level) * CLEARANCE_REACH_M < NEAR_M
+                    && f64::from(c[CLEARANCE_HEADINGS]) * CLEARANCE_REACH_M > NEAR_ABOVE_M
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use forefly_agent::{CLEARANCE_VALUES, EpisodeFeatures};
+    use forefly_data::ActionLabel;
+
+    #[test]
+    fn near_states_are_close_beside_a_surface_and_high_above_the_ground() {
+        // Four states: open; a wall 6 m off one heading at the cruise; the
+        // same wall 3 m above the ground (the landing); a wall 15 m off.
+        let state = |level_m: f64, down_m: f64| {
+            let mut c = vec![1.0f32; CLEARANCE_VALUES];
+            c[5] = (level_m / CLEARANCE_REACH_M) as f32;
+            c[CLEARANCE_HEADINGS] = (down_m / CLEARANCE_REACH_M) as f32;
+            c
+        };
+        let clearance: Vec<f32> = [(30.0, 28.0), (6.0, 28.0), (6.0, 3.0), (15.0, 28.0)]
+            .iter()
+            .flat_map(|&(l, d)| state(l, d))
+            .collect();
+        let features = EpisodeFeatures::from_values(4, 1, vec![0.0; 4 * 5 * 17])
+            .expect("valid")
+            .with_clearance(clearance)
+            .expect("clearance");
+        let positions = [[0.0, 0.0, 30.0]; 4];
+        let yaws = [0.0; 4];
+        let view = EpisodeView {
+            tokens: &[],
+            positions: &positions,
+            yaws: &yaws,
+            target: [100.0, 0.0, 0.0],
+            features: &features,
+            phrase: None,
+        };
+        let samples: Vec<Sample> = (0..4)
+            .map(|t| Sample {
+                t,
+                recent: Vec::new(),
+                route: Vec::new(),
+                proximal_target: None,
+                route_target: None,
+                kappa: None,
+                action: ActionLabel::STOP,
+            })
+            .collect();
+        assert_eq!(near_states(&view, &samples), [false, true, false, false]);
+        // Features without clearance have no near state.
+        let bare = EpisodeFeatures::from_values(4, 1, vec![0.0; 4 * 5 * 17]).expect("valid");
+        let view = EpisodeView {
+            features: &bare,
+            ..view
+        };
+        assert_eq!(near_states(&view, &samples), [false; 4]);
+    }
 }

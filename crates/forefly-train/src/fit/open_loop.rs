@@ -98,6 +98,9 @@ pub fn open_loop(
     chunk: usize,
 ) -> Result<OpenLoop> {
     let shape = BatchShape::for_model(model)?;
+    for d in demos {
+        shape.check(&d.view(), &d.id)?;
+    }
     let stop_below = UavConfig::default().stop_below_m;
     let items: Vec<_> = demos
         .iter()

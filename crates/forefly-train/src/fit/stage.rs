@@ -92,6 +92,15 @@ impl<'a> TrainSet<'a> {
         self.repeat_where(times, crate::data::rare::detour_states)
     }
 
+    /// The same set with every near state (a surface under
+    /// [`crate::NEAR_M`] beside the UAV at its cruise, measured by its
+    /// depth views' clearance) drawn `times` times per epoch: the few states
+    /// where the expert's label keeps the UAV off a wall; `times <= 1`
+    /// leaves the set as it is.
+    pub fn with_near_repeated(self, times: usize) -> Self {
+        self.repeat_where(times, crate::data::rare::near_states)
+    }
+
     /// Appends `times - 1` more draws of every state `pick` marks (one flag
     /// per sample of an episode), in episode and sample order.
     fn repeat_where(
@@ -242,6 +251,9 @@ pub fn run_stage(
     } = *stage;
     if set.is_empty() {
         return Err(TrainError::EmptyTrainSet);
+    }
+    for (i, e) in set.episodes.iter().enumerate() {
+        shape.check(e, &format!("training episode {i}"))?;
     }
     let Some(device) = devices.first() else {
         return Err(TrainError::InvalidRun {

@@ -44,6 +44,9 @@ pub struct RunConfig {
     /// over three seeds 4 halved one seed's collisions and lowered the
     /// held-out SR on average, docs/history/07-collisions-and-detour-states.md).
     pub detour_repeat: usize,
+    /// Times each near state is drawn per epoch
+    /// ([`crate::TrainSet::with_near_repeated`]; 1, the default: once).
+    pub near_repeat: usize,
     /// Weight of an extra direction term `1 − d̂ᵀd`
     /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`
     /// (4: a 10-degree error then costs 0.08 instead of 0.015, the order of
@@ -217,6 +220,14 @@ pub struct RunConfig {
     /// true centre is in the down camera's footprint. Recorded in the
     /// network's configuration as its guidance width (5 or 6).
     pub landing_notice: LandingNotice,
+    /// End the guidance token with the clearance entries
+    /// ([`forefly_agent::ClearanceSensor`]: how far the UAV's sphere could
+    /// fly along eight headings of the action frame and down before it
+    /// touches a surface its depth views see): a measurement of its own
+    /// views for the network to act on, no rule (needs [`RunConfig::guidance`]
+    /// and [`RunConfig::depth`]). Recorded in the network's configuration as
+    /// its guidance width (9 more).
+    pub clearance: bool,
     /// Give the visual encoder each camera's depth as a fourth channel
     /// (TravelUAV's cameras record depth; [`forefly_data::depth_byte`]);
     /// `false`: RGB alone.
@@ -244,6 +255,7 @@ impl Default for RunConfig {
             stop_repeat: 8,
             turn_repeat: 4,
             detour_repeat: 1,
+            near_repeat: 1,
             direction_weight: 4.0,
             target_probe_weight: 1.0,
             grounding_weight: 1.0,
@@ -277,6 +289,7 @@ impl Default for RunConfig {
             evaluate: true,
             guidance: true,
             landing_notice: LandingNotice::None,
+            clearance: false,
             depth: true,
             data: None,
         }
@@ -290,6 +303,11 @@ impl RunConfig {
     pub fn model_config(&self) -> Result<ForeFlyConfig> {
         let mut config = self.preset.config().with_guidance_dims(if self.guidance {
             self.landing_notice.dims()
+                + if self.clearance {
+                    forefly_agent::CLEARANCE_DIMS
+                } else {
+                    0
+                }
         } else {
             0
         });
@@ -397,41 +415,5 @@ mod tests {
             (8, Preset::Small, 16)
         );
         assert!(serde_json::from_str::<RunConfig>(r#"{"epoch": 1}"#).is_err());
-    }
-
-    #[test]
-    fn out_of_domain_fields_are_named() {
-        let c = RunConfig {
-            epochs: f64::NAN,
-            ..RunConfig::default()
-        };
-        let e = c.validate().expect_err("NaN epochs");
-        assert!(e.to_string().contains("epochs = NaN"), "{e}");
-        let c = RunConfig {
-            batch: 0,
-            ..RunConfig::default()
-        };
-        assert!(
-            c.validate()
-                .expect_err("batch 0")
-                .to_string()
-                .contains("batch")
-        );
-        for w in [-1.0, f64::INFINITY] {
-            let c = RunConfig {
-                direction_weight: w,
-                ..RunConfig::default()
-            };
-            let e = c.validate().expect_err("bad weight");
-            assert!(e.to_string().contains("direction_weight"), "{e}");
-        }
-        for d in [1.0, -0.1, f64::NAN] {
-            let c = RunConfig {
-                ema_decay: d,
-                ..RunConfig::default()
-            };
-            let e = c.validate().expect_err("bad decay");
-            assert!(e.to_string().contains("ema_decay"), "{e}");
-        }
     }
 }

@@ -322,5 +322,9 @@ fn results_json(
             "timings_s": timings.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         }),
     );
+    if let Some(Value::Object(run)) = results.get_mut("run") {
+        run.insert("clearance".into(), json!(config.clearance));
+        run.insert("near_repeat".into(), json!(config.near_repeat));
+    }
     Value::Object(results)
 }

@@ -26,6 +26,14 @@ impl RunConfig {
         if self.batch == 0 {
             return bad("batch", "0".into(), "at least one sample per step");
         }
+        if self.clearance && !(self.guidance && self.depth) {
+            return bad(
+                "clearance",
+                "true".into(),
+                "the clearance entries end the guidance token and are measured from depth: \
+                 needs guidance and depth",
+            );
+        }
         for (field, v) in [
             ("epochs", self.epochs),
             ("dagger_epochs", self.dagger_epochs),
@@ -128,5 +136,68 @@ impl RunConfig {
             return bad("checkpoint_every", "0".into(), "at least 1 step");
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use forefly_agent::LandingNotice;
+
+    use crate::run::run_config::RunConfig;
+
+    #[test]
+    fn out_of_domain_fields_are_named() {
+        let c = RunConfig {
+            epochs: f64::NAN,
+            ..RunConfig::default()
+        };
+        let e = c.validate().expect_err("NaN epochs");
+        assert!(e.to_string().contains("epochs = NaN"), "{e}");
+        let c = RunConfig {
+            batch: 0,
+            ..RunConfig::default()
+        };
+        assert!(
+            c.validate()
+                .expect_err("batch 0")
+                .to_string()
+                .contains("batch")
+        );
+        for w in [-1.0, f64::INFINITY] {
+            let c = RunConfig {
+                direction_weight: w,
+                ..RunConfig::default()
+            };
+            let e = c.validate().expect_err("bad weight");
+            assert!(e.to_string().contains("direction_weight"), "{e}");
+        }
+        for d in [1.0, -0.1, f64::NAN] {
+            let c = RunConfig {
+                ema_decay: d,
+                ..RunConfig::default()
+            };
+            let e = c.validate().expect_err("bad decay");
+            assert!(e.to_string().contains("ema_decay"), "{e}");
+        } // The clearance entries widen the guidance token by nine, and need
+        // the token and depth to be measured from.
+        let c = RunConfig {
+            clearance: true,
+            ..RunConfig::default()
+        };
+        c.validate().expect("clearance with guidance and depth");
+        assert_eq!(
+            c.model_config().expect("config").guidance_dims,
+            LandingNotice::None.dims() + forefly_agent::CLEARANCE_DIMS
+        );
+        for (guidance, depth) in [(false, true), (true, false)] {
+            let c = RunConfig {
+                clearance: true,
+                guidance,
+                depth,
+                ..RunConfig::default()
+            };
+            let e = c.validate().expect_err("nothing to measure or carry it");
+            assert!(e.to_string().contains("clearance"), "{e}");
+        }
     }
 }

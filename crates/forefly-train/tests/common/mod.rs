@@ -104,6 +104,7 @@ pub const SHAPE: BatchShape = BatchShape {
     max_instruction: 16,
     pad_id: 0,
     guidance: None,
+    clearance: false,
     phrase: None,
 };
 
