@@ -10,10 +10,14 @@
 //! state, [`CLEARANCE_HEADINGS`] level headings of the body frame
 //! (heading `k` at `k * 360 / 16` degrees counter-clockwise from forward)
 //! and straight down are kept with the features ([`CLEARANCE_VALUES`]);
-//! the network reads them turned into the frame its actions are in
-//! ([`clearance_in_frame`]: eight headings 45 degrees apart and down,
-//! [`CLEARANCE_DIMS`]). Nothing of the target or of the map is read: blank
-//! views, which see nothing, measure every direction free.
+//! the network reads the level ones turned into the frame its actions are
+//! in ([`clearance_in_frame`]: eight headings 45 degrees apart,
+//! [`CLEARANCE_DIMS`]). The down value is not read: a network given it
+//! stopped in mid-air at the expert's stop height, far from the target,
+//! nearly three times as often (docs/history/46-clearance-from-the-depth-views.md);
+//! it marks the near states training draws more often. Nothing of the
+//! target or of the map is read: blank views, which see nothing, measure
+//! every direction free.
 
 use forefly_data::DEPTH_RANGE_M;
 use forefly_sim::{CameraConfig, UavConfig, View};
@@ -26,8 +30,8 @@ use crate::reflex::{BODY_MARGIN_M, sweep_free_m};
 pub const CLEARANCE_HEADINGS: usize = 16;
 /// Values kept per state: the headings, then down.
 pub const CLEARANCE_VALUES: usize = CLEARANCE_HEADINGS + 1;
-/// Entries the network reads: eight headings of its action frame, then down.
-pub const CLEARANCE_DIMS: usize = 9;
+/// Entries the network reads: eight level headings of its action frame.
+pub const CLEARANCE_DIMS: usize = 8;
 /// The farthest a sweep looks, metres (three of the UAV's longest steps).
 pub const CLEARANCE_REACH_M: f64 = 30.0;
 /// Kept between the UAV's sphere and a surface, metres (the reflex's).
@@ -122,16 +126,15 @@ fn heading_rad(k: usize) -> f64 {
 /// [`CLEARANCE_VALUES`]: heading `j` of the action frame (`j * 45` degrees
 /// counter-clockwise from its `x`) is body heading `j * 45 + rotation_rad`
 /// (radians; the frame-to-body yaw, [`crate::BatchShape::frame_to_body`]),
-/// linearly interpolated between the two measured headings around it; then
-/// down.
+/// linearly interpolated between the two measured headings around it.
 pub fn clearance_in_frame(values: &[f32], rotation_rad: f64) -> [f32; CLEARANCE_DIMS] {
     let mut out = [1.0f32; CLEARANCE_DIMS];
     if values.len() != CLEARANCE_VALUES {
         return out;
     }
     let step = std::f64::consts::TAU / CLEARANCE_HEADINGS as f64;
-    let per = (CLEARANCE_DIMS - 1) as f64;
-    for (j, v) in out.iter_mut().take(CLEARANCE_DIMS - 1).enumerate() {
+    let per = CLEARANCE_DIMS as f64;
+    for (j, v) in out.iter_mut().enumerate() {
         let angle = (j as f64 * std::f64::consts::TAU / per + rotation_rad)
             .rem_euclid(std::f64::consts::TAU);
         let x = angle / step;
@@ -140,7 +143,6 @@ pub fn clearance_in_frame(values: &[f32], rotation_rad: f64) -> [f32; CLEARANCE_
         let w = (x - x.floor()) as f32;
         *v = values[lo] * (1.0 - w) + values[hi] * w;
     }
-    out[CLEARANCE_DIMS - 1] = values[CLEARANCE_HEADINGS];
     out
 }
 
@@ -202,11 +204,7 @@ mod tests {
         }
         // No rotation: frame heading j is body heading 2j.
         let same = clearance_in_frame(&v, 0.0);
-        assert_eq!(
-            same[..8],
-            [0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875]
-        );
-        assert_eq!(same[8], 1.0);
+        assert_eq!(same, [0.0, 0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875]);
         // A frame turned 90 degrees left of the body: frame x is body
         // heading 4 (90 degrees), and frame heading 7 (315) wraps to body 2.
         let turned = clearance_in_frame(&v, std::f64::consts::FRAC_PI_2);

@@ -19,7 +19,7 @@
 //! [`LandingNotice::None`], the default of a run, the vector stops at index
 //! 4: where to descend and stop is then the model's to find, from its views,
 //! its memories and the instruction's words. A network trained with the
-//! clearance entries reads nine more after these ([`crate::ClearanceSensor`],
+//! clearance entries reads eight more after these ([`crate::ClearanceSensor`],
 //! [`crate::clearance_in_frame`]: measured from its own depth views, not
 //! from the world), its width saying which ([`crate::BatchShape::for_guidance_dims`]).
 

@@ -106,8 +106,6 @@ fn a_batch_ends_each_guidance_vector_with_the_clearance_in_the_action_frame() {
         let got = &g[row * width..(row + 1) * width];
         assert_eq!(&got[..5], &aids[..5], "row {row}");
         assert_eq!(&got[5..], &turned, "row {row}");
-        // Down is down in every frame.
-        assert_eq!(got[width - 1], values[CLEARANCE_VALUES - 1]);
     }
     // Features without clearance are refused by name before a batch.
     let e = shape

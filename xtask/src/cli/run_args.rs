@@ -235,7 +235,7 @@ pub(crate) struct RunArgs {
     #[arg(long, default_value = "none")]
     pub(crate) landing_notice: forefly_train::LandingNotice,
     /// End the guidance token with the clearance entries: how far the UAV
-    /// could fly along eight headings and down before it touches what its
+    /// could fly along eight level headings before it touches what its
     /// depth views see (a measurement for the network, no rule; needs
     /// --guidance and --depth).
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]

@@ -222,11 +222,11 @@ pub struct RunConfig {
     pub landing_notice: LandingNotice,
     /// End the guidance token with the clearance entries
     /// ([`forefly_agent::ClearanceSensor`]: how far the UAV's sphere could
-    /// fly along eight headings of the action frame and down before it
+    /// fly along eight level headings of the action frame before it
     /// touches a surface its depth views see): a measurement of its own
     /// views for the network to act on, no rule (needs [`RunConfig::guidance`]
     /// and [`RunConfig::depth`]). Recorded in the network's configuration as
-    /// its guidance width (9 more).
+    /// its guidance width (8 more).
     pub clearance: bool,
     /// Give the visual encoder each camera's depth as a fourth channel
     /// (TravelUAV's cameras record depth; [`forefly_data::depth_byte`]);

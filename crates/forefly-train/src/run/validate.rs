@@ -178,7 +178,8 @@ mod tests {
             };
             let e = c.validate().expect_err("bad decay");
             assert!(e.to_string().contains("ema_decay"), "{e}");
-        } // The clearance entries widen the guidance token by nine, and need
+        }
+        // The clearance entries widen the guidance token by eight, and need
         // the token and depth to be measured from.
         let c = RunConfig {
             clearance: true,
