@@ -79,7 +79,9 @@ pub struct RunConfig {
     pub grounding_weight: f64,
     /// Training episodes the expert also flies with noise injected
     /// ([`crate::Prepared::perturbed`], DART): their states, off the route,
-    /// are labelled with the expert's way back. 0: none.
+    /// are labelled with the expert's way back. 0: none. At most the run's
+    /// training episodes are flown (each once); results.json records the
+    /// count flown as `run.perturbed_flown` beside the count asked.
     pub perturbed_episodes: usize,
     /// Standard deviation of the yaw added to the perturbed flights' actions, degrees.
     pub perturb_deg: f64,

@@ -234,6 +234,9 @@ pub fn train_and_evaluate(
     timings.push(("total".into(), started.elapsed().as_secs_f64()));
     let results = out.join(RESULTS_FILE);
     let mut value = results_json(config, devices, &reports, &holdout, &timings);
+    // The perturbed demonstrations trained on, as flown (a flight with no
+    // labelled state has none).
+    value["run"]["perturbed_flown"] = json!(prep.perturbed.len());
     if let Some(r) = &prep.recorded {
         value["data"] = json!({
             "dir": r.dir, "layout": r.layout, "train_episodes": r.train.len(),
