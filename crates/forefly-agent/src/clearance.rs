@@ -24,7 +24,7 @@ use forefly_sim::{CameraConfig, UavConfig, View};
 use nalgebra::Vector3;
 
 use crate::error::{AgentError, Result};
-use crate::reflex::{BODY_MARGIN_M, sweep_free_m};
+use crate::sweep::{BODY_MARGIN_M, sweep_free_m};
 
 /// Level body-frame headings measured per state.
 pub const CLEARANCE_HEADINGS: usize = 16;

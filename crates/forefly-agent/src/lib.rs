@@ -56,6 +56,7 @@ mod inputs;
 mod pools;
 mod reflex;
 mod running;
+mod sweep;
 
 pub use baseline::Baseline;
 pub use batch::{BatchShape, EpisodeView, TargetPhrase, TrainBatch, make_batch};

@@ -30,6 +30,8 @@
 use forefly_sim::{Action, CameraConfig, UavConfig, View};
 use nalgebra::Vector3;
 
+use crate::sweep::{BODY_MARGIN_M, sweep_free_m};
+
 /// Whether the agent guards its actions with the depth reflex.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
@@ -74,10 +76,6 @@ impl std::str::FromStr for Reflex {
     }
 }
 
-/// Kept between the UAV's body and a surface already inside its
-/// clearance, metres.
-pub(crate) const BODY_MARGIN_M: f64 = 0.25;
-
 /// A floor the reflex was measured with (metres; not its default: on 200
 /// training-split episodes no run trains on, one checkpoint held at 10 m
 /// above what is below flew SR 42 against 54 % without, 38.5 % of its
@@ -88,34 +86,6 @@ pub const FLOOR_M: f64 = 10.0;
 /// Down-view rays within this angle of the vertical measure the height
 /// above the surface below (radians, about the UAV's own footprint).
 const BELOW_HALF_ANGLE_RAD: f64 = 0.35;
-
-/// How far (metres, at most `reach_m`) a sphere of radius `rho_m` moves
-/// from the origin along the unit `direction` before it touches one of
-/// `points` (metres, the UAV's body frame). Only what the move approaches
-/// counts: a point behind or abeam does not block moving away from it; a
-/// point already inside `rho_m` blocks only a move that would bring it
-/// within `body_m` (the UAV's body and a margin).
-pub(crate) fn sweep_free_m(
-    points: impl IntoIterator<Item = Vector3<f64>>,
-    direction: &Vector3<f64>,
-    reach_m: f64,
-    rho_m: f64,
-    body_m: f64,
-) -> f64 {
-    let mut free = reach_m;
-    for p in points {
-        let t = p.dot(direction);
-        if t <= 0.0 || t > free + rho_m {
-            continue;
-        }
-        let r = if p.norm() < rho_m { body_m } else { rho_m };
-        let perp2 = (p.norm_squared() - t * t).max(0.0);
-        if perp2 < r * r {
-            free = free.min((t - (r * r - perp2).sqrt()).max(0.0));
-        }
-    }
-    free
-}
 
 /// The reflex's distances, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
