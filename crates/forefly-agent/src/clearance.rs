@@ -12,10 +12,11 @@
 //! and straight down are kept with the features ([`CLEARANCE_VALUES`]);
 //! the network reads the level ones turned into the frame its actions are
 //! in ([`clearance_in_frame`]: eight headings 45 degrees apart,
-//! [`CLEARANCE_DIMS`]). The down value is not read: a network given it
-//! stopped in mid-air at the expert's stop height, far from the target,
-//! nearly three times as often (docs/history/46-clearance-from-the-depth-views.md);
-//! it marks the near states training draws more often. Nothing of the
+//! [`CLEARANCE_DIMS`]). The down value is not read (a network given it,
+//! with near states drawn four times, stopped far from the target nearly
+//! three times as often as the default; without it the wrong stops still
+//! grew, less: docs/history/46-clearance-from-the-depth-views.md); it
+//! marks the near states training draws more often. Nothing of the
 //! target or of the map is read: blank views, which see nothing, measure
 //! every direction free.
 
