@@ -45,7 +45,7 @@ pub use data::demo::Demo;
 pub use data::demonstrations::{
     DemonstrationSet, demonstration, render_demonstrations, write_dataset,
 };
-pub use data::rare::{DETOUR_DEG, DETOUR_FROM_M, NEAR_ABOVE_M, NEAR_M, TURN_DEG};
+pub use data::rare::{DETOUR_DEG, DETOUR_FROM_M, GLIDE_DOWN, NEAR_ABOVE_M, NEAR_M, TURN_DEG};
 pub use data::recorded::{DATA_FILE, DataPlan, DataRecord, PRETRAIN_MAX_EPISODES};
 pub use data::relabel::corrected_demo;
 pub use error::{Result, TrainError};

@@ -60,6 +60,15 @@ pub(crate) struct RunArgs {
     /// cruise) is drawn per epoch (1, the default: once).
     #[arg(long, default_value_t = 1)]
     pub(crate) near_repeat: usize,
+    /// A near state counts only this far from the target or further (metres,
+    /// horizontally; 0, the default: everywhere).
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) near_from_m: f64,
+    /// Times each glide state (a label pointing more than about 24 degrees
+    /// down: the descent onto the target) is drawn per epoch (1, the
+    /// default: once).
+    #[arg(long, default_value_t = 1)]
+    pub(crate) glide_repeat: usize,
     /// Weight of an extra direction term (1 - cos between the predicted and
     /// the labelled direction) added to the paper's L_W + L_A (4 by default:
     /// with the weight average, over three seeds, 68.5 % of held-out
@@ -301,6 +310,8 @@ impl RunArgs {
             turn_repeat: self.turn_repeat,
             detour_repeat: self.detour_repeat,
             near_repeat: self.near_repeat,
+            near_from_m: self.near_from_m,
+            glide_repeat: self.glide_repeat,
             direction_weight: self.direction_weight,
             perturbed_episodes: self.perturbed_episodes,
             perturb_deg: self.perturb_deg,

@@ -2,7 +2,8 @@
 //! the open-loop diagnostics score apart: turn states (the first heading,
 //! corners, the start of the glide), detour states (a label that leaves
 //! the bearing to the target: a street, a way around a building) and near
-//! states (a surface close beside the UAV at its cruise).
+//! states (a surface close beside the UAV at its cruise) and glide states
+//! (the descent onto the target).
 
 use forefly_agent::{CLEARANCE_HEADINGS, CLEARANCE_REACH_M, EpisodeView, rotate_yaw};
 use forefly_data::Sample;
@@ -28,6 +29,12 @@ pub const NEAR_M: f64 = 10.0;
 /// ...while its clearance straight down is over this (metres): the cruise
 /// past a building, not the landing among the objects.
 pub const NEAR_ABOVE_M: f64 = 10.0;
+
+/// A label whose unit direction points down by more than this (its
+/// vertical component below minus this) is a glide state
+/// ([`crate::TrainSet::with_glides_repeated`]): about 24 degrees below the
+/// horizon, where the expert's glide is 30 (2.3 m down for 4.0 m on).
+pub const GLIDE_DOWN: f64 = 0.4;
 
 pub(crate) fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
     let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -86,18 +93,41 @@ pub(crate) fn detour_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<b
 /// states where the expert's label keeps the UAV off a wall it is passing
 /// or heading at, about one in six of the default run's (3,850 of its
 /// 23,770 demonstrated and perturbed states, seed 0;
-/// docs/history/46-clearance-from-the-depth-views.md).
-pub(crate) fn near_states(view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<bool> {
+/// docs/history/46-clearance-from-the-depth-views.md), counting only
+/// states at least `from_m` metres (horizontally) from the target: with 60
+/// the approach and the glide among the target's distractors are left out.
+pub(crate) fn near_states(view: &EpisodeView<'_>, samples: &[Sample], from_m: f64) -> Vec<bool> {
     samples
         .iter()
         .map(|s| {
-            view.features.clearance(s.t).is_some_and(|c| {
+            let p = view.positions[s.t];
+            let far = (view.target[0] - p[0]).hypot(view.target[1] - p[1]) >= from_m;
+            far && view.features.clearance(s.t).is_some_and(|c| {
                 let level = c[..CLEARANCE_HEADINGS]
                     .iter()
                     .fold(f32::INFINITY, |a, &b| a.min(b));
                 f64::from(level) * CLEARANCE_REACH_M < NEAR_M
                     && f64::from(c[CLEARANCE_HEADINGS]) * CLEARANCE_REACH_M > NEAR_ABOVE_M
             })
+        })
+        .collect()
+}
+
+/// Whether each of an episode's samples is a glide state: its label moves
+/// and points down more steeply than [`GLIDE_DOWN`] (the vertical part of
+/// the unit direction, metres per metre, the same in the body and the world
+/// frame). The expert descends only in its glide onto the target, about
+/// seven states of 50; a network that has not learnt them glides at
+/// about three quarters of the expert's slope and arrives over the target too high
+/// (docs/history/47-the-glide.md).
+pub(crate) fn glide_states(_view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<bool> {
+    let stop_below = UavConfig::default().stop_below_m;
+    samples
+        .iter()
+        .map(|s| {
+            let d = s.action.direction;
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            s.action.magnitude_m >= stop_below && n > 0.0 && d[2] / n < -GLIDE_DOWN
         })
         .collect()
 }
@@ -147,13 +177,68 @@ mod tests {
                 action: ActionLabel::STOP,
             })
             .collect();
-        assert_eq!(near_states(&view, &samples), [false, true, false, false]);
+        assert_eq!(
+            near_states(&view, &samples, 0.0),
+            [false, true, false, false]
+        );
+        // 100 m from the target: a near state from 100 m on, none from 100.5.
+        assert_eq!(
+            near_states(&view, &samples, 100.0),
+            [false, true, false, false]
+        );
+        assert_eq!(near_states(&view, &samples, 100.5), [false; 4]);
         // Features without clearance have no near state.
         let bare = EpisodeFeatures::from_values(4, 1, vec![0.0; 4 * 5 * 17]).expect("valid");
         let view = EpisodeView {
             features: &bare,
             ..view
         };
-        assert_eq!(near_states(&view, &samples), [false; 4]);
+        assert_eq!(near_states(&view, &samples, 0.0), [false; 4]);
+    }
+
+    #[test]
+    fn glide_states_point_steeply_down_and_move() {
+        let label = |d: [f64; 3], m: f64| ActionLabel {
+            direction: d,
+            magnitude_m: m,
+        };
+        // The cruise, a glide (4 m on, 3 m down), a shallow descent (a
+        // vertical part of 0.2), a vertical drop, the climb, the stop.
+        let labels = [
+            label([1.0, 0.0, 0.0], 5.0),
+            label([0.8, 0.0, -0.6], 5.0),
+            label([1.0, 0.0, -0.2], 5.0),
+            label([0.0, 0.0, -2.0], 4.0),
+            label([0.0, 0.0, 1.0], 5.0),
+            ActionLabel::STOP,
+        ];
+        let samples: Vec<Sample> = labels
+            .iter()
+            .enumerate()
+            .map(|(t, &action)| Sample {
+                t,
+                recent: Vec::new(),
+                route: Vec::new(),
+                proximal_target: None,
+                route_target: None,
+                kappa: None,
+                action,
+            })
+            .collect();
+        let features = EpisodeFeatures::from_values(6, 1, vec![0.0; 6 * 5 * 17]).expect("valid");
+        let positions = [[0.0, 0.0, 30.0]; 6];
+        let yaws = [0.0; 6];
+        let view = EpisodeView {
+            tokens: &[],
+            positions: &positions,
+            yaws: &yaws,
+            target: [100.0, 0.0, 0.0],
+            features: &features,
+            phrase: None,
+        };
+        assert_eq!(
+            glide_states(&view, &samples),
+            [false, true, false, true, false, false]
+        );
     }
 }

@@ -94,11 +94,22 @@ impl<'a> TrainSet<'a> {
 
     /// The same set with every near state (a surface under
     /// [`crate::NEAR_M`] beside the UAV at its cruise, measured by its
-    /// depth views' clearance) drawn `times` times per epoch: the few states
-    /// where the expert's label keeps the UAV off a wall; `times <= 1`
-    /// leaves the set as it is.
-    pub fn with_near_repeated(self, times: usize) -> Self {
-        self.repeat_where(times, crate::data::rare::near_states)
+    /// depth views' clearance, at least `from_m` metres from the target
+    /// horizontally) drawn `times` times per epoch: the few states where the
+    /// expert's label keeps the UAV off a wall; `times <= 1` leaves the set
+    /// as it is.
+    pub fn with_near_repeated(self, times: usize, from_m: f64) -> Self {
+        self.repeat_where(times, |view, samples| {
+            crate::data::rare::near_states(view, samples, from_m)
+        })
+    }
+
+    /// The same set with every glide state (a label pointing down more
+    /// steeply than [`crate::GLIDE_DOWN`]: the expert's descent onto the
+    /// target, about seven states a demonstration) drawn `times` times per
+    /// epoch; `times <= 1` leaves the set as it is.
+    pub fn with_glides_repeated(self, times: usize) -> Self {
+        self.repeat_where(times, crate::data::rare::glide_states)
     }
 
     /// Appends `times - 1` more draws of every state `pick` marks (one flag
@@ -106,7 +117,7 @@ impl<'a> TrainSet<'a> {
     fn repeat_where(
         mut self,
         times: usize,
-        pick: fn(&EpisodeView<'_>, &[Sample]) -> Vec<bool>,
+        pick: impl Fn(&EpisodeView<'_>, &[Sample]) -> Vec<bool>,
     ) -> Self {
         if times <= 1 {
             return self;

@@ -47,6 +47,13 @@ pub struct RunConfig {
     /// Times each near state is drawn per epoch
     /// ([`crate::TrainSet::with_near_repeated`]; 1, the default: once).
     pub near_repeat: usize,
+    /// A near state counts only this far from the target or further
+    /// (metres, horizontally): 60 leaves out the approach and the glide among
+    /// the target's distractors (30-60 m from it); 0, the default: everywhere.
+    pub near_from_m: f64,
+    /// Times each glide state is drawn per epoch
+    /// ([`crate::TrainSet::with_glides_repeated`]; 1, the default: once).
+    pub glide_repeat: usize,
     /// Weight of an extra direction term `1 − d̂ᵀd`
     /// ([`forefly_losses::DirectionLoss`]) added to the paper's `L_W + L_A`
     /// (4: a 10-degree error then costs 0.08 instead of 0.015, the order of
@@ -258,6 +265,8 @@ impl Default for RunConfig {
             turn_repeat: 4,
             detour_repeat: 1,
             near_repeat: 1,
+            near_from_m: 0.0,
+            glide_repeat: 1,
             direction_weight: 4.0,
             target_probe_weight: 1.0,
             grounding_weight: 1.0,

@@ -328,6 +328,8 @@ fn results_json(
     if let Some(Value::Object(run)) = results.get_mut("run") {
         run.insert("clearance".into(), json!(config.clearance));
         run.insert("near_repeat".into(), json!(config.near_repeat));
+        run.insert("near_from_m".into(), json!(config.near_from_m));
+        run.insert("glide_repeat".into(), json!(config.glide_repeat));
     }
     Value::Object(results)
 }

@@ -164,7 +164,8 @@ impl Run<'_> {
                 .with_stops_repeated(config.stop_repeat)
                 .with_turns_repeated(config.turn_repeat)
                 .with_detours_repeated(config.detour_repeat)
-                .with_near_repeated(config.near_repeat);
+                .with_near_repeated(config.near_repeat, config.near_from_m)
+                .with_glides_repeated(config.glide_repeat);
             let (epochs, peak) = match phase {
                 Phase::Stage1 => (config.epochs / 3.0, config.lr),
                 Phase::Stage2 => (config.epochs, config.lr),

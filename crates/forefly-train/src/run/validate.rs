@@ -56,12 +56,13 @@ impl RunConfig {
                 "a finite distance > 0",
             );
         }
-        if !(self.dagger_target_margin_m.is_finite() && self.dagger_target_margin_m >= 0.0) {
-            return bad(
-                "dagger_target_margin_m",
-                self.dagger_target_margin_m.to_string(),
-                "a finite distance >= 0",
-            );
+        for (field, v) in [
+            ("dagger_target_margin_m", self.dagger_target_margin_m),
+            ("near_from_m", self.near_from_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, v.to_string(), "a finite distance >= 0");
+            }
         }
         if !(self.direction_weight.is_finite() && self.direction_weight >= 0.0) {
             return bad(
@@ -170,6 +171,14 @@ mod tests {
             };
             let e = c.validate().expect_err("bad weight");
             assert!(e.to_string().contains("direction_weight"), "{e}");
+        }
+        for m in [-1.0, f64::NAN] {
+            let c = RunConfig {
+                near_from_m: m,
+                ..RunConfig::default()
+            };
+            let e = c.validate().expect_err("bad distance");
+            assert!(e.to_string().contains("near_from_m"), "{e}");
         }
         for d in [1.0, -0.1, f64::NAN] {
             let c = RunConfig {
