@@ -117,8 +117,9 @@ pub(crate) fn near_states(view: &EpisodeView<'_>, samples: &[Sample], from_m: f6
 /// and points down more steeply than [`GLIDE_DOWN`] (the vertical part of
 /// the unit direction, metres per metre, the same in the body and the world
 /// frame). The expert descends only in its glide onto the target, about
-/// seven states of 50; a network that has not learnt them glides at
-/// about three quarters of the expert's slope and arrives over the target too high
+/// seven states of 50. Every trained network glides at about three
+/// quarters of the expert's slope; drawing these states four times did not
+/// steepen it and made the network descend where it should not
 /// (docs/history/47-the-glide.md).
 pub(crate) fn glide_states(_view: &EpisodeView<'_>, samples: &[Sample]) -> Vec<bool> {
     let stop_below = UavConfig::default().stop_below_m;
