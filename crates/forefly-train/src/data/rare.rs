@@ -139,6 +139,40 @@ mod tests {
     use forefly_agent::{CLEARANCE_VALUES, EpisodeFeatures};
     use forefly_data::ActionLabel;
 
+    /// One sample per label, at states `0..labels.len()`.
+    fn samples_of(labels: &[ActionLabel]) -> Vec<Sample> {
+        labels
+            .iter()
+            .enumerate()
+            .map(|(t, &action)| Sample {
+                t,
+                recent: Vec::new(),
+                route: Vec::new(),
+                proximal_target: None,
+                route_target: None,
+                kappa: None,
+                action,
+            })
+            .collect()
+    }
+
+    /// An episode whose every state is at the cruise (30 m up), facing
+    /// east, 100 m from the target (horizontally).
+    fn at_cruise<'a>(
+        positions: &'a [[f64; 3]],
+        yaws: &'a [f64],
+        features: &'a EpisodeFeatures,
+    ) -> EpisodeView<'a> {
+        EpisodeView {
+            tokens: &[],
+            positions,
+            yaws,
+            target: [100.0, 0.0, 0.0],
+            features,
+            phrase: None,
+        }
+    }
+
     #[test]
     fn near_states_are_close_beside_a_surface_and_high_above_the_ground() {
         // Four states: open; a wall 6 m off one heading at the cruise; the
@@ -159,25 +193,8 @@ mod tests {
             .expect("clearance");
         let positions = [[0.0, 0.0, 30.0]; 4];
         let yaws = [0.0; 4];
-        let view = EpisodeView {
-            tokens: &[],
-            positions: &positions,
-            yaws: &yaws,
-            target: [100.0, 0.0, 0.0],
-            features: &features,
-            phrase: None,
-        };
-        let samples: Vec<Sample> = (0..4)
-            .map(|t| Sample {
-                t,
-                recent: Vec::new(),
-                route: Vec::new(),
-                proximal_target: None,
-                route_target: None,
-                kappa: None,
-                action: ActionLabel::STOP,
-            })
-            .collect();
+        let view = at_cruise(&positions, &yaws, &features);
+        let samples = samples_of(&[ActionLabel::STOP; 4]);
         assert_eq!(
             near_states(&view, &samples, 0.0),
             [false, true, false, false]
@@ -213,30 +230,11 @@ mod tests {
             label([0.0, 0.0, 1.0], 5.0),
             ActionLabel::STOP,
         ];
-        let samples: Vec<Sample> = labels
-            .iter()
-            .enumerate()
-            .map(|(t, &action)| Sample {
-                t,
-                recent: Vec::new(),
-                route: Vec::new(),
-                proximal_target: None,
-                route_target: None,
-                kappa: None,
-                action,
-            })
-            .collect();
+        let samples = samples_of(&labels);
         let features = EpisodeFeatures::from_values(6, 1, vec![0.0; 6 * 5 * 17]).expect("valid");
         let positions = [[0.0, 0.0, 30.0]; 6];
         let yaws = [0.0; 6];
-        let view = EpisodeView {
-            tokens: &[],
-            positions: &positions,
-            yaws: &yaws,
-            target: [100.0, 0.0, 0.0],
-            features: &features,
-            phrase: None,
-        };
+        let view = at_cruise(&positions, &yaws, &features);
         assert_eq!(
             glide_states(&view, &samples),
             [false, true, false, true, false, false]
